@@ -1,0 +1,43 @@
+# Every target stands on .venv, which this Makefile creates itself: on a fresh machine with
+# only Python 3, `make test` or `make simulate SCENARIO=50av` works as the first command.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+SCENARIO ?= 50av
+CONTROLLER ?= fixed
+SEED ?= 1
+DURATION ?= 3600
+
+.PHONY: venv test test-slow lint net simulate bench clean
+
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -m slow
+
+lint: $(STAMP)
+	$(BIN)/ruff check src tests benchmarks experiments
+
+# Rebuild sumo_net/ (plain-XML sources and the net) from the default geometry.
+net: $(STAMP)
+	$(BIN)/avsignal net --out sumo_net
+
+simulate: $(STAMP)
+	$(BIN)/avsignal simulate --scenario $(SCENARIO) --controller $(CONTROLLER) --seed $(SEED) \
+	    --duration $(DURATION) --out runs/$(SCENARIO)/$(CONTROLLER)-seed$(SEED) --overwrite
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_loop.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache src/*.egg-info

@@ -1,0 +1,327 @@
+"""Scenario configuration: frozen, validated dataclasses, named scenarios and TOML loading.
+
+Every physical field carries its unit. Values the paper leaves open (see
+``../shared/paper/PAPER.md``) are marked "choice" with the reason in the field comment.
+A bad value raises :class:`ConfigError` naming the field, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A configuration value outside what is allowed; the message is one line."""
+
+
+class Pair(enum.IntEnum):
+    """A pair of opposite, non-conflicting arms that share a green (Section III-A.2)."""
+
+    P13 = 13
+    P24 = 24
+
+    @property
+    def lanes(self) -> tuple[int, int]:
+        """The two arms (1..4) of the pair."""
+        return (1, 3) if self is Pair.P13 else (2, 4)
+
+    @property
+    def other(self) -> Pair:
+        """The conflicting pair."""
+        return Pair.P24 if self is Pair.P13 else Pair.P13
+
+    @classmethod
+    def parse(cls, value: Any, where: str) -> Pair:
+        """A pair from 13 / 24 (int or string), else a ConfigError naming ``where``."""
+        try:
+            return cls(int(value))
+        except (TypeError, ValueError):
+            raise ConfigError(f"{where}={value!r}: must be 13 or 24") from None
+
+
+def _fail(where: str, value: Any, allowed: str) -> typing.NoReturn:
+    raise ConfigError(f"{where}={value!r}: must be {allowed}")
+
+
+def _positive(where: str, value: float) -> None:
+    if not (math.isfinite(value) and value > 0):
+        _fail(where, value, "a finite number > 0")
+
+
+def whole_steps(where: str, duration: float, step: float) -> int:
+    """``duration`` as an integer number of ``step``; a ConfigError if it is not a multiple."""
+    n = round(duration / step)
+    if n < 1 or abs(n * step - duration) > 1e-9 * max(1.0, duration):
+        _fail(where, duration, f"a whole positive multiple of the step ({step} s)")
+    return n
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """The intersection of Section II-A: one lane per arm, straight through only."""
+
+    control_zone: float = 400.0  # [m] L_C: CZ length, lane entry to stop line
+    box: float = 30.0  # [m] L_M: side of the square merging zone (the junction box)
+    exit_zone: float = 400.0  # [m] L_E: EZ length after the box
+    v_max: float = 13.0  # [m/s] speed limit, also the free-flow speed v_free
+
+    def __post_init__(self) -> None:
+        for name in ("control_zone", "box", "exit_zone", "v_max"):
+            _positive(f"geometry.{name}", getattr(self, name))
+
+    @property
+    def free_flow_to_box_exit(self) -> float:
+        """[s] (L_C + L_M) / v_free: entry to box exit at free flow (Eq. 2)."""
+        return (self.control_zone + self.box) / self.v_max
+
+
+@dataclass(frozen=True)
+class Driver:
+    """Human driver: SUMO's IDM (Section II-B). AVs share it whenever they follow IDM.
+
+    accel and decel are not given by the paper (choice): a = 1.0 m/s^2 and
+    b = 1.5 m/s^2 are Treiber and Kesting's IDM values for city traffic; they keep
+    an HDV's acceleration near the paper's entry range u(t0) in [0, 0.5] m/s^2.
+    """
+
+    accel: float = 1.0  # [m/s^2] u_max, IDM maximum acceleration (choice, see above)
+    decel: float = 1.5  # [m/s^2] IDM comfortable deceleration b (choice, see above)
+    emergency_decel: float = 9.0  # [m/s^2] SUMO's physical braking limit (its default)
+    min_gap: float = 2.0  # [m] s0, IDM jam distance
+    tau: float = 5.0  # [s] T, IDM safety time gap
+    delta: float = 4.0  # [-] IDM acceleration exponent
+    length: float = 5.0  # [m] vehicle length (SUMO's passenger default)
+
+    def __post_init__(self) -> None:
+        for name in ("accel", "decel", "emergency_decel", "tau", "delta", "length"):
+            _positive(f"driver.{name}", getattr(self, name))
+        if not (math.isfinite(self.min_gap) and self.min_gap >= 0):
+            _fail("driver.min_gap", self.min_gap, "a finite number >= 0")
+        if self.emergency_decel < self.decel:
+            _fail("driver.emergency_decel", self.emergency_decel, f">= driver.decel ({self.decel})")
+
+
+@dataclass(frozen=True)
+class Demand:
+    """Seeded Poisson arrivals, one independent stream per lane (Section IV)."""
+
+    rate: float = 450.0  # [veh/h] lambda, Poisson arrival rate per lane
+    av_share: float = 0.5  # [-] probability that an arrival is an AV
+    entry_speed_min: float = 9.0  # [m/s] entry speed is uniform in [min, max]
+    entry_speed_max: float = 11.0  # [m/s]
+    n_max: int = 100  # [veh] N_max: arrivals are held while this many are inside
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.rate) and self.rate >= 0):
+            _fail("demand.rate", self.rate, "a finite number >= 0 [veh/h]")
+        if not (0.0 <= self.av_share <= 1.0):
+            _fail("demand.av_share", self.av_share, "in [0, 1]")
+        if not (0.0 <= self.entry_speed_min <= self.entry_speed_max):
+            _fail("demand.entry_speed_min", self.entry_speed_min,
+                  f"in [0, demand.entry_speed_max = {self.entry_speed_max}]")
+        if not math.isfinite(self.entry_speed_max):
+            _fail("demand.entry_speed_max", self.entry_speed_max, "finite")
+        if self.n_max < 1:
+            _fail("demand.n_max", self.n_max, "an integer >= 1")
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Simulation step, traffic-light blocks, amber and the action delay (Sections II-A, III)."""
+
+    step: float = 0.1  # [s] T_S, SUMO step length (choice: SUMO's usual 0.1 s for IDM)
+    block: float = 15.0  # [s] T_RL, traffic-light block length
+    amber: float = 3.0  # [s] T_alert, amber at the start of a block that changes pair
+    delay_blocks: int = 2  # [blocks] d_a: the decision at block k applies at block k + d_a
+    # The d_a decisions pending at k = 0, for blocks 0..d_a-1; empty: alternate from 13.
+    initial_pending: tuple[Pair, ...] = ()
+
+    def __post_init__(self) -> None:
+        _positive("timing.step", self.step)
+        _positive("timing.block", self.block)
+        if self.delay_blocks < 0:
+            _fail("timing.delay_blocks", self.delay_blocks, "an integer >= 0")
+        block_steps = whole_steps("timing.block", self.block, self.step)
+        if self.amber != 0:
+            amber_steps = whole_steps("timing.amber", self.amber, self.step)
+            if amber_steps >= block_steps:
+                _fail("timing.amber", self.amber, f"shorter than timing.block ({self.block} s)")
+        pending = tuple(
+            Pair.parse(p, f"timing.initial_pending[{i}]") for i, p in enumerate(self.initial_pending)
+        )
+        object.__setattr__(self, "initial_pending", pending)
+        if pending and len(pending) != self.delay_blocks:
+            _fail("timing.initial_pending", [int(p) for p in pending],
+                  f"empty or exactly timing.delay_blocks = {self.delay_blocks} pairs")
+
+    @property
+    def block_steps(self) -> int:
+        """Steps per block, n = T_RL / T_S."""
+        return round(self.block / self.step)
+
+    @property
+    def amber_steps(self) -> int:
+        """Steps of amber, m = T_alert / T_S."""
+        return round(self.amber / self.step)
+
+    def pending_at_start(self) -> tuple[Pair, ...]:
+        """The decisions for blocks 0..d_a-1 already taken at k = 0."""
+        if self.initial_pending:
+            return self.initial_pending
+        return tuple(Pair.P13 if i % 2 == 0 else Pair.P24 for i in range(self.delay_blocks))
+
+
+@dataclass(frozen=True)
+class Reward:
+    """Reward g = ||W X_k||_1 - ||W X_{k+1}||_1 (Eq. 12), W diagonal."""
+
+    weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)  # [-] per lane 1..4
+
+    def __post_init__(self) -> None:
+        w = tuple(float(x) for x in self.weights)
+        if len(w) != 4 or not all(math.isfinite(x) and x >= 0 for x in w):
+            _fail("reward.weights", list(self.weights), "4 finite numbers >= 0, one per lane")
+        object.__setattr__(self, "weights", w)
+
+
+@dataclass(frozen=True)
+class FixedTime:
+    """The fixed-time controller: the pair alternates every ``period_blocks`` blocks."""
+
+    period_blocks: int = 1  # [blocks] m: blocks each pair stays green
+
+    def __post_init__(self) -> None:
+        if self.period_blocks < 1:
+            _fail("fixed.period_blocks", self.period_blocks, "an integer >= 1")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything a run needs besides the controller choice, the seed and the duration."""
+
+    name: str = "50av"
+    geometry: Geometry = field(default_factory=Geometry)
+    driver: Driver = field(default_factory=Driver)
+    demand: Demand = field(default_factory=Demand)
+    timing: Timing = field(default_factory=Timing)
+    reward: Reward = field(default_factory=Reward)
+    fixed: FixedTime = field(default_factory=FixedTime)
+
+    def __post_init__(self) -> None:
+        if not self.name or not all(c.isalnum() or c in "-_." for c in self.name):
+            _fail("name", self.name, "a non-empty name of letters, digits, '-', '_' or '.'")
+        if self.demand.entry_speed_max > self.geometry.v_max:
+            _fail("demand.entry_speed_max", self.demand.entry_speed_max,
+                  f"<= geometry.v_max ({self.geometry.v_max} m/s)")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready data (pairs as 13 / 24)."""
+        return _plain(dataclasses.asdict(self))
+
+
+def _plain(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, enum.IntEnum):
+        return int(obj)
+    return obj
+
+
+SCENARIOS: dict[str, Scenario] = {
+    "50av": Scenario(name="50av", demand=Demand(av_share=0.5)),
+    "hdv": Scenario(name="hdv", demand=Demand(av_share=0.0)),
+}
+
+
+def scenario(name: str) -> Scenario:
+    """A named scenario carrying the paper's parameters."""
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        _fail("scenario", name, f"one of {', '.join(SCENARIOS)}")
+
+
+def _coerce(where: str, value: Any, hint: Any) -> Any:
+    """``value`` checked against the annotation ``hint`` (TOML / JSON types only)."""
+    origin = typing.get_origin(hint)
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            _fail(where, value, "a number")
+        return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            _fail(where, value, "an integer")
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            _fail(where, value, "a string")
+        return value
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            _fail(where, value, "a list")
+        args = typing.get_args(hint)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(f"{where}[{i}]", v, args[0]) for i, v in enumerate(value))
+        if len(value) != len(args):
+            _fail(where, value, f"a list of {len(args)} values")
+        return tuple(_coerce(f"{where}[{i}]", v, a) for i, (v, a) in enumerate(zip(value, args)))
+    if hint is Pair:
+        return Pair.parse(value, where)
+    if origin in (typing.Union, types.UnionType):
+        raise AssertionError(f"no unions in config fields ({where})")
+    raise AssertionError(f"unhandled config type {hint!r} at {where}")
+
+
+def _build(cls: type, data: dict[str, Any], where: str, base: Any) -> Any:
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        prefix = f"{where}." if where else ""
+        _fail(f"{prefix}{unknown[0]}", data[unknown[0]], f"a known key; known: {', '.join(names)}")
+    changes = {}
+    for name, value in data.items():
+        sub = f"{where}.{name}" if where else name
+        hint = hints[name]
+        if dataclasses.is_dataclass(hint):
+            if not isinstance(value, dict):
+                _fail(sub, value, "a table")
+            changes[name] = _build(hint, value, sub, getattr(base, name))
+        else:
+            changes[name] = _coerce(sub, value, hint)
+    return dataclasses.replace(base, **changes)
+
+
+def scenario_from_dict(data: dict[str, Any], base: Scenario | None = None) -> Scenario:
+    """A scenario from plain data (TOML tables or ``config.json``), validated.
+
+    A top-level ``base`` key names the scenario to start from (default ``50av``).
+    """
+    data = dict(data)
+    if base is None:
+        base_name = data.pop("base", "50av")
+        base = scenario(base_name)
+        data.setdefault("name", base.name)
+    return _build(Scenario, data, "", base)
+
+
+def load_toml(path: str | Path) -> Scenario:
+    """A scenario from a TOML file whose tables mirror the dataclasses above."""
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except FileNotFoundError:
+        _fail("--config", str(path), "an existing TOML file")
+    except tomllib.TOMLDecodeError as exc:
+        _fail("--config", str(path), f"valid TOML ({exc})")
+    return scenario_from_dict(data)
