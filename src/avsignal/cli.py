@@ -1,0 +1,59 @@
+"""The ``avsignal`` command: ``simulate`` and ``net`` (later: train, replay, report)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from avsignal.config import SCENARIOS, ConfigError, load_toml, scenario
+
+
+def _parser() -> argparse.ArgumentParser:
+    from avsignal.controllers import CONTROLLERS
+
+    p = argparse.ArgumentParser(prog="avsignal", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    sim = sub.add_parser("simulate", help="run one controller headless into a run directory")
+    src = sim.add_mutually_exclusive_group()
+    src.add_argument("--scenario", choices=sorted(SCENARIOS), default="50av",
+                     help="named scenario with the paper's parameters")
+    src.add_argument("--config", type=Path, help="TOML file mapping onto the scenario config")
+    sim.add_argument("--controller", choices=sorted(CONTROLLERS), default="fixed")
+    sim.add_argument("--seed", type=int, default=1, help="drives SUMO and the demand")
+    sim.add_argument("--duration", type=float, default=3600.0,
+                     help="[s] simulated time, a whole number of blocks")
+    sim.add_argument("--out", type=Path, required=True, help="run directory to write")
+    sim.add_argument("--overwrite", action="store_true", help="replace an existing run")
+    sim.add_argument("--progress", action="store_true", help="show a progress bar")
+
+    net = sub.add_parser("net", help="write the plain-XML sources and build the SUMO net")
+    net.add_argument("--out", type=Path, default=Path("sumo_net"))
+    net.add_argument("--config", type=Path, help="TOML file whose geometry to build")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "simulate":
+            from avsignal.runs import simulate
+
+            sc = load_toml(args.config) if args.config else scenario(args.scenario)
+            result = simulate(sc, args.controller, args.seed, args.duration, args.out,
+                              overwrite=args.overwrite, progress=args.progress)
+            print(f"wrote {args.out} ({result.steps} steps in {result.wall_seconds:.1f} s)")
+        elif args.command == "net":
+            from avsignal.network import build_net
+
+            sc = load_toml(args.config) if args.config else scenario("50av")
+            print(f"wrote {build_net(sc.geometry, args.out)}")
+    except ConfigError as exc:
+        print(f"avsignal: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

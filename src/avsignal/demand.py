@@ -1,0 +1,221 @@
+"""Seeded Poisson demand (Section IV) and the SUMO route file that carries it.
+
+One independent Poisson stream per lane at ``demand.rate`` veh/h; each arrival is an AV
+with probability ``demand.av_share`` and enters at a speed uniform in
+[``entry_speed_min``, ``entry_speed_max``]. The route file written here is the source of
+truth for a run: SUMO inserts exactly these vehicles, at these steps, types and speeds.
+
+Random draw order (fixed, so a seed always gives the same demand)::
+
+    lanes = rng.spawn(4)                        # lane j uses lanes[j - 1]
+    times, types, speeds = lanes[j - 1].spawn(3)
+    gaps  : times.standard_exponential(...) * 3600 / rate   (drawn in chunks, in order)
+    type k: types.random() < av_share                       (k-th draw for the k-th arrival)
+    speed : speeds.uniform(min, max)                        (k-th draw for the k-th arrival)
+
+Each quantity has its own stream, so changing ``av_share`` or the speed range does not move
+a single arrival time (scenarios ``50av`` and ``hdv`` with one seed share every arrival
+time and speed), and a longer ``duration`` only appends arrivals.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+import xml.etree.ElementTree as ET
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from avsignal.config import Demand, Driver, Geometry, Timing
+
+LANES = (1, 2, 3, 4)
+AV = "av"
+HDV = "hdv"
+COLORS = {AV: "0,110,255", HDV: "255,200,0"}  # blue AVs, yellow HDVs (sumo-gui)
+SPEED_DECIMALS = 3  # [m/s] entry speeds are rounded to 1 mm/s so the file carries them exactly
+DEPART_DECIMALS = 3  # [s] depart times: exact for any step that is a multiple of 1 ms
+_ID_DIGITS = 4  # arrival index width: ids sort as strings up to 9999 arrivals per lane
+
+
+@dataclass(frozen=True)
+class Arrival:
+    """One scheduled arrival at the entry (position 0) of lane ``in{lane}_0``.
+
+    ``vehicle`` is ``"{lane}.{index:04d}"``: ``"1.0007"`` is the 8th arrival on lane 1
+    (index from 0). The index grows past 4 digits beyond 9999 arrivals on one lane.
+    """
+
+    vehicle: str
+    lane: int  # 1..4
+    time: float  # [s] scheduled arrival, step * timing.step
+    step: int  # the simulation step it is due at (continuous time rounded up to the grid)
+    vtype: str  # "av" or "hdv"
+    speed: float  # [m/s] entry speed (departSpeed)
+
+
+def vehicle_id(lane: int, index: int) -> str:
+    """The id of the ``index``-th (from 0) arrival on ``lane``."""
+    return f"{lane}.{index:0{_ID_DIGITS}d}"
+
+
+def streams(
+    rng: np.random.Generator,
+) -> dict[int, tuple[np.random.Generator, np.random.Generator, np.random.Generator]]:
+    """Per lane, the (times, types, speeds) child generators, spawned in the documented order.
+
+    Spawning advances ``rng``'s seed sequence: a second call gives new, independent streams.
+    """
+    lanes = rng.spawn(len(LANES))
+    return {j: tuple(child.spawn(3)) for j, child in zip(LANES, lanes, strict=True)}
+
+
+def arrival_times(rate: float, duration: float, rng: np.random.Generator) -> np.ndarray:
+    """[s] Continuous Poisson arrival times in [0, ``duration``) at ``rate`` veh/h.
+
+    Gaps are exponential with mean 3600 / rate, drawn in chunks; the chunking does not change
+    the sequence, so a longer ``duration`` only appends times.
+    """
+    if rate <= 0 or duration <= 0:
+        return np.empty(0)
+    scale = 3600.0 / rate
+    mean = duration / scale
+    chunk = int(mean + 5.0 * math.sqrt(mean)) + 16
+    parts: list[np.ndarray] = []
+    last = 0.0
+    while last < duration:
+        t = last + np.cumsum(rng.standard_exponential(chunk) * scale)
+        parts.append(t)
+        last = float(t[-1])
+    times = np.concatenate(parts)
+    return times[times < duration]
+
+
+def to_steps(times: np.ndarray, step: float) -> np.ndarray:
+    """The step index each continuous time is due at: rounded up to the step grid."""
+    # The tolerance keeps a time that is a grid point (up to float error) on that point.
+    return np.maximum(np.ceil(np.asarray(times) / step - 1e-9), 0).astype(np.int64)
+
+
+def generate(
+    demand: Demand, timing: Timing, duration: float, rng: np.random.Generator
+) -> tuple[Arrival, ...]:
+    """The arrivals due at steps before ``duration`` [s], sorted by (step, lane, vehicle).
+
+    ``rng`` should be fresh (e.g. ``numpy.random.default_rng(seed)``); see :func:`streams`.
+    An arrival is kept when its rounded time ``step * timing.step`` is < ``duration``.
+    """
+    dt = timing.step
+    n_steps = math.ceil(duration / dt - 1e-9)  # steps 0..n_steps-1 start before duration
+    out: list[Arrival] = []
+    for lane, (t_rng, type_rng, speed_rng) in streams(rng).items():
+        steps = to_steps(arrival_times(demand.rate, n_steps * dt, t_rng), dt)
+        steps = steps[steps < n_steps]
+        n = len(steps)
+        is_av = type_rng.random(n) < demand.av_share
+        speeds = np.round(
+            speed_rng.uniform(demand.entry_speed_min, demand.entry_speed_max, n), SPEED_DECIMALS
+        )
+        for k in range(n):
+            s = int(steps[k])
+            out.append(
+                Arrival(
+                    vehicle=vehicle_id(lane, k),
+                    lane=lane,
+                    time=round(s * dt, 9),
+                    step=s,
+                    vtype=AV if is_av[k] else HDV,
+                    speed=float(speeds[k]),
+                )
+            )
+    out.sort(key=lambda a: (a.step, a.lane, a.vehicle))
+    return tuple(out)
+
+
+def _num(x: float) -> str:
+    """An exact, deterministic rendering of a float for XML."""
+    return repr(float(x))
+
+
+def _attrs(**kw: str) -> str:
+    return " ".join(f"{k}={quoteattr(v)}" for k, v in kw.items())
+
+
+def route_xml(arrivals: Iterable[Arrival], driver: Driver, geometry: Geometry) -> str:
+    """The route file text (see :func:`write_routes`)."""
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        '<routes xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" '
+        'xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/routes_file.xsd">',
+    ]
+    for vtype in (HDV, AV):
+        a = _attrs(
+            id=vtype, carFollowModel="IDM", accel=_num(driver.accel), decel=_num(driver.decel),
+            emergencyDecel=_num(driver.emergency_decel), minGap=_num(driver.min_gap),
+            tau=_num(driver.tau), delta=_num(driver.delta), length=_num(driver.length),
+            maxSpeed=_num(geometry.v_max), speedFactor="1", speedDev="0", color=COLORS[vtype],
+        )
+        lines.append(f"    <vType {a}/>")
+    for j in LANES:
+        lines.append(f"    <route {_attrs(id=f'r{j}', edges=f'in{j} out{j}')}/>")
+    for arr in arrivals:
+        a = _attrs(
+            id=arr.vehicle, type=arr.vtype, route=f"r{arr.lane}",
+            depart=f"{arr.time:.{DEPART_DECIMALS}f}",
+            departSpeed=f"{arr.speed:.{SPEED_DECIMALS}f}", departLane="0", departPos="0",
+        )
+        lines.append(f"    <vehicle {a}/>")
+    lines.append("</routes>")
+    return "\n".join(lines) + "\n"
+
+
+def write_routes(
+    path: str | os.PathLike[str], arrivals: Iterable[Arrival], driver: Driver, geometry: Geometry
+) -> None:
+    """Write the SUMO route file for ``arrivals`` atomically; same inputs, same bytes.
+
+    Two IDM vTypes ``hdv`` and ``av`` (parameters from ``driver``, no random speed factor),
+    routes ``r{j}`` = ``in{j} out{j}`` and one vehicle per arrival, in the given order.
+    """
+    arrivals = tuple(arrivals)
+    if any(a.lane not in LANES or a.vtype not in COLORS for a in arrivals):
+        raise ValueError("arrivals need lane in 1..4 and vtype 'av' or 'hdv'")
+    if any(b.time < a.time for a, b in zip(arrivals, arrivals[1:], strict=False)):
+        raise ValueError("arrivals must be sorted by time (SUMO loads vehicles in depart order)")
+    if any(abs(a.time - round(a.time, DEPART_DECIMALS)) > 1e-9 for a in arrivals):
+        raise ValueError(f"depart times must be multiples of 1e-{DEPART_DECIMALS} s")
+    data = route_xml(arrivals, driver, geometry).encode("utf-8")
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def read_routes(path: str | os.PathLike[str], timing: Timing | None = None) -> tuple[Arrival, ...]:
+    """The arrivals of a route file written by :func:`write_routes`, in file order.
+
+    ``timing`` gives the step length to recover ``step`` (default: ``Timing()``).
+    """
+    dt = (timing or Timing()).step
+    out = []
+    for v in ET.parse(path).getroot().iter("vehicle"):
+        route = v.get("route", "")
+        if not (route.startswith("r") and route[1:].isdigit() and int(route[1:]) in LANES):
+            raise ValueError(f"{path}: vehicle {v.get('id')!r} has route {route!r}, not r1..r4")
+        time = float(v.get("depart"))
+        out.append(
+            Arrival(
+                vehicle=v.get("id"), lane=int(route[1:]), time=time, step=round(time / dt),
+                vtype=v.get("type"), speed=float(v.get("departSpeed")),
+            )
+        )
+    return tuple(out)

@@ -1,0 +1,213 @@
+"""Run records to pandas tables, the summary statistics, and the run directory.
+
+Definitions (the paper's where it gives one):
+- ``waiting_time`` = box_exit - depart - (L_C + L_M) / v_free (Eq. 2): the time spent over
+  free flow from the CZ entry to leaving the box. ``depart`` is SUMO's insertion time;
+  an arrival held back by N_max (or by a blocked entry) waits in SUMO's insertion queue
+  first, and that wait is ``depart_delay`` (SUMO's departDelay), reported apart.
+- ``u2_integral`` = sum over steps of a^2 * T_S with a SUMO's acceleration in that step.
+- The mode of a continuous sample: the centre of the fullest bin of a histogram of
+  log10(u2) (Freedman-Diaconis bins over the positive values); exact zeros form their own
+  bin at 0. The paper's MATLAB ``mode`` returns the smallest value of an all-distinct
+  sample, so ``min`` is reported beside it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import sumolib
+
+from avsignal.loop import ARMS, RunResult
+
+BLOCK_COLUMNS = (
+    ["block", "t_start", "decided", "applied", "amber"]
+    + [f"queue_{j}" for j in ARMS] + [f"halting_{j}" for j in ARMS]
+    + ["reward", "outflow", "in_system", "blocked_arrivals"]
+)
+VEHICLE_COLUMNS = [
+    "vehicle", "vtype", "lane", "depart", "box_enter", "box_exit", "arrival", "waiting_time",
+    "u2_integral", "time_loss",
+    # beyond the issue's list:
+    "scheduled_depart", "depart_delay", "held_by_n_max", "entered_on_red", "hard_braking_steps",
+]
+
+
+def atomic_write(path: Path, data: str | bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
+    path = Path(path)
+    mode = "wb" if isinstance(data, bytes) else "w"
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode) as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def blocks_frame(result: RunResult) -> pd.DataFrame:
+    rows = []
+    for b in result.blocks:
+        row = {"block": b.block, "t_start": b.t_start, "decided": b.decided,
+               "applied": b.applied, "amber": int(b.amber)}
+        row.update({f"queue_{j}": q for j, q in zip(ARMS, b.queues)})
+        row.update({f"halting_{j}": h for j, h in zip(ARMS, b.halting)})
+        row.update(reward=b.reward, outflow=b.outflow, in_system=b.in_system,
+                   blocked_arrivals=b.blocked_arrivals)
+        rows.append(row)
+    return pd.DataFrame(rows, columns=BLOCK_COLUMNS)
+
+
+def _tripinfo(path: Path | None) -> dict[str, dict[str, float]]:
+    if path is None or not Path(path).exists():
+        return {}
+    out = {}
+    for trip in sumolib.xml.parse_fast(str(path), "tripinfo",
+                                       ["id", "depart", "departDelay", "arrival", "timeLoss"]):
+        arrival = float(trip.arrival)
+        out[trip.id] = {"depart": float(trip.depart),
+                        "arrival": arrival if arrival >= 0 else math.nan,
+                        "depart_delay": float(trip.departDelay),
+                        "time_loss": float(trip.timeLoss)}
+    return out
+
+
+def vehicles_frame(result: RunResult) -> pd.DataFrame:
+    """One row per scheduled arrival (never inserted ones have NaN times)."""
+    geometry = result.scenario.geometry
+    trips = _tripinfo(result.tripinfo)
+    rows = []
+    for v in result.vehicles.values():
+        trip = trips.get(v.vehicle, {})
+        depart = trip.get("depart", v.depart)
+        rows.append({
+            "vehicle": v.vehicle, "vtype": v.vtype, "lane": v.lane, "depart": depart,
+            "box_enter": v.box_enter, "box_exit": v.box_exit,
+            "arrival": trip.get("arrival", v.arrival),
+            "waiting_time": v.box_exit - depart - geometry.free_flow_to_box_exit,
+            "u2_integral": v.u2_integral if depart == depart else math.nan,
+            "time_loss": trip.get("time_loss", math.nan),
+            "scheduled_depart": v.scheduled,
+            "depart_delay": trip.get("depart_delay", depart - v.scheduled),
+            "held_by_n_max": v.held_by_n_max, "entered_on_red": v.entered_on_red,
+            "hard_braking_steps": v.hard_braking_steps,
+        })
+    return pd.DataFrame(rows, columns=VEHICLE_COLUMNS)
+
+
+def continuous_mode(x: np.ndarray) -> float:
+    """Mode of a continuous, positive-skewed sample (see the module docstring)."""
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return math.nan
+    zeros = int(np.sum(x <= 0))
+    pos = np.log10(x[x > 0])
+    if pos.size == 0:
+        return 0.0
+    if np.ptp(pos) == 0:
+        return float(10 ** pos[0]) if pos.size >= zeros else 0.0
+    counts, edges = np.histogram(pos, bins="fd")
+    i = int(np.argmax(counts))
+    if zeros >= counts[i]:
+        return 0.0
+    return float(10 ** (0.5 * (edges[i] + edges[i + 1])))
+
+
+def describe(x: pd.Series) -> dict[str, float]:
+    """count, mean, median, mode, std (sample, ddof = 1), min, max."""
+    x = x.dropna().to_numpy(dtype=float)
+    if x.size == 0:
+        return {"count": 0, "mean": None, "median": None, "mode": None, "std": None,
+                "min": None, "max": None}
+    return {"count": int(x.size), "mean": float(x.mean()), "median": float(np.median(x)),
+            "mode": continuous_mode(x), "std": float(x.std(ddof=1)) if x.size > 1 else 0.0,
+            "min": float(x.min()), "max": float(x.max())}
+
+
+def _nan_to_none(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _nan_to_none(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_nan_to_none(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> dict:
+    """summary.json: the run's headline numbers (see README for each definition)."""
+    sim_s = result.steps * result.scenario.timing.step
+    exited = vehicles[vehicles["box_exit"].notna()]
+    done = vehicles[vehicles["arrival"].notna()]
+    per_vtype = {}
+    for vt in ("av", "hdv"):
+        mine = vehicles[vehicles["vtype"] == vt]
+        per_vtype[vt] = {
+            "u2_integral": describe(done.loc[done["vtype"] == vt, "u2_integral"]),
+            "hard_braking_vehicles": int((mine["hard_braking_steps"] > 0).sum()),
+            "hard_braking_steps": int(mine["hard_braking_steps"].sum()),
+            "entered_on_red": int(mine["entered_on_red"].sum()),
+        }
+    lanes = [str(j) for j in ARMS]
+    out = {
+        "scenario": result.scenario.name,
+        "controller": result.controller,
+        "seed": result.seed,
+        "simulated_seconds": sim_s,
+        "wall_seconds": result.wall_seconds,
+        "steps": result.steps,
+        "steps_per_wall_second": result.steps / result.wall_seconds if result.wall_seconds else None,
+        "vehicles_scheduled": int(len(vehicles)),
+        "vehicles_inserted": int(vehicles["depart"].notna().sum()),
+        "throughput": int(len(exited)),
+        "throughput_per_hour": len(exited) * 3600.0 / sim_s if sim_s else None,
+        "mean_waiting_time": {
+            **{j: float(exited.loc[exited["lane"] == int(j), "waiting_time"].mean())
+               for j in lanes},
+            "all": float(exited["waiting_time"].mean()),
+        },
+        "mean_queue": {
+            **{j: float(blocks[f"queue_{j}"].mean()) for j in lanes},
+            "all": float(blocks[[f"queue_{j}" for j in lanes]].sum(axis=1).mean()),
+        },
+        "mean_depart_delay": float(vehicles["depart_delay"].mean()),
+        "blocked_arrivals": int(blocks["blocked_arrivals"].sum()),
+        "max_in_system": result.max_in_system,
+        "vtypes": per_vtype,
+        "safety": {
+            "collisions": len(result.collisions),
+            "conflicting_green_steps": result.monitor.conflict_steps,
+            "amber_violations": result.monitor.amber_violations,
+            "plan_mismatch_steps": result.monitor.mismatch_steps,
+            "entered_on_red": {vt: per_vtype[vt]["entered_on_red"] for vt in per_vtype},
+            "hard_braking_vehicles": {vt: per_vtype[vt]["hard_braking_vehicles"]
+                                      for vt in per_vtype},
+        },
+        "definitions": {
+            "waiting_time": "box_exit - depart - (L_C + L_M) / v_free [s], vehicles that left "
+                            "the box within the run",
+            "mean_queue": "mean over block starts of the CZ vehicle count [veh]",
+            "hard_braking": "a step with deceleration above the driver's comfortable decel b",
+            "mode": "centre of the fullest Freedman-Diaconis bin of log10(x); zeros apart",
+            "blocked_arrivals": "arrivals that fell due while N_max vehicles were inside",
+        },
+    }
+    return _nan_to_none(out)
+
+
+def write_json(path: Path, data: Any) -> None:
+    atomic_write(path, json.dumps(_nan_to_none(data), indent=2, sort_keys=False) + "\n")
+
+
+def write_csv(path: Path, frame: pd.DataFrame) -> None:
+    atomic_write(path, frame.to_csv(index=False, float_format="%.6g"))

@@ -1,0 +1,177 @@
+"""The only module that talks to SUMO: start, step, read, set, close.
+
+The loop runs on libsumo (about 1 us a call, in process); traci (a socket, about 100 us
+a call) is used only to drive sumo-gui. Everything returned is plain Python data.
+Vehicle states come from one subscription per vehicle, read once a step.
+"""
+
+from __future__ import annotations
+
+import subprocess
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import NamedTuple
+
+import sumolib
+import traci.constants as tc
+
+from avsignal.signal import Phase
+
+_VEHICLE_VARS = (tc.VAR_LANE_ID, tc.VAR_LANEPOSITION, tc.VAR_SPEED, tc.VAR_ACCELERATION)
+PROGRAM_ID = "avsignal"
+
+
+class VehicleState(NamedTuple):
+    """A vehicle in one step: lane id, position on it [m], speed [m/s], acceleration [m/s^2]."""
+
+    lane: str
+    pos: float
+    speed: float
+    accel: float
+
+
+@dataclass(frozen=True)
+class SumoRun:
+    """How to start SUMO for one run (paths and the options the loop relies on)."""
+
+    net: Path
+    routes: Path
+    step: float  # [s] step length
+    seed: int
+    n_max: int  # [veh] --max-num-vehicles: insertion waits while this many run
+    tripinfo: Path | None = None
+    additional: tuple[Path, ...] = ()
+    gui: bool = False
+    extra: tuple[str, ...] = field(default=())
+
+    def command(self) -> list[str]:
+        """The SUMO command line (also what `sumo` alone runs in the benchmark)."""
+        binary = sumolib.checkBinary("sumo-gui" if self.gui else "sumo")
+        cmd = [
+            binary,
+            "--net-file", str(self.net),
+            "--route-files", str(self.routes),
+            "--step-length", repr(self.step),
+            "--seed", str(self.seed),
+            "--max-num-vehicles", str(self.n_max),
+            # A vehicle held at red may wait longer than SUMO's 300 s default before it
+            # would be teleported; teleports would corrupt every metric, so none.
+            "--time-to-teleport", "-1",
+            "--collision.action", "warn",
+            "--collision.check-junctions", "true",
+            "--no-step-log", "true",
+            "--duration-log.disable", "true",
+        ]
+        if self.tripinfo is not None:
+            cmd += ["--tripinfo-output", str(self.tripinfo),
+                    "--tripinfo-output.write-unfinished", "true"]
+        if self.additional:
+            cmd += ["--additional-files", ",".join(str(p) for p in self.additional)]
+        if not self.gui:
+            cmd += ["--no-warnings", "true"]
+        return cmd + list(self.extra)
+
+
+def sumo_version() -> str:
+    """SUMO's version string as the binary prints it."""
+    out = subprocess.run([sumolib.checkBinary("sumo"), "--version"], check=True,
+                         capture_output=True, text=True).stdout
+    return out.splitlines()[0].strip()
+
+
+class Sumo:
+    """A running SUMO: libsumo headless, or traci when ``run.gui`` (sumo-gui)."""
+
+    def __init__(self, run: SumoRun) -> None:
+        if run.gui:
+            import traci as api
+        else:
+            import libsumo as api
+        self._api = api
+        self.run = run
+        self.steps = 0  # integer clock: SUMO time is steps * run.step
+        api.start(run.command())
+        self._open = True
+
+    # --- stepping -------------------------------------------------------------------------
+    def step(self) -> None:
+        """Advance one step and subscribe the vehicles that departed in it."""
+        api = self._api
+        api.simulationStep()
+        self.steps += 1
+        for vid in api.simulation.getDepartedIDList():
+            api.vehicle.subscribe(vid, _VEHICLE_VARS)
+
+    def departed(self) -> Sequence[str]:
+        """Vehicles inserted in the last step."""
+        return self._api.simulation.getDepartedIDList()
+
+    def arrived(self) -> Sequence[str]:
+        """Vehicles that left the network in the last step."""
+        return self._api.simulation.getArrivedIDList()
+
+    def vehicle_states(self) -> dict[str, VehicleState]:
+        """Every running vehicle's state after the last step."""
+        return {
+            vid: VehicleState(r[tc.VAR_LANE_ID], r[tc.VAR_LANEPOSITION], r[tc.VAR_SPEED],
+                              r[tc.VAR_ACCELERATION])
+            for vid, r in self._api.vehicle.getAllSubscriptionResults().items()
+        }
+
+    def running(self) -> int:
+        """Vehicles inside the network now."""
+        return self._api.vehicle.getIDCount()
+
+    def pending(self) -> int:
+        """Vehicles due but not yet inserted (held by N_max or a blocked entry)."""
+        return len(self._api.simulation.getPendingVehicles())
+
+    def collisions(self) -> list[tuple[str, str]]:
+        """(collider, victim) pairs SUMO detected in the last step."""
+        return [(c.collider, c.victim) for c in self._api.simulation.getCollisions()]
+
+    # --- lanes ----------------------------------------------------------------------------
+    def lane_counts(self, lanes: Sequence[str]) -> tuple[list[int], list[int]]:
+        """Vehicles and halting vehicles (speed < 0.1 m/s) on each lane after the last step."""
+        lane = self._api.lane
+        return ([lane.getLastStepVehicleNumber(ln) for ln in lanes],
+                [lane.getLastStepHaltingNumber(ln) for ln in lanes])
+
+    # --- traffic light --------------------------------------------------------------------
+    def tls_state(self, tl: str) -> str:
+        """The light's state string in the last step."""
+        return self._api.trafficlight.getRedYellowGreenState(tl)
+
+    def next_switch(self, tl: str) -> float:
+        """SUMO's time [s] of the light's next phase switch."""
+        return self._api.trafficlight.getNextSwitch(tl)
+
+    def install_program(self, tl: str, phases: Sequence[Phase]) -> None:
+        """Install ``phases`` as the light's program, starting now at phase 0.
+
+        Real phase durations, so sumo-gui, SUMO's outputs, getNextSwitch and the GLOSA
+        device all see the true switch times.
+        """
+        tls = self._api.trafficlight
+        logic = tls.Logic(PROGRAM_ID, 0, 0,
+                          [tls.Phase(ph.steps * self.run.step, ph.state) for ph in phases])
+        tls.setProgramLogic(tl, logic)
+        tls.setProgram(tl, PROGRAM_ID)
+        tls.setPhase(tl, 0)
+
+    # --- gui ------------------------------------------------------------------------------
+    def screenshot(self, path: Path, view: str = "View #0") -> None:
+        """Save the sumo-gui view as an image (gui runs only); written at the next step."""
+        self._api.gui.screenshot(view, str(path))
+
+    def close(self) -> None:
+        if self._open:
+            self._api.close()
+            self._open = False
+
+    def __enter__(self) -> Sumo:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
