@@ -155,7 +155,8 @@ class Timing:
             if amber_steps >= block_steps:
                 _fail("timing.amber", self.amber, f"shorter than timing.block ({self.block} s)")
         pending = tuple(
-            Pair.parse(p, f"timing.initial_pending[{i}]") for i, p in enumerate(self.initial_pending)
+            Pair.parse(p, f"timing.initial_pending[{i}]")
+            for i, p in enumerate(self.initial_pending)
         )
         object.__setattr__(self, "initial_pending", pending)
         if pending and len(pending) != self.delay_blocks:

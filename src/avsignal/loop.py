@@ -78,6 +78,7 @@ class VehicleRecord:
     arrival: float = float("nan")
     u2_integral: float = 0.0
     hard_braking_steps: int = 0
+    emergency_braking_steps: int = 0
     entered_on_red: bool = False
     held_by_n_max: bool = False
     last_lane: str = ""
@@ -139,10 +140,12 @@ class ControlLoop:
             f'dest="{self.tls_path.resolve()}"/>\n'
             "</additional>\n")
         self.tripinfo_path = self.work_dir / "tripinfo.xml"
+        statistics = self.work_dir / "statistics.xml"
         self.sumo_run = SumoRun(
             net=net_path.resolve(), routes=self.routes_path.resolve(), step=t.step,
             seed=self.seed, n_max=sc.demand.n_max, tripinfo=self.tripinfo_path.resolve(),
-            additional=(additional.resolve(),), gui=self.gui, extra=self.sumo_extra)
+            additional=(additional.resolve(),), gui=self.gui,
+            extra=("--statistic-output", str(statistics.resolve()), *self.sumo_extra))
         self._due: dict[int, list[str]] = defaultdict(list)
         self.vehicles: dict[str, VehicleRecord] = {}
         for a in self.arrivals:
@@ -190,15 +193,16 @@ class ControlLoop:
         block = self.schedule.commit(Pair(decision))
         sim.install_program(self.net.tl_id, self.schedule.phases(block, prev))
         outflow, blocked = self._run_steps(block, block_states(block, prev, t))
-        self._obs = self._observe()
+        next_queues, _ = sim.lane_counts(self._cz_lanes)
         w = self.scenario.reward.weights
         # Eq. 12: g = ||W X_k||_1 - ||W X_{k+1}||_1 (counts are >= 0, W diagonal >= 0).
-        reward = float(np.dot(w, obs.queues) - np.dot(w, self._obs.queues))
+        reward = float(np.dot(w, obs.queues) - np.dot(w, next_queues))
         self.blocks.append(BlockRecord(
             block=block.index, t_start=obs.time, decided=int(block.decided),
             applied=int(block.applied), amber=block.amber, queues=obs.queues,
             halting=obs.halting, reward=reward, outflow=outflow, in_system=in_system,
             blocked_arrivals=blocked))
+        self._obs = self._observe()
         return self._obs
 
     def _run_steps(self, block: Block, expected: list[str]) -> tuple[int, int]:
@@ -206,6 +210,9 @@ class ControlLoop:
         tl = self.net.tl_id
         n_max = self.scenario.demand.n_max
         decel = self.scenario.driver.decel
+        # SUMO warns of emergency braking when a vehicle brakes at its emergencyDecel
+        # (severity 1 at --emergencydecel.warning-threshold 1, the default).
+        emergency = self.scenario.driver.emergency_decel - 1e-3
         vehicles, ez_lane_of, monitor = self.vehicles, self._ez_lane_of, self.monitor
         outflow = blocked = 0
         for i in range(len(expected)):
@@ -236,6 +243,8 @@ class ControlLoop:
                 v.u2_integral += st.accel * st.accel * dt
                 if st.accel < -decel - 1e-6:
                     v.hard_braking_steps += 1
+                    if st.accel <= -emergency:
+                        v.emergency_braking_steps += 1
                 lane = st.lane
                 if lane != v.last_lane:
                     if lane[0] == ":":

@@ -5,6 +5,8 @@ Definitions (the paper's where it gives one):
   free flow from the CZ entry to leaving the box. ``depart`` is SUMO's insertion time;
   an arrival held back by N_max (or by a blocked entry) waits in SUMO's insertion queue
   first, and that wait is ``depart_delay`` (SUMO's departDelay), reported apart.
+- ``total_delay`` = box_exit - scheduled_depart - (L_C + L_M) / v_free: the same excess
+  counted from the scheduled arrival, so the insertion wait is included.
 - ``u2_integral`` = sum over steps of a^2 * T_S with a SUMO's acceleration in that step.
 - The mode of a continuous sample: the centre of the fullest bin of a histogram of
   log10(u2) (Freedman-Diaconis bins over the positive values); exact zeros form their own
@@ -36,7 +38,8 @@ VEHICLE_COLUMNS = [
     "vehicle", "vtype", "lane", "depart", "box_enter", "box_exit", "arrival", "waiting_time",
     "u2_integral", "time_loss",
     # beyond the list:
-    "scheduled_depart", "depart_delay", "held_by_n_max", "entered_on_red", "hard_braking_steps",
+    "scheduled_depart", "depart_delay", "total_delay", "held_by_n_max", "entered_on_red",
+    "hard_braking_steps", "emergency_braking_steps",
 ]
 
 
@@ -98,8 +101,10 @@ def vehicles_frame(result: RunResult) -> pd.DataFrame:
             "time_loss": trip.get("time_loss", math.nan),
             "scheduled_depart": v.scheduled,
             "depart_delay": trip.get("depart_delay", depart - v.scheduled),
+            "total_delay": v.box_exit - v.scheduled - geometry.free_flow_to_box_exit,
             "held_by_n_max": v.held_by_n_max, "entered_on_red": v.entered_on_red,
             "hard_braking_steps": v.hard_braking_steps,
+            "emergency_braking_steps": v.emergency_braking_steps,
         })
     return pd.DataFrame(rows, columns=VEHICLE_COLUMNS)
 
@@ -156,6 +161,8 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
             "u2_integral": describe(done.loc[done["vtype"] == vt, "u2_integral"]),
             "hard_braking_vehicles": int((mine["hard_braking_steps"] > 0).sum()),
             "hard_braking_steps": int(mine["hard_braking_steps"].sum()),
+            "emergency_braking_vehicles": int((mine["emergency_braking_steps"] > 0).sum()),
+            "emergency_braking_steps": int(mine["emergency_braking_steps"].sum()),
             "entered_on_red": int(mine["entered_on_red"].sum()),
         }
     lanes = [str(j) for j in ARMS]
@@ -166,7 +173,8 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
         "simulated_seconds": sim_s,
         "wall_seconds": result.wall_seconds,
         "steps": result.steps,
-        "steps_per_wall_second": result.steps / result.wall_seconds if result.wall_seconds else None,
+        "steps_per_wall_second": (result.steps / result.wall_seconds
+                                  if result.wall_seconds else None),
         "vehicles_scheduled": int(len(vehicles)),
         "vehicles_inserted": int(vehicles["depart"].notna().sum()),
         "throughput": int(len(exited)),
@@ -176,6 +184,7 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
                for j in lanes},
             "all": float(exited["waiting_time"].mean()),
         },
+        "mean_total_delay": float(exited["total_delay"].mean()),
         "mean_queue": {
             **{j: float(blocks[f"queue_{j}"].mean()) for j in lanes},
             "all": float(blocks[[f"queue_{j}" for j in lanes]].sum(axis=1).mean()),
@@ -190,6 +199,8 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
             "amber_violations": result.monitor.amber_violations,
             "plan_mismatch_steps": result.monitor.mismatch_steps,
             "entered_on_red": {vt: per_vtype[vt]["entered_on_red"] for vt in per_vtype},
+            "emergency_braking_steps": {vt: per_vtype[vt]["emergency_braking_steps"]
+                                        for vt in per_vtype},
             "hard_braking_vehicles": {vt: per_vtype[vt]["hard_braking_vehicles"]
                                       for vt in per_vtype},
         },
@@ -197,7 +208,9 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
             "waiting_time": "box_exit - depart - (L_C + L_M) / v_free [s], vehicles that left "
                             "the box within the run",
             "mean_queue": "mean over block starts of the CZ vehicle count [veh]",
+            "total_delay": "waiting_time counted from the scheduled arrival [s]",
             "hard_braking": "a step with deceleration above the driver's comfortable decel b",
+            "emergency_braking": "a step braking at emergencyDecel, as SUMO's warning counts",
             "mode": "centre of the fullest Freedman-Diaconis bin of log10(x); zeros apart",
             "blocked_arrivals": "arrivals that fell due while N_max vehicles were inside",
         },

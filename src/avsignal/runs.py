@@ -19,7 +19,7 @@ from avsignal.loop import ControlLoop, RunResult, run
 from avsignal.sumo import sumo_version
 
 RUN_FILES = ("config.json", "blocks.csv", "vehicles.csv", "summary.json", "tripinfo.xml",
-             "tls_states.xml", "routes.rou.xml")
+             "tls_states.xml", "statistics.xml", "routes.rou.xml")
 
 
 def check_out_dir(out: Path, overwrite: bool) -> None:

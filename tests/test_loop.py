@@ -1,0 +1,155 @@
+"""The control loop against the real SUMO, on short horizons."""
+
+import json
+import re
+
+import pandas as pd
+import pytest
+import sumolib
+
+from avsignal.config import Demand, Pair, Scenario, Timing, scenario
+from avsignal.loop import ControlLoop, run
+from avsignal.metrics import BLOCK_COLUMNS, VEHICLE_COLUMNS
+from avsignal.runs import RUN_FILES, simulate
+
+DURATION = 600.0
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "50av-fixed"
+    simulate(scenario("50av"), "fixed", seed=3, duration=DURATION, out=out)
+    return out
+
+
+def test_run_directory_has_every_file_and_column(run_dir):
+    assert sorted(p.name for p in run_dir.iterdir()) == sorted(RUN_FILES)
+    blocks = pd.read_csv(run_dir / "blocks.csv")
+    vehicles = pd.read_csv(run_dir / "vehicles.csv")
+    assert list(blocks.columns) == BLOCK_COLUMNS
+    assert list(vehicles.columns) == VEHICLE_COLUMNS
+    assert len(blocks) == DURATION / 15
+    assert blocks["t_start"].tolist() == [15.0 * k for k in range(len(blocks))]
+    config = json.loads((run_dir / "config.json").read_text())
+    assert config["scenario"]["demand"]["av_share"] == 0.5 and config["seed"] == 3
+    assert config["versions"]["sumo"].endswith("1.28.0")
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["steps"] == DURATION / 0.1
+    assert set(vehicles["vtype"]) == {"av", "hdv"}
+
+
+def test_invariants_hold_in_sumo(run_dir):
+    blocks = pd.read_csv(run_dir / "blocks.csv")
+    # the pair green in block k is the one decided at block k - d_a
+    assert (blocks["applied"].iloc[2:].to_numpy() == blocks["decided"].iloc[:-2].to_numpy()).all()
+    assert blocks["applied"].iloc[:2].tolist() == [13, 24]  # default pending decisions
+    changed = blocks["applied"].ne(blocks["applied"].shift()) & (blocks["block"] > 0)
+    assert (blocks["amber"] == changed.astype(int)).all()
+    safety = json.loads((run_dir / "summary.json").read_text())["safety"]
+    assert safety["conflicting_green_steps"] == 0
+    assert safety["amber_violations"] == 0
+    assert safety["plan_mismatch_steps"] == 0
+    assert safety["collisions"] == 0
+    assert safety["entered_on_red"] == {"av": 0, "hdv": 0}
+
+
+def test_emergency_braking_counts_agree_with_sumos_statistics(run_dir):
+    summary = json.loads((run_dir / "summary.json").read_text())
+    safety = summary["safety"]
+    (stats,) = sumolib.xml.parse_fast(str(run_dir / "statistics.xml"), "safety",
+                                      ["collisions", "emergencyStops", "emergencyBraking"])
+    # SUMO counts each vehicle that braked at emergencyDecel once
+    braked = sum(summary["vtypes"][vt]["emergency_braking_vehicles"] for vt in ("av", "hdv"))
+    assert braked == int(stats.emergencyBraking)
+    assert safety["collisions"] == int(stats.collisions)
+
+
+def test_sumo_outputs_show_the_true_switch_times(run_dir):
+    blocks = pd.read_csv(run_dir / "blocks.csv")
+    switches = [(float(s.time), s.state) for s in
+                sumolib.xml.parse_fast(str(run_dir / "tls_states.xml"), "tlsState",
+                                       ["time", "state"])]
+    expected = [(0.0, "GrGr")]
+    for b in blocks.itertuples():
+        green = "GrGr" if b.applied == 13 else "rGrG"
+        if b.amber:
+            amber = "ryry" if b.applied == 13 else "yryr"
+            expected += [(b.t_start, amber), (b.t_start + 3.0, green)]
+    assert switches == expected
+
+
+def test_metrics_are_consistent_with_sumo(run_dir):
+    v = pd.read_csv(run_dir / "vehicles.csv")
+    blocks = pd.read_csv(run_dir / "blocks.csv")
+    exited = v[v["box_exit"].notna()]
+    assert blocks["outflow"].sum() == len(exited)
+    assert (exited["box_enter"] < exited["box_exit"]).all()
+    assert (exited["box_enter"] > exited["depart"] + 400 / 13 - 0.2).all()
+    # waiting time is Eq. 2's excess over free flow: never negative beyond a step
+    assert (exited["waiting_time"] >= -0.2).all()
+    done = v[v["arrival"].notna()]
+    assert (done["time_loss"] >= 0).all() and (done["u2_integral"] >= 0).all()
+    assert (v["depart_delay"].dropna() >= 0).all()
+    speeds = {t.id: float(t.departSpeed) for t in sumolib.xml.parse_fast(
+        str(run_dir / "tripinfo.xml"), "tripinfo", ["id", "departSpeed"])}
+    assert all(9.0 <= s <= 11.0 for s in speeds.values())
+
+
+def test_same_seed_gives_identical_outputs(run_dir, tmp_path):
+    again = tmp_path / "again"
+    simulate(scenario("50av"), "fixed", seed=3, duration=DURATION, out=again)
+    for name in ("blocks.csv", "vehicles.csv", "routes.rou.xml"):
+        assert (again / name).read_bytes() == (run_dir / name).read_bytes(), name
+    strip = re.compile(rb"<!--.*?-->", re.S)  # SUMO's header: date and paths
+    for name in ("tripinfo.xml", "tls_states.xml"):
+        assert strip.sub(b"", (again / name).read_bytes()) == strip.sub(
+            b"", (run_dir / name).read_bytes()), name
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (run_dir, again))
+    for key in ("wall_seconds", "steps_per_wall_second"):
+        a.pop(key), b.pop(key)
+    assert a == b
+
+
+def test_n_max_holds_arrivals_back(tmp_path):
+    sc = Scenario(name="crowded", demand=Demand(rate=1800.0, n_max=12))
+    res = simulate(sc, "fixed", seed=1, duration=150.0, out=tmp_path / "r")
+    assert res.max_in_system <= 12
+    v = pd.read_csv(tmp_path / "r" / "vehicles.csv")
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert summary["blocked_arrivals"] == int(v["held_by_n_max"].sum()) > 0
+    held = v[v["held_by_n_max"] & v["depart"].notna()]
+    assert (held["depart"] > held["scheduled_depart"]).all()
+
+
+class Scripted:
+    """A controller replaying a fixed list of decisions."""
+
+    name = "scripted"
+
+    def __init__(self, decisions):
+        self.decisions = list(decisions)
+
+    def decide(self, obs):
+        return self.decisions[obs.block]
+
+
+def test_installed_program_reports_the_next_switch(tmp_path):
+    sc = Scenario(timing=Timing(initial_pending=(13, 13)), demand=Demand(rate=0.0))
+    loop = ControlLoop(sc, seed=1, duration=60.0, work_dir=tmp_path)
+    try:
+        obs = loop.reset()
+        assert obs.pending == (Pair.P13, Pair.P13) and obs.queues == (0, 0, 0, 0)
+        loop.step_block(Pair.P24)  # block 0; blocks 1, 2 are 13, 24
+        assert loop.sim.next_switch(loop.net.tl_id) == pytest.approx(30.0)
+        assert loop.sim.tls_state(loop.net.tl_id) == "GrGr"
+    finally:
+        loop.close()
+
+
+def test_delay_zero_applies_the_decision_at_once(tmp_path):
+    sc = Scenario(timing=Timing(delay_blocks=0))
+    decisions = [Pair.P24, Pair.P24, Pair.P13, Pair.P24]
+    res = run(ControlLoop(sc, seed=2, duration=60.0, work_dir=tmp_path), Scripted(decisions))
+    assert [b.applied for b in res.blocks] == [int(d) for d in decisions]
+    assert [b.amber for b in res.blocks] == [False, False, True, True]
+    assert res.monitor.ok
