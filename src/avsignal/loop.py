@@ -81,7 +81,6 @@ class VehicleRecord:
     emergency_braking_steps: int = 0
     entered_on_red: bool = False
     held_by_n_max: bool = False
-    last_lane: str = ""
 
 
 @dataclass
@@ -159,7 +158,7 @@ class ControlLoop:
         self._wall0 = time.perf_counter()
         self.sim = Sumo(self.sumo_run)
         self._cz_lanes = [self.net.cz_lane[j] for j in ARMS]
-        self._ez_lane_of = {self.net.ez_lane[j]: j for j in ARMS}
+        self._in_box: set[str] = set()
         self._obs = self._observe()
         return self._obs
 
@@ -213,7 +212,8 @@ class ControlLoop:
         # SUMO warns of emergency braking when a vehicle brakes at its emergencyDecel
         # (severity 1 at --emergencydecel.warning-threshold 1, the default).
         emergency = self.scenario.driver.emergency_decel - 1e-3
-        vehicles, ez_lane_of, monitor = self.vehicles, self._ez_lane_of, self.monitor
+        vehicles, monitor, in_box = self.vehicles, self.monitor, self._in_box
+        box_lanes = [self.net.box_lane[j] for j in ARMS]
         outflow = blocked = 0
         for i in range(len(expected)):
             sim.step()
@@ -227,7 +227,8 @@ class ControlLoop:
                 vehicles[vid].depart = now
             for vid in sim.arrived():
                 vehicles[vid].arrival = now
-            running = sim.running()
+            accelerations = sim.accelerations()
+            running = len(accelerations)
             self.max_in_system = max(self.max_in_system, running)
             due = self._due.get(step - 1)
             if due and running >= n_max:
@@ -238,23 +239,28 @@ class ControlLoop:
                         blocked += 1
             for c in sim.collisions():
                 self.collisions.add(c)
-            for vid, st in sim.vehicle_states().items():
+            for vid, a in accelerations.items():
                 v = vehicles[vid]
-                v.u2_integral += st.accel * st.accel * dt
-                if st.accel < -decel - 1e-6:
+                v.u2_integral += a * a * dt
+                if a < -decel - 1e-6:
                     v.hard_braking_steps += 1
-                    if st.accel <= -emergency:
+                    if a <= -emergency:
                         v.emergency_braking_steps += 1
-                lane = st.lane
-                if lane != v.last_lane:
-                    if lane[0] == ":":
-                        if v.box_enter != v.box_enter:  # NaN: first step in the box
-                            v.box_enter = now
-                            v.entered_on_red = state[v.lane - 1] == "r"
-                    elif lane in ez_lane_of and v.box_exit != v.box_exit:
-                        v.box_exit = now
-                        outflow += 1
-                    v.last_lane = lane
+            # The box: a vehicle first seen on its arm's internal lane enters it; one that
+            # was in the box and is on none of its lanes now has left it for the exit zone.
+            now_in_box = set()
+            for arm, ids in zip(ARMS, sim.lane_vehicles(box_lanes)):
+                for vid in ids:
+                    now_in_box.add(vid)
+                    if vid not in in_box:
+                        v = vehicles[vid]
+                        v.box_enter = now
+                        v.entered_on_red = state[arm - 1] == "r"
+            for vid in in_box - now_in_box:
+                vehicles[vid].box_exit = now
+                outflow += 1
+            in_box = now_in_box
+        self._in_box = in_box
         return outflow, blocked
 
     # --- end ------------------------------------------------------------------------------

@@ -2,7 +2,8 @@
 
 The loop runs on libsumo (about 1 us a call, in process); traci (a socket, about 100 us
 a call) is used only to drive sumo-gui. Everything returned is plain Python data.
-Vehicle states come from one subscription per vehicle, read once a step.
+Per step the loop reads only what it needs: every vehicle's acceleration (one call each,
+measured cheaper than a four-variable subscription) and who is in the box.
 """
 
 from __future__ import annotations
@@ -11,24 +12,12 @@ import subprocess
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NamedTuple
 
 import sumolib
-import traci.constants as tc
 
 from avsignal.signal import Phase
 
-_VEHICLE_VARS = (tc.VAR_LANE_ID, tc.VAR_LANEPOSITION, tc.VAR_SPEED, tc.VAR_ACCELERATION)
 PROGRAM_ID = "avsignal"
-
-
-class VehicleState(NamedTuple):
-    """A vehicle in one step: lane id, position on it [m], speed [m/s], acceleration [m/s^2]."""
-
-    lane: str
-    pos: float
-    speed: float
-    accel: float
 
 
 @dataclass(frozen=True)
@@ -96,12 +85,9 @@ class Sumo:
 
     # --- stepping -------------------------------------------------------------------------
     def step(self) -> None:
-        """Advance one step and subscribe the vehicles that departed in it."""
-        api = self._api
-        api.simulationStep()
+        """Advance one step."""
+        self._api.simulationStep()
         self.steps += 1
-        for vid in api.simulation.getDepartedIDList():
-            api.vehicle.subscribe(vid, _VEHICLE_VARS)
 
     def departed(self) -> Sequence[str]:
         """Vehicles inserted in the last step."""
@@ -111,13 +97,10 @@ class Sumo:
         """Vehicles that left the network in the last step."""
         return self._api.simulation.getArrivedIDList()
 
-    def vehicle_states(self) -> dict[str, VehicleState]:
-        """Every running vehicle's state after the last step."""
-        return {
-            vid: VehicleState(r[tc.VAR_LANE_ID], r[tc.VAR_LANEPOSITION], r[tc.VAR_SPEED],
-                              r[tc.VAR_ACCELERATION])
-            for vid, r in self._api.vehicle.getAllSubscriptionResults().items()
-        }
+    def accelerations(self) -> dict[str, float]:
+        """Every running vehicle's acceleration [m/s^2] in the last step."""
+        vehicle = self._api.vehicle
+        return {vid: vehicle.getAcceleration(vid) for vid in vehicle.getIDList()}
 
     def running(self) -> int:
         """Vehicles inside the network now."""
@@ -132,6 +115,10 @@ class Sumo:
         return [(c.collider, c.victim) for c in self._api.simulation.getCollisions()]
 
     # --- lanes ----------------------------------------------------------------------------
+    def lane_vehicles(self, lanes: Sequence[str]) -> list[tuple[str, ...]]:
+        """The vehicles on each lane after the last step."""
+        return [self._api.lane.getLastStepVehicleIDs(ln) for ln in lanes]
+
     def lane_counts(self, lanes: Sequence[str]) -> tuple[list[int], list[int]]:
         """Vehicles and halting vehicles (speed < 0.1 m/s) on each lane after the last step."""
         lane = self._api.lane
