@@ -22,16 +22,15 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable
 from dataclasses import dataclass
-from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
 from avsignal.config import Demand, Driver, Geometry, Timing
+from avsignal.files import atomic_write
 
 LANES = (1, 2, 3, 4)
 AV = "av"
@@ -188,16 +187,7 @@ def write_routes(
         raise ValueError("arrivals must be sorted by time (SUMO loads vehicles in depart order)")
     if any(abs(a.time - round(a.time, DEPART_DECIMALS)) > 1e-9 for a in arrivals):
         raise ValueError(f"depart times must be multiples of 1e-{DEPART_DECIMALS} s")
-    data = route_xml(arrivals, driver, geometry).encode("utf-8")
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write(path, route_xml(arrivals, driver, geometry))
 
 
 def read_routes(path: str | os.PathLike[str], timing: Timing | None = None) -> tuple[Arrival, ...]:

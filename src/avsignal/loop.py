@@ -17,6 +17,7 @@ import numpy as np
 from avsignal import demand as demand_mod
 from avsignal import network
 from avsignal.config import ConfigError, Pair, Scenario, whole_steps
+from avsignal.files import atomic_write
 from avsignal.signal import Block, SignalMonitor, SignalSchedule, block_states
 from avsignal.sumo import Sumo, SumoRun
 
@@ -133,7 +134,8 @@ class ControlLoop:
         demand_mod.write_routes(self.routes_path, self.arrivals, sc.driver, sc.geometry)
         self.tls_path = self.work_dir / "tls_states.xml"
         additional = self.work_dir / "tls_output.add.xml"
-        additional.write_text(
+        atomic_write(
+            additional,
             "<additional>\n"
             f'    <timedEvent type="SaveTLSSwitchStates" source="{self.net.tl_id}" '
             f'dest="{self.tls_path.resolve()}"/>\n'

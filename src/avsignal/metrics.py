@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +25,7 @@ import numpy as np
 import pandas as pd
 import sumolib
 
+from avsignal.files import atomic_write
 from avsignal.loop import ARMS, RunResult
 
 BLOCK_COLUMNS = (
@@ -41,20 +40,6 @@ VEHICLE_COLUMNS = [
     "scheduled_depart", "depart_delay", "total_delay", "held_by_n_max", "entered_on_red",
     "hard_braking_steps", "emergency_braking_steps",
 ]
-
-
-def atomic_write(path: Path, data: str | bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
-    path = Path(path)
-    mode = "wb" if isinstance(data, bytes) else "w"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode) as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
 
 
 def blocks_frame(result: RunResult) -> pd.DataFrame:

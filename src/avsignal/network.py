@@ -23,6 +23,7 @@ from pathlib import Path
 import sumolib
 
 from avsignal.config import ConfigError, Geometry
+from avsignal.files import atomic_write
 
 ARMS = (1, 2, 3, 4)
 # Unit heading of each arm's traffic, counter-clockwise from the west arm:
@@ -175,19 +176,6 @@ def _netccfg() -> str:
     return "\n".join(lines)
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    """Write to a unique temporary file beside ``path``, then rename over it."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def sources(geometry: Geometry) -> dict[str, str]:
     """The text of each source file, by file name (deterministic: no dates, fixed order)."""
     if geometry.box < 2 * LANE_WIDTH:
@@ -211,7 +199,7 @@ def write_sources(geometry: Geometry, out_dir: Path) -> dict[str, Path]:
     written = {}
     for name, text in sources(geometry).items():
         path = out_dir / name
-        _write_atomic(path, text.encode("utf-8"))
+        atomic_write(path, text)
         written[name] = path
     return written
 
