@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 
-<!-- generated on 2026-12-12T09:45:02.046726+00:00 by Eclipse SUMO netconvert 1.28.0
+<!-- generated on 2026-12-12T10:04:00.279927+00:00 by Eclipse SUMO netconvert 1.28.0
 <netconvertConfiguration xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/netconvertConfiguration.xsd">
 
     <input>
@@ -67,7 +67,7 @@
         <lane id="out4_0" index="0" speed="13.00" length="400.00" width="3.20" shape="-1.60,-15.00 -1.60,-415.00"/>
     </edge>
 
-    <tlLogic id="C" type="static" programID="0" offset="0">
+    <tlLogic id="C" type="static" programID="0" offset="3">
         <phase duration="12" state="GrGr"/>
         <phase duration="3"  state="yryr"/>
         <phase duration="12" state="rGrG"/>

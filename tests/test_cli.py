@@ -26,13 +26,16 @@ def test_simulate_runs_headless_and_writes_the_run_directory(tmp_path):
 
 @pytest.mark.parametrize("args,message", [
     (["--duration", "100"], "--duration=100.0: must be a whole positive multiple"),
-    (["--seed", "-3"], "--seed=-3: must be an integer >= 0"),
+    (["--seed", "-3"], "--seed=-3: must be an integer in [0, 2^31 - 1]"),
+    (["--seed", "4294967296"], "--seed=4294967296: must be an integer in [0, 2^31 - 1]"),
+    (["--duration", "nan"], "--duration=nan: must be a whole positive multiple of timing.block"),
+    (["--config", "/"], "--config='/': must be a readable TOML file"),
 ])
 def test_bad_arguments_exit_2_with_one_line(tmp_path, args, message, capsys):
     out = tmp_path / "run"
     out.mkdir()
     (out / "keep.txt").write_text("mine")
-    code = main(["simulate", "--out", str(out), "--overwrite", *args])
+    code = main(["simulate", *args, "--out", str(out), "--overwrite"])
     err = capsys.readouterr().err
     assert code == 2
     assert err.count("\n") == 1 and message in err

@@ -9,7 +9,7 @@ import sumolib
 
 from avsignal.config import Demand, Pair, Scenario, Timing, scenario
 from avsignal.loop import ControlLoop, run
-from avsignal.metrics import BLOCK_COLUMNS, VEHICLE_COLUMNS
+from avsignal.metrics import BLOCK_COLUMNS, VEHICLE_COLUMNS, WALL_CLOCK_FIELDS
 from avsignal.runs import RUN_FILES, simulate
 
 DURATION = 600.0
@@ -58,9 +58,8 @@ def test_emergency_braking_counts_agree_with_sumos_statistics(run_dir):
     safety = summary["safety"]
     (stats,) = sumolib.xml.parse_fast(str(run_dir / "statistics.xml"), "safety",
                                       ["collisions", "emergencyStops", "emergencyBraking"])
-    # SUMO counts each vehicle that braked at emergencyDecel once
-    braked = sum(summary["vtypes"][vt]["emergency_braking_vehicles"] for vt in ("av", "hdv"))
-    assert braked == int(stats.emergencyBraking)
+    # SUMO counts each run of steps braking at emergencyDecel once
+    assert sum(safety["emergency_braking_events"].values()) == int(stats.emergencyBraking)
     assert safety["collisions"] == int(stats.collisions)
 
 
@@ -98,15 +97,16 @@ def test_metrics_are_consistent_with_sumo(run_dir):
 def test_same_seed_gives_identical_outputs(run_dir, tmp_path):
     again = tmp_path / "again"
     simulate(scenario("50av"), "fixed", seed=3, duration=DURATION, out=again)
-    for name in ("blocks.csv", "vehicles.csv", "routes.rou.xml"):
+    for name in ("blocks.csv", "vehicles.csv", "routes.rou.xml", "config.json"):
         assert (again / name).read_bytes() == (run_dir / name).read_bytes(), name
     strip = re.compile(rb"<!--.*?-->", re.S)  # SUMO's header: date and paths
     for name in ("tripinfo.xml", "tls_states.xml"):
         assert strip.sub(b"", (again / name).read_bytes()) == strip.sub(
             b"", (run_dir / name).read_bytes()), name
     a, b = (json.loads((d / "summary.json").read_text()) for d in (run_dir, again))
-    for key in ("wall_seconds", "steps_per_wall_second"):
+    for key in WALL_CLOCK_FIELDS:  # the only fields that measure the machine
         a.pop(key), b.pop(key)
+    a["planner"].pop("solve_ms"), b["planner"].pop("solve_ms")
     assert a == b
 
 

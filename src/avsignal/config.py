@@ -56,12 +56,19 @@ def _positive(where: str, value: float) -> None:
         _fail(where, value, "a finite number > 0")
 
 
-def whole_steps(where: str, duration: float, step: float) -> int:
+def whole_steps(where: str, duration: float, step: float, unit: str = "the step") -> int:
     """``duration`` as an integer number of ``step``; a ConfigError if it is not a multiple."""
+    if not math.isfinite(duration) or duration <= 0:
+        _fail(where, duration, f"a whole positive multiple of {unit} ({step} s)")
     n = round(duration / step)
     if n < 1 or abs(n * step - duration) > 1e-9 * max(1.0, duration):
-        _fail(where, duration, f"a whole positive multiple of the step ({step} s)")
+        _fail(where, duration, f"a whole positive multiple of {unit} ({step} s)")
     return n
+
+
+def _integer(where: str, value: Any, minimum: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        _fail(where, value, f"an integer >= {minimum}")
 
 
 @dataclass(frozen=True)
@@ -129,8 +136,7 @@ class Demand:
                   f"in [0, demand.entry_speed_max = {self.entry_speed_max}]")
         if not math.isfinite(self.entry_speed_max):
             _fail("demand.entry_speed_max", self.entry_speed_max, "finite")
-        if self.n_max < 1:
-            _fail("demand.n_max", self.n_max, "an integer >= 1")
+        _integer("demand.n_max", self.n_max, 1)
 
 
 @dataclass(frozen=True)
@@ -146,11 +152,14 @@ class Timing:
 
     def __post_init__(self) -> None:
         _positive("timing.step", self.step)
+        if abs(self.step * 1000 - round(self.step * 1000)) > 1e-9:
+            _fail("timing.step", self.step, "a whole number of milliseconds (SUMO's resolution)")
         _positive("timing.block", self.block)
-        if self.delay_blocks < 0:
-            _fail("timing.delay_blocks", self.delay_blocks, "an integer >= 0")
+        _integer("timing.delay_blocks", self.delay_blocks, 0)
         block_steps = whole_steps("timing.block", self.block, self.step)
-        if self.amber != 0:
+        if not (math.isfinite(self.amber) and self.amber >= 0):
+            _fail("timing.amber", self.amber, "a finite number >= 0")
+        if self.amber > 0:
             amber_steps = whole_steps("timing.amber", self.amber, self.step)
             if amber_steps >= block_steps:
                 _fail("timing.amber", self.amber, f"shorter than timing.block ({self.block} s)")
@@ -200,8 +209,109 @@ class FixedTime:
     period_blocks: int = 1  # [blocks] m: blocks each pair stays green
 
     def __post_init__(self) -> None:
-        if self.period_blocks < 1:
-            _fail("fixed.period_blocks", self.period_blocks, "an integer >= 1")
+        _integer("fixed.period_blocks", self.period_blocks, 1)
+
+
+class QPSolver(enum.Enum):
+    """CasADi conic plugins the planner can use."""
+
+    DAQP = "daqp"
+    QPOASES = "qpoases"
+    OSQP = "osqp"
+
+
+def _check_number(name: str, value: Any, *, positive: bool = True) -> None:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if not ok or (value <= 0 if positive else value < 0):
+        _fail(name, value, "a finite number > 0" if positive else "a finite number >= 0")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Planner settings; the scenario's geometry and timing are given to :class:`Planner`.
+
+    Penalty weights (the paper's K; not given there, choice). Feasible instances are solved
+    with the constraints hard, which is what any exact penalty returns, so the weights only
+    shape the fallbacks; they are also large enough that a relaxed feasible instance would
+    not trade a violation for energy. Over 3000 random feasible P1 instances of the paper's
+    scenario the energy's sensitivity to the crossing time was at most 0.41 m^2/s^4 at the
+    window start (dJ*/dT; 0 once the AV stops and waits) and 0.16 at the window end
+    (-dJ*/dT), so K1 = 2 and K2 = 10 are never worth trading. Lateness is priced higher:
+    it runs into the next block, possibly red for the lane, and K2 = 10 keeps a late plan's
+    acceleration near 2-4 m/s^2 (K2 = 100 gave ~12 m/s^2 to cross 1.3 s earlier). K1 only
+    matters when the AV cannot stop before the line anyway. A P2 stop after t_stop is
+    harmless (the AV still stops), hence k_tstop = 1. Speeding by s [m/s] over a horizon T
+    buys about s T / v_max seconds; at K_vmax = 1e4 that is ~300x dearer than K2, so the
+    fallbacks respect v_max, and K_vmin = 1e4 likewise keeps v >= 0.
+    """
+
+    stop_offset: float = 12.0  # [m] delta_a: P2 stops this far before the stop line
+    n_intervals: int = 50  # [-] N: piecewise-constant acceleration intervals per horizon
+    k_vmax: float = 1e4  # [m/s^2] K_vmax: cost per m/s of the peak excess over v_max
+    k_vmin: float = 1e4  # [m/s^2] K_vmin: cost per m/s of the peak negative speed
+    k1_tcross: float = 2.0  # [m^2/s^4] K1: cost per s of crossing before the window
+    k2_tcross: float = 10.0  # [m^2/s^4] K2: cost per s of crossing after the window (P1)
+    k_tstop: float = 1.0  # [m^2/s^4] cost per s of stopping after t_stop (P2; not in paper)
+    min_horizon: float = 0.5  # [s] shortest horizon planned; a shorter one is PASSED
+    time_tol: float = 0.01  # [s] golden-section tolerance on the fallback terminal time
+    violation_tol: float = 1e-6  # [m/s] slack above which a relaxed plan counts as RELAXED
+    solver: QPSolver = QPSolver.DAQP  # casadi conic plugin: daqp (fastest), qpoases, osqp
+
+    def __post_init__(self) -> None:
+        _check_number("planner.stop_offset", self.stop_offset, positive=False)
+        n = self.n_intervals
+        if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= 1000:
+            _fail("planner.n_intervals", n, "an integer in [2, 1000]")
+        for name in ("k_vmax", "k_vmin", "k1_tcross", "k2_tcross", "k_tstop", "min_horizon",
+                     "time_tol", "violation_tol"):
+            _check_number(f"planner.{name}", getattr(self, name))
+        if not isinstance(self.solver, QPSolver):
+            object.__setattr__(self, "solver", _enum("planner.solver", self.solver, QPSolver))
+
+
+class AVMode(enum.Enum):
+    """How AVs drive."""
+
+    PLANNER = "planner"  # hear the broadcast and follow the paper's P1 / P2 plans
+    IDM = "idm"  # no announcement: drive like HDVs (SUMO's IDM)
+
+
+@dataclass(frozen=True)
+class AVs:
+    """The AVs' reaction to the broadcast (Section II-C)."""
+
+    mode: AVMode = AVMode.PLANNER  # planner | idm
+    d_follow: float = 5.0  # [m] an AV this close to its leader drops its plan for IDM
+    # SUMO adaptations (choices, see README): while an AV follows a plan its speed is
+    # commanded with SUMO's safety checks on, judged by a Krauss vType with these values
+    # instead of the IDM's (whose tau = 5 s check brakes ~100 m before any red light).
+    plan_tau: float = 0.5  # [s] reaction time of the safety check of a planned AV
+    plan_accel: float = 2.6  # [m/s^2] a planned AV's acceleration limit (SUMO default)
+    plan_decel: float = 4.5  # [m/s^2] a planned AV's braking limit (SUMO default)
+    # [s] a green plan crosses at least this long after its green starts, so that until
+    # then it could still stop before the red line within plan_decel (Krauss' check).
+    green_margin: float = 2.5
+    # P1 also prices regaining v_max after the line, linearly at the IDM accel (off: the
+    # paper's free-end P1; measured on a lone AV, pricing it made plans dip to cross fast
+    # and cost more u^2 than SUMO's IDM regain does)
+    price_regain: bool = False
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.mode, AVMode):
+            object.__setattr__(self, "mode", _enum("avs.mode", self.mode, AVMode))
+        for name in ("d_follow", "green_margin"):
+            _check_number(f"avs.{name}", getattr(self, name), positive=False)
+        for name in ("plan_tau", "plan_accel", "plan_decel"):
+            _check_number(f"avs.{name}", getattr(self, name))
+        if not isinstance(self.price_regain, bool):
+            _fail("avs.price_regain", self.price_regain, "true or false")
+
+
+def _enum(where: str, value: Any, cls: type[enum.Enum]) -> Any:
+    try:
+        return cls(value)
+    except ValueError:
+        _fail(where, value, f"one of {', '.join(str(m.value) for m in cls)}")
 
 
 @dataclass(frozen=True)
@@ -215,6 +325,8 @@ class Scenario:
     timing: Timing = field(default_factory=Timing)
     reward: Reward = field(default_factory=Reward)
     fixed: FixedTime = field(default_factory=FixedTime)
+    avs: AVs = field(default_factory=AVs)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
 
     def __post_init__(self) -> None:
         if not self.name or not all(c.isalnum() or c in "-_." for c in self.name):
@@ -235,6 +347,8 @@ def _plain(obj: Any) -> Any:
         return [_plain(v) for v in obj]
     if isinstance(obj, enum.IntEnum):
         return int(obj)
+    if isinstance(obj, enum.Enum):
+        return obj.value
     return obj
 
 
@@ -255,6 +369,10 @@ def scenario(name: str) -> Scenario:
 def _coerce(where: str, value: Any, hint: Any) -> Any:
     """``value`` checked against the annotation ``hint`` (TOML / JSON types only)."""
     origin = typing.get_origin(hint)
+    if hint is bool:
+        if not isinstance(value, bool):
+            _fail(where, value, "true or false")
+        return value
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             _fail(where, value, "a number")
@@ -278,6 +396,8 @@ def _coerce(where: str, value: Any, hint: Any) -> Any:
         return tuple(_coerce(f"{where}[{i}]", v, a) for i, (v, a) in enumerate(zip(value, args)))
     if hint is Pair:
         return Pair.parse(value, where)
+    if isinstance(hint, type) and issubclass(hint, enum.Enum):
+        return _enum(where, value, hint)
     if origin in (typing.Union, types.UnionType):
         raise AssertionError(f"no unions in config fields ({where})")
     raise AssertionError(f"unhandled config type {hint!r} at {where}")
@@ -311,18 +431,25 @@ def scenario_from_dict(data: dict[str, Any], base: Scenario | None = None) -> Sc
     data = dict(data)
     if base is None:
         base_name = data.pop("base", "50av")
+        if not isinstance(base_name, str):
+            _fail("base", base_name, f"one of {', '.join(SCENARIOS)}")
         base = scenario(base_name)
-        data.setdefault("name", base.name)
     return _build(Scenario, data, "", base)
 
 
 def load_toml(path: str | Path) -> Scenario:
-    """A scenario from a TOML file whose tables mirror the dataclasses above."""
+    """A scenario from a TOML file whose tables mirror the dataclasses above.
+
+    Unless the file sets ``name``, the scenario is named after the file (``tau1.5.toml``
+    -> ``tau1.5``), so that a modified scenario is never reported as the base one.
+    """
+    path = Path(path)
     try:
         with open(path, "rb") as f:
             data = tomllib.load(f)
-    except FileNotFoundError:
-        _fail("--config", str(path), "an existing TOML file")
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         _fail("--config", str(path), f"valid TOML ({exc})")
+    except OSError as exc:
+        _fail("--config", str(path), f"a readable TOML file ({exc.strerror})")
+    data.setdefault("name", path.stem)
     return scenario_from_dict(data)

@@ -6,9 +6,10 @@ gymnasium environment drive the very same code. Time is an integer step count.
 
 from __future__ import annotations
 
+import math
 import time
 from collections import defaultdict
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
@@ -16,8 +17,10 @@ import numpy as np
 
 from avsignal import demand as demand_mod
 from avsignal import network
-from avsignal.config import ConfigError, Pair, Scenario, whole_steps
+from avsignal.config import AVMode, ConfigError, Pair, Scenario, whole_steps
 from avsignal.files import atomic_write
+from avsignal.fleet import AVReading, Fleet
+from avsignal.planner import Planner
 from avsignal.signal import Block, SignalMonitor, SignalSchedule, block_states
 from avsignal.sumo import Sumo, SumoRun
 
@@ -43,6 +46,8 @@ class Observation:
 
 
 class Controller(Protocol):
+    """Chooses, at the start of block k, the pair green in block k + d_a."""
+
     name: str
 
     def decide(self, observation: Observation) -> Pair: ...
@@ -80,6 +85,8 @@ class VehicleRecord:
     u2_integral: float = 0.0
     hard_braking_steps: int = 0
     emergency_braking_steps: int = 0
+    emergency_braking_events: int = 0  # runs of consecutive emergency-braking steps
+    last_emergency_step: int = -2
     entered_on_red: bool = False
     held_by_n_max: bool = False
 
@@ -100,18 +107,21 @@ class RunResult:
     wall_seconds: float
     steps: int
     tripinfo: Path | None
-    extras: dict = field(default_factory=dict)
+    fleet: Fleet | None = None
 
 
 class ControlLoop:
     """Owns SUMO for one run; ``reset`` then ``step_block`` until ``done``, then ``close``."""
 
     def __init__(self, scenario: Scenario, seed: int, duration: float, work_dir: Path,
-                 gui: bool = False, sumo_extra: tuple[str, ...] = ()) -> None:
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ConfigError(f"--seed={seed!r}: must be an integer >= 0")
+                 gui: bool = False, sumo_extra: tuple[str, ...] = (),
+                 arrivals: tuple[demand_mod.Arrival, ...] | None = None) -> None:
+        """``arrivals`` replaces the seeded demand (a scripted experiment); default: the
+        scenario's Poisson demand drawn from ``seed``."""
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
+            raise ConfigError(f"--seed={seed!r}: must be an integer in [0, 2^31 - 1]")
         t = scenario.timing
-        self.n_blocks = whole_steps("--duration", duration, t.block)
+        self.n_blocks = whole_steps("--duration", duration, t.block, "timing.block")
         self.scenario = scenario
         self.seed = seed
         self.duration = duration
@@ -119,6 +129,7 @@ class ControlLoop:
         self.gui = gui
         self.sumo_extra = sumo_extra
         self.sim: Sumo | None = None
+        self._scripted_arrivals = arrivals
 
     # --- set-up ---------------------------------------------------------------------------
     def reset(self) -> Observation:
@@ -129,9 +140,11 @@ class ControlLoop:
         net_path = network.net_for(sc.geometry, self.work_dir)
         self.net = network.read_net(net_path)
         rngs = rng_streams(self.seed)
-        self.arrivals = demand_mod.generate(sc.demand, t, self.duration, rngs["demand"])
+        self.arrivals = (self._scripted_arrivals if self._scripted_arrivals is not None
+                         else demand_mod.generate(sc.demand, t, self.duration, rngs["demand"]))
         self.routes_path = self.work_dir / "routes.rou.xml"
-        demand_mod.write_routes(self.routes_path, self.arrivals, sc.driver, sc.geometry)
+        demand_mod.write_routes(self.routes_path, self.arrivals, sc.driver, sc.geometry,
+                                sc.avs if sc.avs.mode is AVMode.PLANNER else None)
         self.tls_path = self.work_dir / "tls_states.xml"
         additional = self.work_dir / "tls_output.add.xml"
         atomic_write(
@@ -152,6 +165,8 @@ class ControlLoop:
         for a in self.arrivals:
             self._due[a.step].append(a.vehicle)
             self.vehicles[a.vehicle] = VehicleRecord(a.vehicle, a.vtype, a.lane, a.time)
+        self.fleet = self._make_fleet()
+        self._av_speed = {a.vehicle: a.speed for a in self.arrivals if a.vtype == "av"}
         self.schedule = SignalSchedule(t)
         self.monitor = SignalMonitor(t.amber_steps)
         self.blocks: list[BlockRecord] = []
@@ -160,13 +175,68 @@ class ControlLoop:
         self._wall0 = time.perf_counter()
         self.sim = Sumo(self.sumo_run)
         self._cz_lanes = [self.net.cz_lane[j] for j in ARMS]
+        self._cz_lane_arm = {self.net.cz_lane[j]: j for j in ARMS}
         self._in_box: set[str] = set()
+        self._plan_typed: set[str] = set()  # AVs wearing the planned vType
+        self._running_avs: set[str] = set()
+        self._unflagged_waiting: set[str] = set()  # due, not inserted, not yet held by N_max
         self._obs = self._observe()
         return self._obs
+
+    def _make_fleet(self) -> Fleet | None:
+        sc = self.scenario
+        if sc.avs.mode is not AVMode.PLANNER or not any(a.vtype == "av" for a in self.arrivals):
+            return None
+        return Fleet(Planner.from_scenario(sc), d_follow=sc.avs.d_follow,
+                     v_max=sc.geometry.v_max, control_zone=sc.geometry.control_zone)
+
+    def _av_readings(self, vids: list[str]) -> list[AVReading]:
+        """Plain readings of AVs for the fleet (position from the CZ entry)."""
+        sim, geo = self.sim, self.scenario.geometry
+        lane_arm = self._cz_lane_arm
+        horizon = self.scenario.avs.d_follow + 1.0
+        out = []
+        for vid in vids:
+            lane, pos, speed = sim.kinematics(vid)
+            if lane not in lane_arm:  # in the box or the exit zone: past the stop line
+                pos = geo.control_zone + pos
+            out.append(AVReading(vid, self.vehicles[vid].lane, pos, speed,
+                                 sim.leader_gap(vid, horizon)))
+        return out
+
+    def _broadcast(self, block: Block, t_k: float) -> None:
+        """Block k's decision for block k + d_a, heard by the AVs that may plan."""
+        readings = self._av_readings(self.fleet.listening)
+        self.fleet.broadcast(t_k, block.decided.lanes, block.decided_amber, readings)
+
+    def _drive_avs(self, t_next: float) -> None:
+        """Set, for the coming step, the speed of every AV the fleet drives.
+
+        A driven AV wears the planned vType (its safe speed judged by Krauss); when the
+        fleet lets it go it is an IDM ``av`` again.
+        """
+        sim, typed = self.sim, self._plan_typed
+        driven = self.fleet.driven
+        readings = {r.vehicle: r for r in self._av_readings(driven)}
+        for vid, v in self.fleet.speeds(t_next, readings).items():
+            sim.set_speed(vid, v)
+        now_driven = set(self.fleet.driven)
+        for vid in sorted(now_driven - typed):
+            sim.set_type(vid, demand_mod.AV_PLANNED)
+        for vid in sorted(typed - now_driven):  # let go (here or at the broadcast)
+            if vid in self._running_avs:
+                sim.set_speed(vid, -1.0)
+                sim.set_type(vid, demand_mod.AV)
+        self._plan_typed = now_driven
 
     @property
     def block(self) -> int:
         return len(self.blocks)
+
+    @property
+    def time(self) -> float:
+        """[s] SUMO's time now: steps * T_S, rounded to SUMO's 1 ms resolution."""
+        return round(self.sim.steps * self.scenario.timing.step, 3)
 
     @property
     def done(self) -> bool:
@@ -179,7 +249,7 @@ class ControlLoop:
     def _observe(self) -> Observation:
         queues, halting = self.sim.lane_counts(self._cz_lanes)
         return Observation(
-            block=self.block, time=self.sim.steps * self.scenario.timing.step,
+            block=self.block, time=self.time,
             queues=tuple(queues), halting=tuple(halting), pending=self.schedule.pending,
             previous=self.schedule.previous)
 
@@ -193,6 +263,8 @@ class ControlLoop:
         prev = self.schedule.previous
         block = self.schedule.commit(Pair(decision))
         sim.install_program(self.net.tl_id, self.schedule.phases(block, prev))
+        if self.fleet is not None:
+            self._broadcast(block, obs.time)
         outflow, blocked = self._run_steps(block, block_states(block, prev, t))
         next_queues, _ = sim.lane_counts(self._cz_lanes)
         w = self.scenario.reward.weights
@@ -215,9 +287,13 @@ class ControlLoop:
         # (severity 1 at --emergencydecel.warning-threshold 1, the default).
         emergency = self.scenario.driver.emergency_decel - 1e-3
         vehicles, monitor, in_box = self.vehicles, self.monitor, self._in_box
+        waiting = self._unflagged_waiting
         box_lanes = [self.net.box_lane[j] for j in ARMS]
         outflow = blocked = 0
+        fleet = self.fleet
         for i in range(len(expected)):
+            if fleet is not None:
+                self._drive_avs((sim.steps + 1) * dt)
             sim.step()
             step = sim.steps
             # SUMO labels a step's events with its time before the clock advances
@@ -225,20 +301,30 @@ class ControlLoop:
             now = (step - 1) * dt
             state = sim.tls_state(tl)
             monitor.observe(state, expected[i])
-            for vid in sim.departed():
+            departed = sim.departed()
+            for vid in departed:
                 vehicles[vid].depart = now
+                if fleet is not None and vid in self._av_speed:
+                    self._running_avs.add(vid)
+                    fleet.enter(AVReading(vid, vehicles[vid].lane, 0.0, self._av_speed[vid],
+                                          math.inf))
             for vid in sim.arrived():
                 vehicles[vid].arrival = now
+                if fleet is not None:
+                    fleet.leave(vid)
+                    self._running_avs.discard(vid)
             accelerations = sim.accelerations()
             running = len(accelerations)
             self.max_in_system = max(self.max_in_system, running)
-            due = self._due.get(step - 1)
-            if due and running >= n_max:
-                for vid in due:
-                    v = vehicles[vid]
-                    if v.depart != v.depart and not v.held_by_n_max:  # not inserted: NaN
-                        v.held_by_n_max = True
-                        blocked += 1
+            # Arrivals due but not inserted; those waiting while N_max vehicles are inside
+            # are held back by N_max (each counted once, in the block it first happens).
+            waiting.update(self._due.get(step - 1, ()))
+            waiting.difference_update(departed)
+            if waiting and running >= n_max:
+                for vid in waiting:
+                    vehicles[vid].held_by_n_max = True
+                blocked += len(waiting)
+                waiting.clear()
             for c in sim.collisions():
                 self.collisions.add(c)
             for vid, a in accelerations.items():
@@ -248,6 +334,9 @@ class ControlLoop:
                     v.hard_braking_steps += 1
                     if a <= -emergency:
                         v.emergency_braking_steps += 1
+                        if v.last_emergency_step != step - 1:
+                            v.emergency_braking_events += 1
+                        v.last_emergency_step = step
             # The box: a vehicle first seen on its arm's internal lane enters it; one that
             # was in the box and is on none of its lanes now has left it for the exit zone.
             now_in_box = set()
@@ -281,7 +370,7 @@ class ControlLoop:
             duration=self.duration, blocks=self.blocks, vehicles=self.vehicles,
             monitor=self.monitor, collisions=self.collisions, max_in_system=self.max_in_system,
             wall_seconds=time.perf_counter() - self._wall0, steps=steps,
-            tripinfo=self.tripinfo_path)
+            tripinfo=self.tripinfo_path, fleet=self.fleet)
 
 
 def run(loop: ControlLoop, controller: Controller, progress: bool = False) -> RunResult:

@@ -33,12 +33,16 @@ BLOCK_COLUMNS = (
     + [f"queue_{j}" for j in ARMS] + [f"halting_{j}" for j in ARMS]
     + ["reward", "outflow", "in_system", "blocked_arrivals"]
 )
+# summary.json fields that measure the machine, not the run (besides planner.solve_ms)
+WALL_CLOCK_FIELDS = ("wall_seconds", "steps_per_wall_second")
 VEHICLE_COLUMNS = [
     "vehicle", "vtype", "lane", "depart", "box_enter", "box_exit", "arrival", "waiting_time",
     "u2_integral", "time_loss",
     # beyond the issue's list:
     "scheduled_depart", "depart_delay", "total_delay", "held_by_n_max", "entered_on_red",
-    "hard_braking_steps", "emergency_braking_steps",
+    "hard_braking_steps", "emergency_braking_steps", "emergency_braking_events",
+    # the AV planner (0 / False / NaN for HDVs and when AVs get no announcement)
+    "plans", "fell_back", "planned_t_cross",
 ]
 
 
@@ -73,16 +77,18 @@ def vehicles_frame(result: RunResult) -> pd.DataFrame:
     """One row per scheduled arrival (never inserted ones have NaN times)."""
     geometry = result.scenario.geometry
     trips = _tripinfo(result.tripinfo)
+    avs = result.fleet.avs if result.fleet is not None else {}
     rows = []
     for v in result.vehicles.values():
         trip = trips.get(v.vehicle, {})
+        av = avs.get(v.vehicle)
         depart = trip.get("depart", v.depart)
         rows.append({
             "vehicle": v.vehicle, "vtype": v.vtype, "lane": v.lane, "depart": depart,
             "box_enter": v.box_enter, "box_exit": v.box_exit,
             "arrival": trip.get("arrival", v.arrival),
             "waiting_time": v.box_exit - depart - geometry.free_flow_to_box_exit,
-            "u2_integral": v.u2_integral if depart == depart else math.nan,
+            "u2_integral": math.nan if math.isnan(depart) else v.u2_integral,
             "time_loss": trip.get("time_loss", math.nan),
             "scheduled_depart": v.scheduled,
             "depart_delay": trip.get("depart_delay", depart - v.scheduled),
@@ -90,6 +96,10 @@ def vehicles_frame(result: RunResult) -> pd.DataFrame:
             "held_by_n_max": v.held_by_n_max, "entered_on_red": v.entered_on_red,
             "hard_braking_steps": v.hard_braking_steps,
             "emergency_braking_steps": v.emergency_braking_steps,
+            "emergency_braking_events": v.emergency_braking_events,
+            "plans": av.plans if av else 0,
+            "fell_back": av.fell_back if av else False,
+            "planned_t_cross": av.planned_t_cross if av else math.nan,
         })
     return pd.DataFrame(rows, columns=VEHICLE_COLUMNS)
 
@@ -124,6 +134,31 @@ def describe(x: pd.Series) -> dict[str, float]:
             "min": float(x.min()), "max": float(x.max())}
 
 
+def planner_summary(result: RunResult, vehicles: pd.DataFrame) -> dict | None:
+    """Plans solved, failed and fallen back; solve times; planned against realised t_cross."""
+    if result.fleet is None:
+        return None
+    avs = result.fleet.avs.values()
+    times = np.array([t for st in avs for t in st.solve_times]) * 1e3
+    kept = vehicles[(vehicles["vtype"] == "av") & ~vehicles["fell_back"].astype(bool)
+                    & vehicles["planned_t_cross"].notna() & vehicles["box_enter"].notna()]
+    # box_enter is SUMO's label of the step in which the AV entered the box
+    err = (kept["box_enter"] - kept["planned_t_cross"]).to_numpy()
+    return {
+        "plans_solved": int(sum(st.plans for st in avs)),
+        "plans_failed": int(sum(st.failed for st in avs)),
+        "avs_planned": int(sum(st.plans > 0 for st in avs)),
+        "avs_fell_back": int(sum(st.fell_back for st in avs)),
+        "solve_ms": ({"median": float(np.median(times)), "p99": float(np.percentile(times, 99)),
+                      "max": float(times.max())} if times.size else None),
+        "t_cross_error_s": ({
+            "count": int(err.size), "median": float(np.median(err)),
+            "p5": float(np.percentile(err, 5)), "p95": float(np.percentile(err, 95)),
+            "max_abs": float(np.abs(err).max()),
+            "within_1s": float(np.mean(np.abs(err) <= 1.0))} if err.size else None),
+    }
+
+
 def _nan_to_none(obj: Any) -> Any:
     if isinstance(obj, dict):
         return {k: _nan_to_none(v) for k, v in obj.items()}
@@ -148,6 +183,7 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
             "hard_braking_steps": int(mine["hard_braking_steps"].sum()),
             "emergency_braking_vehicles": int((mine["emergency_braking_steps"] > 0).sum()),
             "emergency_braking_steps": int(mine["emergency_braking_steps"].sum()),
+            "emergency_braking_events": int(mine["emergency_braking_events"].sum()),
             "entered_on_red": int(mine["entered_on_red"].sum()),
         }
     lanes = [str(j) for j in ARMS]
@@ -175,17 +211,22 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
             "all": float(blocks[[f"queue_{j}" for j in lanes]].sum(axis=1).mean()),
         },
         "mean_depart_delay": float(vehicles["depart_delay"].mean()),
+        "vehicles_never_inserted": int(vehicles["depart"].isna().sum()),
+        # never-inserted arrivals count with their wait so far (a lower bound)
+        "mean_depart_delay_censored": float(vehicles["depart_delay"].fillna(
+            sim_s - vehicles["scheduled_depart"]).mean()),
         "blocked_arrivals": int(blocks["blocked_arrivals"].sum()),
         "max_in_system": result.max_in_system,
         "vtypes": per_vtype,
+        "planner": planner_summary(result, vehicles),
         "safety": {
             "collisions": len(result.collisions),
             "conflicting_green_steps": result.monitor.conflict_steps,
             "amber_violations": result.monitor.amber_violations,
             "plan_mismatch_steps": result.monitor.mismatch_steps,
             "entered_on_red": {vt: per_vtype[vt]["entered_on_red"] for vt in per_vtype},
-            "emergency_braking_steps": {vt: per_vtype[vt]["emergency_braking_steps"]
-                                        for vt in per_vtype},
+            "emergency_braking_events": {vt: per_vtype[vt]["emergency_braking_events"]
+                                         for vt in per_vtype},
             "hard_braking_vehicles": {vt: per_vtype[vt]["hard_braking_vehicles"]
                                       for vt in per_vtype},
         },
@@ -195,9 +236,13 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
             "mean_queue": "mean over block starts of the CZ vehicle count [veh]",
             "total_delay": "waiting_time counted from the scheduled arrival [s]",
             "hard_braking": "a step with deceleration above the driver's comfortable decel b",
-            "emergency_braking": "a step braking at emergencyDecel, as SUMO's warning counts",
+            "emergency_braking": "braking at emergencyDecel; an event is a run of such steps, "
+                                 "as SUMO's warnings and statistics count them",
             "mode": "centre of the fullest Freedman-Diaconis bin of log10(x); zeros apart",
-            "blocked_arrivals": "arrivals that fell due while N_max vehicles were inside",
+            "blocked_arrivals": "arrivals that waited for insertion while N_max vehicles "
+                                "were inside",
+            "mean_depart_delay": "over inserted vehicles; _censored adds the never-inserted "
+                                 "with duration - scheduled_depart",
         },
     }
     return _nan_to_none(out)
@@ -208,4 +253,4 @@ def write_json(path: Path, data: Any) -> None:
 
 
 def write_csv(path: Path, frame: pd.DataFrame) -> None:
-    atomic_write(path, frame.to_csv(index=False, float_format="%.6g"))
+    atomic_write(path, frame.to_csv(index=False, float_format="%.9g"))

@@ -37,13 +37,16 @@ PROGRAM_ID = "0"
 LANE_WIDTH = 3.2  # [m] SUMO's default lane width, written explicitly
 # The default static program, linkIndex j - 1 for arm j: the steady state of 15 s blocks
 # that alternate the pairs, each changing block opening with 3 s amber for the pair that
-# loses green. The controller replaces it at run time.
+# loses green. The controller replaces it at run time. PROGRAM_OFFSET = 3 s aligns it with
+# the fixed-time controller from t = 3 s on (0-3 s: ryry; 3-15 s: GrGr; 15-18 s: yryr; ...),
+# so `sumo` alone on this program runs the fixed controller's plan (the loop benchmark).
 DEFAULT_PHASES: tuple[tuple[float, str], ...] = (
     (12.0, "GrGr"),
     (3.0, "yryr"),
     (12.0, "rGrG"),
     (3.0, "ryry"),
 )
+PROGRAM_OFFSET = 3.0  # [s]
 
 NODES_FILE = "avsignal.nod.xml"
 EDGES_FILE = "avsignal.edg.xml"
@@ -143,7 +146,8 @@ def _connections(g: Geometry) -> str:
 
 def _tllogic(g: Geometry) -> str:
     lines = _header("tlLogics", "tllogic_file.xsd", g)
-    lines.append(f'    <tlLogic id="{TL_ID}" type="static" programID="{PROGRAM_ID}" offset="0">')
+    lines.append(f'    <tlLogic id="{TL_ID}" type="static" programID="{PROGRAM_ID}" '
+                 f'offset="{_num(PROGRAM_OFFSET)}">')
     for duration, state in DEFAULT_PHASES:
         lines.append(f'        <phase duration="{_num(duration)}" state="{state}"/>')
     lines.append("    </tlLogic>")
@@ -204,16 +208,25 @@ def write_sources(geometry: Geometry, out_dir: Path) -> dict[str, Path]:
     return written
 
 
-def netconvert_binary() -> str:
-    """netconvert of the installed ``eclipse-sumo`` package (the pinned version), else PATH."""
+def sumo_binary(name: str) -> str:
+    """A SUMO tool of the installed ``eclipse-sumo`` wheel (the pinned version).
+
+    sumolib.checkBinary would prefer $SUMO_HOME or $<NAME>_BINARY, possibly another SUMO
+    version than libsumo's; the wheel comes first, then checkBinary's search.
+    """
     try:
         import sumo  # the eclipse-sumo wheel (absolute import, not avsignal.sumo)
     except ImportError:
         sumo = None
     home = getattr(sumo, "SUMO_HOME", None)
-    if home and (Path(home) / "bin" / "netconvert").exists():
-        return str(Path(home) / "bin" / "netconvert")
-    return sumolib.checkBinary("netconvert")
+    if home and (Path(home) / "bin" / name).exists():
+        return str(Path(home) / "bin" / name)
+    return sumolib.checkBinary(name)
+
+
+def netconvert_binary() -> str:
+    """netconvert of the installed ``eclipse-sumo`` package."""
+    return sumo_binary("netconvert")
 
 
 def build_net(geometry: Geometry, out_dir: Path) -> Path:

@@ -19,7 +19,7 @@ from avsignal.loop import ControlLoop, RunResult, run
 from avsignal.sumo import sumo_version
 
 RUN_FILES = ("config.json", "blocks.csv", "vehicles.csv", "summary.json", "tripinfo.xml",
-             "tls_states.xml", "statistics.xml", "routes.rou.xml")
+             "tls_states.xml", "statistics.xml", "routes.rou.xml", "tls_output.add.xml")
 
 
 def check_out_dir(out: Path, overwrite: bool) -> None:
@@ -45,8 +45,18 @@ def run_config(scenario: Scenario, controller: str, seed: int, duration: float,
     }
 
 
+def _relative_command(command: list[str], staging: Path) -> list[str]:
+    """SUMO's command with the staging folder's paths relative to the run directory."""
+    prefix = str(staging.resolve()) + os.sep
+    return [arg.replace(prefix, "") for arg in command]
+
+
 def write_run_dir(result: RunResult, loop: ControlLoop, staging: Path, out: Path) -> None:
-    """Tables and summary into ``staging``, then every run file moved into ``out``."""
+    """Tables and summary into ``staging``, then ``staging`` swapped in as ``out``.
+
+    An existing ``out`` (``--overwrite``) is renamed aside first and removed only once the
+    new run is in place, so no run is ever a mix of two.
+    """
     blocks = metrics.blocks_frame(result)
     vehicles = metrics.vehicles_frame(result)
     metrics.write_csv(staging / "blocks.csv", blocks)
@@ -54,10 +64,15 @@ def write_run_dir(result: RunResult, loop: ControlLoop, staging: Path, out: Path
     metrics.write_json(staging / "summary.json", metrics.summary(result, blocks, vehicles))
     metrics.write_json(staging / "config.json", run_config(
         result.scenario, result.controller, result.seed, result.duration,
-        loop.sumo_run.command()))
-    out.mkdir(parents=True, exist_ok=True)
-    for name in RUN_FILES:
-        os.replace(staging / name, out / name)
+        _relative_command(loop.sumo_run.command(), staging)))
+    staging.chmod(0o755)  # mkdtemp makes it private
+    backup = None
+    if out.exists():
+        backup = out.with_name(f".{out.name}.old-{os.getpid()}")
+        os.replace(out, backup)
+    os.replace(staging, out)
+    if backup is not None:
+        shutil.rmtree(backup)
 
 
 def simulate(scenario: Scenario, controller_name: str, seed: int, duration: float, out: Path,

@@ -8,13 +8,11 @@ measured cheaper than a four-variable subscription) and who is in the box.
 
 from __future__ import annotations
 
-import subprocess
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import sumolib
-
+from avsignal.network import sumo_binary
 from avsignal.signal import Phase
 
 PROGRAM_ID = "avsignal"
@@ -36,7 +34,7 @@ class SumoRun:
 
     def command(self) -> list[str]:
         """The SUMO command line (also what `sumo` alone runs in the benchmark)."""
-        binary = sumolib.checkBinary("sumo-gui" if self.gui else "sumo")
+        binary = sumo_binary("sumo-gui" if self.gui else "sumo")
         cmd = [
             binary,
             "--net-file", str(self.net),
@@ -63,10 +61,10 @@ class SumoRun:
 
 
 def sumo_version() -> str:
-    """SUMO's version string as the binary prints it."""
-    out = subprocess.run([sumolib.checkBinary("sumo"), "--version"], check=True,
-                         capture_output=True, text=True).stdout
-    return out.splitlines()[0].strip()
+    """The version of the SUMO the loop runs (libsumo's), e.g. 'SUMO 1.28.0'."""
+    import libsumo
+
+    return libsumo.getVersion()[1]
 
 
 class Sumo:
@@ -101,6 +99,33 @@ class Sumo:
         """Every running vehicle's acceleration [m/s^2] in the last step."""
         vehicle = self._api.vehicle
         return {vid: vehicle.getAcceleration(vid) for vid in vehicle.getIDList()}
+
+    def kinematics(self, vid: str) -> tuple[str, float, float]:
+        """A vehicle's lane id, position on that lane [m] and speed [m/s]."""
+        vehicle = self._api.vehicle
+        return vehicle.getLaneID(vid), vehicle.getLanePosition(vid), vehicle.getSpeed(vid)
+
+    def leader_gap(self, vid: str, horizon: float) -> float:
+        """Bumper-to-bumper gap [m] to the vehicle ahead within ``horizon``, else inf.
+
+        SUMO's getLeader reports the gap less the follower's minGap; it is added back.
+        """
+        vehicle = self._api.vehicle
+        leader = vehicle.getLeader(vid, horizon)
+        if not leader or not leader[0]:
+            return float("inf")
+        return leader[1] + vehicle.getMinGap(vid)
+
+    def set_speed(self, vid: str, speed: float) -> None:
+        """Command ``speed`` [m/s] from the next step on (-1 hands the vehicle back to its
+        car-following model). SUMO's default speed mode keeps its safety checks: the
+        speed is capped by the safe speed to the leader and to a red light, and by the
+        vehicle's acceleration and deceleration limits."""
+        self._api.vehicle.setSpeed(vid, speed)
+
+    def set_type(self, vid: str, vtype: str) -> None:
+        """Switch a vehicle to another vType of the route file."""
+        self._api.vehicle.setType(vid, vtype)
 
     def running(self) -> int:
         """Vehicles inside the network now."""

@@ -7,20 +7,12 @@ is one class with a ``name`` and ``decide``, plus one entry here.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Protocol
 
-from avsignal.config import ConfigError, Pair, Scenario
+from avsignal.config import ConfigError, Scenario
 from avsignal.controllers.fixed import FixedTimeController
-from avsignal.loop import Observation
 
-
-class Controller(Protocol):
-    """Chooses, at the start of block k, the pair green in block k + d_a."""
-
-    name: str
-
-    def decide(self, observation: Observation) -> Pair: ...
-
+__all__ = ["CONTROLLERS", "Controller", "make_controller"]
+from avsignal.loop import Controller
 
 CONTROLLERS: dict[str, Callable[[Scenario], Controller]] = {
     "fixed": FixedTimeController.from_scenario,

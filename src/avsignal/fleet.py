@@ -1,0 +1,178 @@
+"""The AVs' side of the broadcast: who plans, the plan's life cycle, the speeds to set.
+
+Pure (no SUMO): the loop hands in plain per-AV readings and applies the speeds returned.
+The rules are the paper's (Section II-C):
+
+- At each block start the decision for block k + d_a is broadcast. An AV in a control
+  zone that leads (no vehicle within ``d_follow`` ahead) and holds no green plan solves
+  P1 (green announced) or P2 (red announced). An AV holding a red plan that hears red
+  again keeps it; it solves P1 at the block start that announces its green.
+- A green plan is kept to the line. An AV that closes within ``d_follow`` of its leader
+  drops its plan and follows SUMO's IDM for the rest of its trip (``fell_back``).
+- After crossing the stop line the AV is handed to SUMO's IDM, which takes it back to
+  v_max (the paper sets v = v_max at once; SUMO cannot jump, and the IDM's free-road
+  acceleration regains it at less u^2 than a constant-acceleration ramp).
+- An AV that enters mid-block keeps its entry speed until the next block start, unless
+  it closes within ``d_follow`` of its leader (then SUMO's IDM drives it).
+- A plan whose window passes with the AV still short of the line (it was held up) is
+  dropped too: the AV falls back to IDM.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+from avsignal.planner import Plan, Planner, PlanStatus
+
+
+class Mode(enum.Enum):
+    """What drives an AV now."""
+
+    HOLD = "hold"  # entered mid-block: keeps its entry speed until the next broadcast
+    GREEN = "green"  # follows a P1 plan
+    RED = "red"  # follows a P2 plan
+    FREE = "free"  # follows SUMO's IDM for now (a follower; may plan later)
+    IDM = "idm"  # fell back: follows SUMO's IDM for the rest of its trip
+    CROSSED = "crossed"  # past the stop line: drives at v_max
+
+
+@dataclass(frozen=True)
+class AVReading:
+    """One AV as the loop reads it: lane 1..4, position [m] from the CZ entry (>= L_C once
+    past the stop line), speed [m/s], bumper gap [m] to the vehicle ahead (inf if none)."""
+
+    vehicle: str
+    lane: int
+    pos: float
+    speed: float
+    gap: float
+
+
+@dataclass
+class AVState:
+    """One AV's plan history (the vehicles.csv columns ``plans`` and ``fell_back``)."""
+
+    vehicle: str
+    mode: Mode
+    hold_speed: float = 0.0  # [m/s]
+    plan: Plan | None = None
+    plans: int = 0
+    failed: int = 0
+    fell_back: bool = False
+    planned_t_cross: float = math.nan  # [s] t_cross of the last green plan
+    solve_times: list[float] = field(default_factory=list)
+
+
+@dataclass
+class Fleet:
+    """All AVs of a run; ``enter`` / ``broadcast`` / ``speeds`` are called by the loop."""
+
+    planner: Planner
+    d_follow: float  # [m] an AV this close to its leader drops its plan
+    v_max: float  # [m/s]
+    control_zone: float  # [m] L_C, stop line position
+    late_tolerance: float = 1.0  # [s] a green plan this long over with no crossing is dropped
+    avs: dict[str, AVState] = field(default_factory=dict)
+    _driven: set[str] = field(default_factory=set)  # HOLD, GREEN, RED: speed set each step
+    _listening: set[str] = field(default_factory=set)  # HOLD, FREE, RED: may plan at t_k
+
+    def _set(self, st: AVState, mode: Mode) -> None:
+        st.mode = mode
+        vid = st.vehicle
+        (self._driven.add if mode in (Mode.HOLD, Mode.GREEN, Mode.RED)
+         else self._driven.discard)(vid)
+        (self._listening.add if mode in (Mode.HOLD, Mode.FREE, Mode.RED)
+         else self._listening.discard)(vid)
+
+    @property
+    def driven(self) -> list[str]:
+        """AVs whose speed the fleet sets every step (sorted: deterministic order)."""
+        return sorted(self._driven)
+
+    @property
+    def listening(self) -> list[str]:
+        """AVs that may plan at the next broadcast (sorted)."""
+        return sorted(self._listening)
+
+    def enter(self, reading: AVReading) -> None:
+        """A new AV inserted mid-block keeps its entry speed until the next broadcast."""
+        st = self.avs[reading.vehicle] = AVState(reading.vehicle, Mode.HOLD,
+                                                 hold_speed=reading.speed)
+        self._set(st, Mode.HOLD)
+
+    def broadcast(self, t_k: float, green_lanes: tuple[int, ...], amber: bool,
+                  readings: list[AVReading]) -> None:
+        """The decision for block k + d_a, heard at ``t_k`` by the AVs in ``readings``.
+
+        ``green_lanes`` are green in block k + d_a; ``amber``: that block opens with amber
+        (so T_alert delays the green of the lanes that change to it).
+        """
+        for r in readings:
+            st = self.avs.get(r.vehicle)
+            if st is None:
+                st = self.avs[r.vehicle] = AVState(r.vehicle, Mode.FREE)
+            if st.mode in (Mode.IDM, Mode.CROSSED, Mode.GREEN):
+                continue
+            if r.pos >= self.control_zone:
+                self._set(st, Mode.CROSSED)
+                continue
+            if r.gap <= self.d_follow:
+                if st.mode is Mode.RED:
+                    self._fall_back(st)
+                else:
+                    self._set(st, Mode.FREE)  # a follower: IDM, may lead and plan later
+                continue
+            green = r.lane in green_lanes
+            if st.mode is Mode.RED and not green:
+                continue  # red again: the stop plan stands
+            plan = (self.planner.green(t_k, r.pos, r.speed, amber) if green
+                    else self.planner.red(t_k, r.pos, r.speed))
+            st.plans += 1
+            st.solve_times.append(plan.solve_time)
+            if plan.status is PlanStatus.SOLVER_FAILED:
+                st.failed += 1
+            st.plan = plan
+            self._set(st, Mode.GREEN if green else Mode.RED)
+            if green and plan.t_cross is not None:
+                st.planned_t_cross = plan.t_cross
+
+    def speeds(self, t: float, readings: dict[str, AVReading]) -> dict[str, float]:
+        """Speeds [m/s] to command for the step ending at ``t`` for the ``driven`` AVs
+        read in ``readings``; -1 hands an AV back to SUMO's IDM (the loop also hands back
+        every AV that stops being driven)."""
+        out: dict[str, float] = {}
+        for vid, r in readings.items():
+            st = self.avs[vid]
+            if st.mode not in (Mode.HOLD, Mode.GREEN, Mode.RED):
+                continue
+            if r.pos >= self.control_zone:
+                self._set(st, Mode.CROSSED)
+                out[vid] = -1.0
+            elif r.gap <= self.d_follow:
+                if st.mode is Mode.HOLD:
+                    self._set(st, Mode.FREE)
+                else:
+                    self._fall_back(st)
+                out[vid] = -1.0
+            elif st.mode is Mode.HOLD:
+                out[vid] = st.hold_speed
+            elif st.mode is Mode.GREEN and t > st.plan.t_end + self.late_tolerance:
+                # the plan ended with the AV still short of the line: it was held up
+                self._fall_back(st)
+                out[vid] = -1.0
+            else:
+                out[vid] = max(0.0, float(st.plan.speed_at(t)))
+        return out
+
+    def leave(self, vehicle: str) -> None:
+        """The AV left the network."""
+        st = self.avs.get(vehicle)
+        if st is not None and st.mode is not Mode.IDM:
+            self._set(st, Mode.CROSSED)
+
+    def _fall_back(self, st: AVState) -> None:
+        self._set(st, Mode.IDM)
+        st.fell_back = True
+        st.plan = None
