@@ -376,3 +376,9 @@ def test_from_scenario_uses_the_papers_timing():
     p = Planner.from_scenario(scenario("50av"))
     assert (p.L_C, p.v_max, p.T_RL, p.T_delay, p.T_alert) == (400, 13, 15, 30, 3)
     assert p.config.stop_offset == 12.0
+
+
+def test_speed_now_is_speed_at_for_one_time(planner):
+    plan = planner.green(0.0, 100.0, 10.0, True)
+    ts = np.linspace(-1.0, plan.t_end + 2.0, 301)
+    assert [plan.speed_now(float(t)) for t in ts] == pytest.approx(plan.speed_at(ts), abs=1e-12)

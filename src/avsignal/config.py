@@ -94,13 +94,15 @@ class Geometry:
 class Driver:
     """Human driver: SUMO's IDM (Section II-B). AVs share it whenever they follow IDM.
 
-    accel and decel are not given by the paper (choice): a = 1.0 m/s^2 and
-    b = 1.5 m/s^2 are Treiber and Kesting's IDM values for city traffic; they keep
-    an HDV's acceleration near the paper's entry range u(t0) in [0, 0.5] m/s^2.
+    accel and decel are not given by the paper (choice): SUMO's passenger-car defaults,
+    a = 2.6 m/s^2 and b = 4.5 m/s^2. Measured (hdv, fixed time, seed 1, 1800 s): with
+    Treiber's city values a = 1.0, b = 1.5 the IDM at tau = 5 s braked at emergencyDecel
+    229 times at amber onsets and the junction passed 469 vehicles; with SUMO's defaults
+    0 times and 692 vehicles (b alone, 1.5 -> 3.0, changed neither).
     """
 
-    accel: float = 1.0  # [m/s^2] u_max, IDM maximum acceleration (choice, see above)
-    decel: float = 1.5  # [m/s^2] IDM comfortable deceleration b (choice, see above)
+    accel: float = 2.6  # [m/s^2] u_max, IDM maximum acceleration (choice, see above)
+    decel: float = 4.5  # [m/s^2] IDM comfortable deceleration b (choice, see above)
     emergency_decel: float = 9.0  # [m/s^2] SUMO's physical braking limit (its default)
     min_gap: float = 2.0  # [m] s0, IDM jam distance
     tau: float = 5.0  # [s] T, IDM safety time gap
@@ -282,15 +284,9 @@ class AVs:
 
     mode: AVMode = AVMode.PLANNER  # planner | idm
     d_follow: float = 5.0  # [m] an AV this close to its leader drops its plan for IDM
-    # SUMO adaptations (choices, see README): while an AV follows a plan its speed is
-    # commanded with SUMO's safety checks on, judged by a Krauss vType with these values
-    # instead of the IDM's (whose tau = 5 s check brakes ~100 m before any red light).
-    plan_tau: float = 0.5  # [s] reaction time of the safety check of a planned AV
-    plan_accel: float = 2.6  # [m/s^2] a planned AV's acceleration limit (SUMO default)
-    plan_decel: float = 4.5  # [m/s^2] a planned AV's braking limit (SUMO default)
-    # [s] a green plan crosses at least this long after its green starts, so that until
-    # then it could still stop before the red line within plan_decel (Krauss' check).
-    green_margin: float = 2.5
+    # [s] a green plan crosses at least this long after its green starts: a margin for
+    # SUMO's Euler steps, since a planned AV's speed is commanded past SUMO's red check
+    green_margin: float = 0.5
     # P1 also prices regaining v_max after the line, linearly at the IDM accel (off: the
     # paper's free-end P1; measured on a lone AV, pricing it made plans dip to cross fast
     # and cost more u^2 than SUMO's IDM regain does)
@@ -301,8 +297,6 @@ class AVs:
             object.__setattr__(self, "mode", _enum("avs.mode", self.mode, AVMode))
         for name in ("d_follow", "green_margin"):
             _check_number(f"avs.{name}", getattr(self, name), positive=False)
-        for name in ("plan_tau", "plan_accel", "plan_decel"):
-            _check_number(f"avs.{name}", getattr(self, name))
         if not isinstance(self.price_regain, bool):
             _fail("avs.price_regain", self.price_regain, "true or false")
 

@@ -29,13 +29,12 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from avsignal.config import AVs, Demand, Driver, Geometry, Timing
+from avsignal.config import Demand, Driver, Geometry, Timing
 from avsignal.files import atomic_write
 
 LANES = (1, 2, 3, 4)
 AV = "av"
 HDV = "hdv"
-AV_PLANNED = "av_plan"  # the vType an AV wears while it follows a plan
 COLORS = {AV: "0,110,255", HDV: "255,200,0"}  # blue AVs, yellow HDVs (sumo-gui)
 SPEED_DECIMALS = 3  # [m/s] entry speeds are rounded to 1 mm/s so the file carries them exactly
 DEPART_DECIMALS = 3  # [s] depart times: exact for any step that is a multiple of 1 ms
@@ -145,8 +144,7 @@ def _attrs(**kw: str) -> str:
     return " ".join(f"{k}={quoteattr(v)}" for k, v in kw.items())
 
 
-def route_xml(arrivals: Iterable[Arrival], driver: Driver, geometry: Geometry,
-              avs: AVs | None = None) -> str:
+def route_xml(arrivals: Iterable[Arrival], driver: Driver, geometry: Geometry) -> str:
     """The route file text (see :func:`write_routes`)."""
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
@@ -159,16 +157,6 @@ def route_xml(arrivals: Iterable[Arrival], driver: Driver, geometry: Geometry,
             emergencyDecel=_num(driver.emergency_decel), minGap=_num(driver.min_gap),
             tau=_num(driver.tau), delta=_num(driver.delta), length=_num(driver.length),
             maxSpeed=_num(geometry.v_max), speedFactor="1", speedDev="0", color=COLORS[vtype],
-        )
-        lines.append(f"    <vType {a}/>")
-    if avs is not None:
-        # A planned AV's speed is commanded; this Krauss type only judges its safe speed.
-        a = _attrs(
-            id=AV_PLANNED, carFollowModel="Krauss", accel=_num(avs.plan_accel),
-            decel=_num(avs.plan_decel), emergencyDecel=_num(driver.emergency_decel),
-            minGap=_num(driver.min_gap), tau=_num(avs.plan_tau), sigma="0",
-            length=_num(driver.length), maxSpeed=_num(geometry.v_max), speedFactor="1",
-            speedDev="0", color=COLORS[AV],
         )
         lines.append(f"    <vType {a}/>")
     for j in LANES:
@@ -185,8 +173,7 @@ def route_xml(arrivals: Iterable[Arrival], driver: Driver, geometry: Geometry,
 
 
 def write_routes(
-    path: str | os.PathLike[str], arrivals: Iterable[Arrival], driver: Driver, geometry: Geometry,
-    avs: AVs | None = None,
+    path: str | os.PathLike[str], arrivals: Iterable[Arrival], driver: Driver, geometry: Geometry
 ) -> None:
     """Write the SUMO route file for ``arrivals`` atomically; same inputs, same bytes.
 
@@ -200,7 +187,7 @@ def write_routes(
         raise ValueError("arrivals must be sorted by time (SUMO loads vehicles in depart order)")
     if any(abs(a.time - round(a.time, DEPART_DECIMALS)) > 1e-9 for a in arrivals):
         raise ValueError(f"depart times must be multiples of 1e-{DEPART_DECIMALS} s")
-    atomic_write(path, route_xml(arrivals, driver, geometry, avs))
+    atomic_write(path, route_xml(arrivals, driver, geometry))
 
 
 def read_routes(path: str | os.PathLike[str], timing: Timing | None = None) -> tuple[Arrival, ...]:

@@ -16,6 +16,8 @@ The rules are the paper's (Section II-C):
   it closes within ``d_follow`` of its leader (then SUMO's IDM drives it).
 - A plan whose window passes with the AV still short of the line (it was held up) is
   dropped too: the AV falls back to IDM.
+- Red guard: a plan that would take its AV over the line while its light is red is
+  dropped (never expected: the plan crosses inside the announced green; counted).
 """
 
 from __future__ import annotations
@@ -62,6 +64,7 @@ class AVState:
     failed: int = 0
     fell_back: bool = False
     planned_t_cross: float = math.nan  # [s] t_cross of the last green plan
+    red_guard: int = 0  # times the red guard stopped a plan from crossing on red
     solve_times: list[float] = field(default_factory=list)
 
 
@@ -138,7 +141,8 @@ class Fleet:
             if green and plan.t_cross is not None:
                 st.planned_t_cross = plan.t_cross
 
-    def speeds(self, t: float, readings: dict[str, AVReading]) -> dict[str, float]:
+    def speeds(self, t: float, readings: dict[str, AVReading], red: set[int] = frozenset(),
+               dt: float = 0.1) -> dict[str, float]:
         """Speeds [m/s] to command for the step ending at ``t`` for the ``driven`` AVs
         read in ``readings``; -1 hands an AV back to SUMO's IDM (the loop also hands back
         every AV that stops being driven)."""
@@ -163,7 +167,13 @@ class Fleet:
                 self._fall_back(st)
                 out[vid] = -1.0
             else:
-                out[vid] = max(0.0, float(st.plan.speed_at(t)))
+                v = max(0.0, st.plan.speed_now(t))
+                if r.lane in red and r.pos + v * dt >= self.control_zone - 1e-6:
+                    # red guard: the plan would cross on red; SUMO's full checks take over
+                    st.red_guard += 1
+                    self._fall_back(st)
+                    v = -1.0
+                out[vid] = v
         return out
 
     def leave(self, vehicle: str) -> None:

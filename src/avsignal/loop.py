@@ -22,7 +22,7 @@ from avsignal.files import atomic_write
 from avsignal.fleet import AVReading, Fleet
 from avsignal.planner import Planner
 from avsignal.signal import Block, SignalMonitor, SignalSchedule, block_states
-from avsignal.sumo import Sumo, SumoRun
+from avsignal.sumo import DEFAULT_SPEED_MODE, PLANNED_SPEED_MODE, Sumo, SumoRun
 
 ARMS = (1, 2, 3, 4)
 
@@ -143,8 +143,7 @@ class ControlLoop:
         self.arrivals = (self._scripted_arrivals if self._scripted_arrivals is not None
                          else demand_mod.generate(sc.demand, t, self.duration, rngs["demand"]))
         self.routes_path = self.work_dir / "routes.rou.xml"
-        demand_mod.write_routes(self.routes_path, self.arrivals, sc.driver, sc.geometry,
-                                sc.avs if sc.avs.mode is AVMode.PLANNER else None)
+        demand_mod.write_routes(self.routes_path, self.arrivals, sc.driver, sc.geometry)
         self.tls_path = self.work_dir / "tls_states.xml"
         additional = self.work_dir / "tls_output.add.xml"
         atomic_write(
@@ -177,7 +176,7 @@ class ControlLoop:
         self._cz_lanes = [self.net.cz_lane[j] for j in ARMS]
         self._cz_lane_arm = {self.net.cz_lane[j]: j for j in ARMS}
         self._in_box: set[str] = set()
-        self._plan_typed: set[str] = set()  # AVs wearing the planned vType
+        self._plan_moded: set[str] = set()  # AVs in PLANNED_SPEED_MODE
         self._running_avs: set[str] = set()
         self._unflagged_waiting: set[str] = set()  # due, not inserted, not yet held by N_max
         self._obs = self._observe()
@@ -195,13 +194,14 @@ class ControlLoop:
         sim, geo = self.sim, self.scenario.geometry
         lane_arm = self._cz_lane_arm
         horizon = self.scenario.avs.d_follow + 1.0
+        min_gap = self.scenario.driver.min_gap
         out = []
         for vid in vids:
             lane, pos, speed = sim.kinematics(vid)
             if lane not in lane_arm:  # in the box or the exit zone: past the stop line
                 pos = geo.control_zone + pos
             out.append(AVReading(vid, self.vehicles[vid].lane, pos, speed,
-                                 sim.leader_gap(vid, horizon)))
+                                 sim.leader_gap(vid, horizon, min_gap)))
         return out
 
     def _broadcast(self, block: Block, t_k: float) -> None:
@@ -209,25 +209,27 @@ class ControlLoop:
         readings = self._av_readings(self.fleet.listening)
         self.fleet.broadcast(t_k, block.decided.lanes, block.decided_amber, readings)
 
-    def _drive_avs(self, t_next: float) -> None:
+    def _drive_avs(self, t_next: float, next_state: str) -> None:
         """Set, for the coming step, the speed of every AV the fleet drives.
 
-        A driven AV wears the planned vType (its safe speed judged by Krauss); when the
-        fleet lets it go it is an IDM ``av`` again.
+        A driven AV runs in PLANNED_SPEED_MODE; one the fleet lets go (here or at the
+        broadcast) is handed back to its IDM with SUMO's default speed mode.
         """
-        sim, typed = self.sim, self._plan_typed
+        sim, moded = self.sim, self._plan_moded
         driven = self.fleet.driven
         readings = {r.vehicle: r for r in self._av_readings(driven)}
-        for vid, v in self.fleet.speeds(t_next, readings).items():
-            sim.set_speed(vid, v)
+        red = {arm for arm in ARMS if next_state[arm - 1] == "r"}
+        commands = self.fleet.speeds(t_next, readings, red, self.scenario.timing.step)
         now_driven = set(self.fleet.driven)
-        for vid in sorted(now_driven - typed):
-            sim.set_type(vid, demand_mod.AV_PLANNED)
-        for vid in sorted(typed - now_driven):  # let go (here or at the broadcast)
+        for vid in sorted(now_driven - moded):
+            sim.set_speed_mode(vid, PLANNED_SPEED_MODE)
+        for vid, v in commands.items():
+            sim.set_speed(vid, v)
+        for vid in sorted(moded - now_driven):
             if vid in self._running_avs:
                 sim.set_speed(vid, -1.0)
-                sim.set_type(vid, demand_mod.AV)
-        self._plan_typed = now_driven
+                sim.set_speed_mode(vid, DEFAULT_SPEED_MODE)
+        self._plan_moded = now_driven
 
     @property
     def block(self) -> int:
@@ -293,7 +295,7 @@ class ControlLoop:
         fleet = self.fleet
         for i in range(len(expected)):
             if fleet is not None:
-                self._drive_avs((sim.steps + 1) * dt)
+                self._drive_avs((sim.steps + 1) * dt, expected[i])
             sim.step()
             step = sim.steps
             # SUMO labels a step's events with its time before the clock advances

@@ -90,8 +90,10 @@ a constant maximum speed profile"), 0 for a P2 stop, the current speed for keep-
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import enum
+import functools
 import io
 import math
 import os
@@ -242,6 +244,21 @@ class Plan:
         t, k, _ = self._locate(t)
         out = np.where((t >= self.times[0]) & (t < self.times[-1]), self.u[k], 0.0)
         return float(out) if out.ndim == 0 else out
+
+    @functools.cached_property
+    def _grid(self) -> tuple[list[float], list[float], list[float]]:
+        return self.times.tolist(), self.v.tolist(), self.u.tolist()
+
+    def speed_now(self, t: float) -> float:
+        """v(t) [m/s] for one time: :meth:`speed_at` without numpy (the loop calls it for
+        every planned AV at every step)."""
+        times, v, u = self._grid
+        if t > times[-1]:
+            return self.v_after
+        if t <= times[0]:
+            return v[0]
+        k = min(bisect.bisect_right(times, t) - 1, len(u) - 1)
+        return v[k] + u[k] * (t - times[k])
 
     def speed_at(self, t: Any) -> Any:
         """v(t) [m/s], exact for the piecewise-constant acceleration."""

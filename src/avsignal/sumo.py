@@ -16,6 +16,15 @@ from avsignal.network import sumo_binary
 from avsignal.signal import Phase
 
 PROGRAM_ID = "avsignal"
+# Speed modes (bit 0 safe speed to the leader, 1 max accel, 2 max decel, 3 right of way,
+# 4 brake hard for a red light). SUMO's default, 31, keeps all. A planned AV gets 7: its
+# car-following model (IDM) still caps the speed to keep it off its leader, within its
+# accel / decel limits, but SUMO no longer brakes it for a red light: with tau = 5 s the
+# IDM brakes ~100 m before any red line, which would override every plan that approaches
+# a light turning green. The plan never crosses on red (its window is the announced
+# green) and the fleet's red guard hands an AV back to mode 31 before it could.
+DEFAULT_SPEED_MODE = 31
+PLANNED_SPEED_MODE = 7
 
 
 @dataclass(frozen=True)
@@ -105,27 +114,25 @@ class Sumo:
         vehicle = self._api.vehicle
         return vehicle.getLaneID(vid), vehicle.getLanePosition(vid), vehicle.getSpeed(vid)
 
-    def leader_gap(self, vid: str, horizon: float) -> float:
+    def leader_gap(self, vid: str, horizon: float, min_gap: float) -> float:
         """Bumper-to-bumper gap [m] to the vehicle ahead within ``horizon``, else inf.
 
-        SUMO's getLeader reports the gap less the follower's minGap; it is added back.
+        SUMO's getLeader reports the gap less the follower's minGap (``min_gap``, known to
+        the caller): it is added back.
         """
-        vehicle = self._api.vehicle
-        leader = vehicle.getLeader(vid, horizon)
+        leader = self._api.vehicle.getLeader(vid, horizon)
         if not leader or not leader[0]:
             return float("inf")
-        return leader[1] + vehicle.getMinGap(vid)
+        return leader[1] + min_gap
 
     def set_speed(self, vid: str, speed: float) -> None:
         """Command ``speed`` [m/s] from the next step on (-1 hands the vehicle back to its
-        car-following model). SUMO's default speed mode keeps its safety checks: the
-        speed is capped by the safe speed to the leader and to a red light, and by the
-        vehicle's acceleration and deceleration limits."""
+        car-following model); the vehicle's speed mode says which checks still cap it."""
         self._api.vehicle.setSpeed(vid, speed)
 
-    def set_type(self, vid: str, vtype: str) -> None:
-        """Switch a vehicle to another vType of the route file."""
-        self._api.vehicle.setType(vid, vtype)
+    def set_speed_mode(self, vid: str, mode: int) -> None:
+        """SUMO's speed mode bits for commanded speeds (see ``PLANNED_SPEED_MODE``)."""
+        self._api.vehicle.setSpeedMode(vid, mode)
 
     def running(self) -> int:
         """Vehicles inside the network now."""
