@@ -9,7 +9,7 @@ CONTROLLER ?= fixed
 SEED ?= 1
 DURATION ?= 3600
 
-.PHONY: venv test test-slow lint net simulate bench clean
+.PHONY: venv test test-slow lint net simulate bench bench-planner bench-loop clean
 
 venv: $(STAMP)
 
@@ -26,7 +26,7 @@ test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks experiments
+	$(BIN)/ruff check src tests benchmarks
 
 # Rebuild sumo_net/ (plain-XML sources and the net) from the default geometry.
 net: $(STAMP)
@@ -36,7 +36,13 @@ simulate: $(STAMP)
 	$(BIN)/avsignal simulate --scenario $(SCENARIO) --controller $(CONTROLLER) --seed $(SEED) \
 	    --duration $(DURATION) --out runs/$(SCENARIO)/$(CONTROLLER)-seed$(SEED) --overwrite
 
-bench: $(STAMP)
+# Ratios against baselines measured in the same run; never timed assertions.
+bench: bench-planner bench-loop
+
+bench-planner: $(STAMP)
+	$(BIN)/python benchmarks/bench_planner.py
+
+bench-loop: $(STAMP)
 	$(BIN)/python benchmarks/bench_loop.py
 
 clean:

@@ -118,6 +118,10 @@ def test_four_hour_statistics(long_run):
         # The continuous gaps are exponential; generate rounds them up to the 0.1 s grid.
         ks = stats.kstest(gaps, "expon", args=(0.0, 3600.0 / rate))
         assert ks.pvalue > 0.01, (lane, ks)
+        # and the gaps generate emits, on the 0.1 s grid (8 s mean: the rounding is small)
+        emitted = np.diff([a.time for a in long_run if a.lane == lane], prepend=0.0)
+        ks = stats.kstest(emitted, "expon", args=(0.0, 3600.0 / rate))
+        assert ks.pvalue > 0.01, (lane, ks)
     n = len(long_run)
     n_av = sum(a.vtype == "av" for a in long_run)
     assert abs(n_av - 0.5 * n) < 3 * math.sqrt(n * 0.25), (n_av, n)
@@ -127,9 +131,9 @@ def test_four_hour_statistics(long_run):
 
 
 def sumo_binary() -> str:
-    import sumolib
+    from avsignal.network import sumo_binary as binary
 
-    return sumolib.checkBinary("sumo")
+    return binary("sumo")
 
 
 @pytest.mark.skipif(not NET.exists(), reason=f"{NET} not built yet (make net)")

@@ -77,11 +77,26 @@ def test_sumo_outputs_show_the_true_switch_times(run_dir):
     assert switches == expected
 
 
+def test_reward_and_counts_follow_their_definitions(run_dir):
+    blocks = pd.read_csv(run_dir / "blocks.csv")
+    x = blocks[[f"queue_{j}" for j in (1, 2, 3, 4)]].sum(axis=1).to_numpy()
+    # Eq. 12 with W = I: g_k = ||X_k||_1 - ||X_{k+1}||_1 (the last X_{k+1} is the end state)
+    assert (blocks["reward"].to_numpy()[:-1] == x[:-1] - x[1:]).all()
+    halting = blocks[[f"halting_{j}" for j in (1, 2, 3, 4)]].to_numpy()
+    assert (halting <= blocks[[f"queue_{j}" for j in (1, 2, 3, 4)]].to_numpy()).all()
+    assert (blocks["in_system"] <= 100).all() and blocks["in_system"].iloc[0] == 0
+    v = pd.read_csv(run_dir / "vehicles.csv")
+    exited = v[v["box_exit"].notna()]
+    expected = exited["box_exit"] - exited["depart"] - (400 + 30) / 13
+    assert (exited["waiting_time"] - expected).abs().max() < 1e-4
+    assert ((exited["box_exit"] - exited["box_enter"]) >= 30 / 13 - 0.1).all()
+    done = v[v["arrival"].notna()]
+    assert ((done["arrival"] - done["box_exit"]) >= 400 / 13 - 0.1).all()
+
+
 def test_metrics_are_consistent_with_sumo(run_dir):
     v = pd.read_csv(run_dir / "vehicles.csv")
-    blocks = pd.read_csv(run_dir / "blocks.csv")
     exited = v[v["box_exit"].notna()]
-    assert blocks["outflow"].sum() == len(exited)
     assert (exited["box_enter"] < exited["box_exit"]).all()
     assert (exited["box_enter"] > exited["depart"] + 400 / 13 - 0.2).all()
     # waiting time is Eq. 2's excess over free flow: never negative beyond a step

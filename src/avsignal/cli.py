@@ -34,6 +34,23 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def safety_problems(result) -> list[str]:
+    """What went wrong in a finished run that must never happen (checked at run time)."""
+    m, out = result.monitor, []
+    if m.conflict_steps:
+        out.append(f"{m.conflict_steps} steps with conflicting arms open")
+    if m.amber_violations:
+        out.append(f"{m.amber_violations} green-to-red changes without exactly T_alert amber")
+    if m.mismatch_steps:
+        out.append(f"{m.mismatch_steps} steps where SUMO's light differs from the plan")
+    if result.collisions:
+        out.append(f"{len(result.collisions)} collisions")
+    on_red = sum(v.entered_on_red for v in result.vehicles.values())
+    if on_red:
+        out.append(f"{on_red} vehicles entered the box on red")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
@@ -44,6 +61,9 @@ def main(argv: list[str] | None = None) -> int:
             result = simulate(sc, args.controller, args.seed, args.duration, args.out,
                               overwrite=args.overwrite, progress=args.progress)
             print(f"wrote {args.out} ({result.steps} steps in {result.wall_seconds:.1f} s)")
+            for problem in safety_problems(result):
+                print(f"avsignal: warning: {problem} (see summary.json: safety)",
+                      file=sys.stderr)
         elif args.command == "net":
             from avsignal.network import build_net
 
