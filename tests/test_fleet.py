@@ -80,3 +80,13 @@ def test_a_held_up_green_plan_is_dropped_after_its_window(planner):
     late = f.avs["a"].plan.t_end + 1.5
     assert f.speeds(late, {"a": AVReading("a", 4, 390.0, 0.0, INF)}) == {"a": -1.0}
     assert f.avs["a"].fell_back
+
+
+def test_past_the_line_an_av_regains_v_max_at_the_configured_rate(planner):
+    f = Fleet(planner, d_follow=5.0, v_max=13.0, control_zone=400.0, regain_accel=0.5)
+    f.enter(AVReading("a", 1, 0.0, 10.0, INF))
+    f.broadcast(15.0, (1, 3), False, [AVReading("a", 1, 100.0, 10.0, INF)])
+    out = f.speeds(45.0, {"a": AVReading("a", 1, 401.0, 9.0, INF)}, dt=0.1)
+    assert out == {"a": pytest.approx(9.05)} and f.avs["a"].mode is Mode.REGAIN
+    assert f.speeds(60.0, {"a": AVReading("a", 1, 600.0, 13.0, INF)}) == {"a": -1.0}
+    assert f.avs["a"].mode is Mode.CROSSED and f.driven == []

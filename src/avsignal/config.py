@@ -287,9 +287,14 @@ class AVs:
     # [s] a green plan crosses at least this long after its green starts: a margin for
     # SUMO's Euler steps, since a planned AV's speed is commanded past SUMO's red check
     green_margin: float = 0.5
-    # P1 also prices regaining v_max after the line, linearly at the IDM accel (off: the
-    # paper's free-end P1; measured on a lone AV, pricing it made plans dip to cross fast
-    # and cost more u^2 than SUMO's IDM regain does)
+    # [m/s^2] past the line an AV regains v_max at this constant rate, then SUMO's IDM
+    # drives it; 0: SUMO's IDM at once. The paper jumps to v_max at no cost in u^2; in
+    # SUMO regaining costs ~1/2 a dv. Measured (50av, fixed, 1 h): at 0.5 or 1.0 m/s^2
+    # lone AVs spend less, but followers close in, fall back and brake hard (2-18 AV
+    # emergency-braking events an hour); with the IDM none.
+    regain_accel: float = 0.0
+    # P1 also prices regaining v_max after the line, linearly at regain_accel (off: the
+    # paper's free-end P1; measured on a lone AV, pricing it made plans dip to cross fast)
     price_regain: bool = False
 
     def __post_init__(self) -> None:
@@ -297,6 +302,7 @@ class AVs:
             object.__setattr__(self, "mode", _enum("avs.mode", self.mode, AVMode))
         for name in ("d_follow", "green_margin"):
             _check_number(f"avs.{name}", getattr(self, name), positive=False)
+        _check_number("avs.regain_accel", self.regain_accel, positive=False)
         if not isinstance(self.price_regain, bool):
             _fail("avs.price_regain", self.price_regain, "true or false")
 

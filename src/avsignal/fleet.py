@@ -9,9 +9,9 @@ The rules are the paper's (Section II-C):
   again keeps it; it solves P1 at the block start that announces its green.
 - A green plan is kept to the line. An AV that closes within ``d_follow`` of its leader
   drops its plan and follows SUMO's IDM for the rest of its trip (``fell_back``).
-- After crossing the stop line the AV is handed to SUMO's IDM, which takes it back to
-  v_max (the paper sets v = v_max at once; SUMO cannot jump, and the IDM's free-road
-  acceleration regains it at less u^2 than a constant-acceleration ramp).
+- After crossing the stop line the AV regains v_max: by SUMO's IDM (default), or at a
+  constant ``regain_accel`` and then by the IDM. The paper sets v = v_max at once, at no
+  cost in its integral of u^2; SUMO cannot jump (see ``avsignal.config.AVs``).
 - An AV that enters mid-block keeps its entry speed until the next block start, unless
   it closes within ``d_follow`` of its leader (then SUMO's IDM drives it).
 - A plan whose window passes with the AV still short of the line (it was held up) is
@@ -37,7 +37,11 @@ class Mode(enum.Enum):
     RED = "red"  # follows a P2 plan
     FREE = "free"  # follows SUMO's IDM for now (a follower; may plan later)
     IDM = "idm"  # fell back: follows SUMO's IDM for the rest of its trip
-    CROSSED = "crossed"  # past the stop line: drives at v_max
+    REGAIN = "regain"  # past the stop line: regains v_max at regain_accel
+    CROSSED = "crossed"  # back at v_max (or close behind a leader): SUMO's IDM drives it
+
+
+DRIVEN = (Mode.HOLD, Mode.GREEN, Mode.RED, Mode.REGAIN)  # the fleet sets their speed
 
 
 @dataclass(frozen=True)
@@ -77,6 +81,7 @@ class Fleet:
     v_max: float  # [m/s]
     control_zone: float  # [m] L_C, stop line position
     late_tolerance: float = 1.0  # [s] a green plan this long over with no crossing is dropped
+    regain_accel: float = 0.0  # [m/s^2] past the line, regain v_max at this rate (0: IDM)
     avs: dict[str, AVState] = field(default_factory=dict)
     _driven: set[str] = field(default_factory=set)  # HOLD, GREEN, RED: speed set each step
     _listening: set[str] = field(default_factory=set)  # HOLD, FREE, RED: may plan at t_k
@@ -84,7 +89,7 @@ class Fleet:
     def _set(self, st: AVState, mode: Mode) -> None:
         st.mode = mode
         vid = st.vehicle
-        (self._driven.add if mode in (Mode.HOLD, Mode.GREEN, Mode.RED)
+        (self._driven.add if mode in DRIVEN
          else self._driven.discard)(vid)
         (self._listening.add if mode in (Mode.HOLD, Mode.FREE, Mode.RED)
          else self._listening.discard)(vid)
@@ -116,10 +121,10 @@ class Fleet:
             st = self.avs.get(r.vehicle)
             if st is None:
                 st = self.avs[r.vehicle] = AVState(r.vehicle, Mode.FREE)
-            if st.mode in (Mode.IDM, Mode.CROSSED, Mode.GREEN):
+            if st.mode in (Mode.IDM, Mode.REGAIN, Mode.CROSSED, Mode.GREEN):
                 continue
             if r.pos >= self.control_zone:
-                self._set(st, Mode.CROSSED)
+                self._set(st, Mode.REGAIN)
                 continue
             if r.gap <= self.d_follow:
                 if st.mode is Mode.RED:
@@ -149,11 +154,17 @@ class Fleet:
         out: dict[str, float] = {}
         for vid, r in readings.items():
             st = self.avs[vid]
-            if st.mode not in (Mode.HOLD, Mode.GREEN, Mode.RED):
+            if st.mode not in DRIVEN:
                 continue
-            if r.pos >= self.control_zone:
-                self._set(st, Mode.CROSSED)
-                out[vid] = -1.0
+            if r.pos >= self.control_zone and st.mode is not Mode.REGAIN:
+                self._set(st, Mode.REGAIN)
+            if st.mode is Mode.REGAIN:
+                if (self.regain_accel == 0.0 or r.speed >= self.v_max - 1e-6
+                        or r.gap <= self.d_follow):
+                    self._set(st, Mode.CROSSED)  # SUMO's IDM from here on
+                    out[vid] = -1.0
+                else:
+                    out[vid] = min(self.v_max, r.speed + self.regain_accel * dt)
             elif r.gap <= self.d_follow:
                 if st.mode is Mode.HOLD:
                     self._set(st, Mode.FREE)

@@ -187,7 +187,8 @@ class ControlLoop:
         if sc.avs.mode is not AVMode.PLANNER or not any(a.vtype == "av" for a in self.arrivals):
             return None
         return Fleet(Planner.from_scenario(sc), d_follow=sc.avs.d_follow,
-                     v_max=sc.geometry.v_max, control_zone=sc.geometry.control_zone)
+                     v_max=sc.geometry.v_max, control_zone=sc.geometry.control_zone,
+                     regain_accel=sc.avs.regain_accel)
 
     def _av_readings(self, vids: list[str]) -> list[AVReading]:
         """Plain readings of AVs for the fleet (position from the CZ entry)."""

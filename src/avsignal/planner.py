@@ -465,7 +465,7 @@ class Planner:
         geo, tim, avs = scenario.geometry, scenario.timing, scenario.avs
         return cls(config or scenario.planner, geo.control_zone, geo.v_max, tim.block,
                    tim.delay_blocks * tim.block, tim.amber, green_margin=avs.green_margin,
-                   regain_accel=scenario.driver.accel if avs.price_regain else 0.0)
+                   regain_accel=avs.regain_accel if avs.price_regain else 0.0)
 
     # ---- public API ----------------------------------------------------------------
 
