@@ -27,6 +27,18 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", type=Path, required=True, help="run directory to write")
     sim.add_argument("--overwrite", action="store_true", help="replace an existing run")
     sim.add_argument("--progress", action="store_true", help="show a progress bar")
+    sim.add_argument("--policy", type=Path, help="policy.json for --controller qlearning")
+
+    tr = sub.add_parser("train", help="train the Q-learning agent (runs/<scenario>/seed<N>)")
+    tsrc = tr.add_mutually_exclusive_group()
+    tsrc.add_argument("--scenario", choices=sorted(SCENARIOS), default="50av")
+    tsrc.add_argument("--config", type=Path, help="TOML file mapping onto the config")
+    tr.add_argument("--seed", type=int, default=1, help="drives SUMO, demand and agent")
+    tr.add_argument("--blocks", type=int, help="budget in blocks (default: training.blocks)")
+    tr.add_argument("--out", type=Path, help="run directory (default runs/<scenario>/seed<N>)")
+    tr.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
+    tr.add_argument("--overwrite", action="store_true", help="discard an existing run")
+    tr.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     net = sub.add_parser("net", help="write the plain-XML sources and build the SUMO net")
     net.add_argument("--out", type=Path, default=Path("sumo_net"))
@@ -59,11 +71,30 @@ def main(argv: list[str] | None = None) -> int:
 
             sc = load_toml(args.config) if args.config else scenario(args.scenario)
             result = simulate(sc, args.controller, args.seed, args.duration, args.out,
-                              overwrite=args.overwrite, progress=args.progress)
+                              overwrite=args.overwrite, progress=args.progress,
+                              policy=args.policy)
             print(f"wrote {args.out} ({result.steps} steps in {result.wall_seconds:.1f} s)")
             for problem in safety_problems(result):
                 print(f"avsignal: warning: {problem} (see summary.json: safety)",
                       file=sys.stderr)
+        elif args.command == "train":
+            from dataclasses import replace
+
+            from avsignal.config import Training
+            from avsignal.training import train
+
+            sc = load_toml(args.config) if args.config else scenario(args.scenario)
+            if args.blocks is not None:
+                t = sc.training
+                sc = replace(sc, training=Training(args.blocks, t.episode_blocks,
+                                                   t.checkpoint_every))
+            out = args.out or Path("runs") / sc.name / f"seed{args.seed}"
+            summary = train(sc, args.seed, out, resume=args.resume, overwrite=args.overwrite,
+                            progress=not args.no_progress)
+            first, last = summary["first_10pct"], summary["last_10pct"]
+            print(f"wrote {out}: reward {first['reward']:+.3f} -> {last['reward']:+.3f}, "
+                  f"waiting {first['mean_waiting']:.1f} -> {last['mean_waiting']:.1f} s "
+                  "(first -> last 10 % of training)")
         elif args.command == "net":
             from avsignal.network import build_net
 

@@ -315,6 +315,60 @@ def _enum(where: str, value: Any, cls: type[enum.Enum]) -> Any:
 
 
 @dataclass(frozen=True)
+class QLearning:
+    """Tabular Watkins Q-learning over the discretised information state (Section III).
+
+    Choices (the paper gives none): alpha = 0.1, a constant step for a non-stationary
+    world (the demand is random, the other lanes' queues drift); gamma = 0.9, a horizon of
+    about 10 blocks (150 s: several cycles, well past the d_a = 2 blocks before an action
+    acts); epsilon decays exponentially from 1 to 0.05 with a time constant of 1000 blocks
+    (about 4 simulated hours), so most of a 40 h budget is spent near-greedy. The CZ count
+    of each lane is binned by ``count_edges`` (lower edges, the first 0): fine where one
+    vehicle more changes the choice, coarse near the CZ's jam capacity (~57 vehicles).
+    """
+
+    alpha: float = 0.1  # [-] learning rate
+    gamma: float = 0.9  # [-] discount per block
+    epsilon_start: float = 1.0  # [-] exploration rate at block 0
+    epsilon_end: float = 0.05  # [-] exploration floor
+    epsilon_decay: float = 1000.0  # [blocks] time constant of the exponential decay
+    count_edges: tuple[int, ...] = (0, 3, 8, 15, 25, 40)  # [veh] lower bin edges of X_k
+
+    def __post_init__(self) -> None:
+        for name in ("alpha", "gamma"):
+            v = getattr(self, name)
+            if not (0.0 < v <= 1.0) if name == "alpha" else not (0.0 <= v < 1.0):
+                _fail(f"qlearning.{name}", v, "in (0, 1]" if name == "alpha" else "in [0, 1)")
+        for name in ("epsilon_start", "epsilon_end"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                _fail(f"qlearning.{name}", getattr(self, name), "in [0, 1]")
+        _check_number("qlearning.epsilon_decay", self.epsilon_decay)
+        e = self.count_edges
+        if not e or e[0] != 0 or any(b <= a for a, b in zip(e, e[1:])):
+            _fail("qlearning.count_edges", list(e), "increasing integers starting at 0")
+
+    def epsilon(self, block: int) -> float:
+        """Exploration rate at training block ``block``."""
+        return self.epsilon_end + (self.epsilon_start - self.epsilon_end) * math.exp(
+            -block / self.epsilon_decay)
+
+
+@dataclass(frozen=True)
+class Training:
+    """The training run: one infinite-horizon run from an empty intersection (the paper's,
+    ``episode_blocks`` = 0), or episodes that each start from an empty intersection."""
+
+    blocks: int = 9600  # [blocks] budget: 9600 x 15 s = 40 simulated hours
+    episode_blocks: int = 0  # [blocks] episode length; 0: one run for the whole budget
+    checkpoint_every: int = 240  # [blocks] checkpoint interval (240 = 1 simulated hour)
+
+    def __post_init__(self) -> None:
+        _integer("training.blocks", self.blocks, 1)
+        _integer("training.episode_blocks", self.episode_blocks, 0)
+        _integer("training.checkpoint_every", self.checkpoint_every, 1)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """Everything a run needs besides the controller choice, the seed and the duration."""
 
@@ -327,6 +381,8 @@ class Scenario:
     fixed: FixedTime = field(default_factory=FixedTime)
     avs: AVs = field(default_factory=AVs)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
+    qlearning: QLearning = field(default_factory=QLearning)
+    training: Training = field(default_factory=Training)
 
     def __post_init__(self) -> None:
         if not self.name or not all(c.isalnum() or c in "-_." for c in self.name):

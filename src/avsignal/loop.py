@@ -68,6 +68,14 @@ class BlockRecord:
     outflow: int  # [veh] vehicles that left the box during the block
     in_system: int  # [veh] running at the block start
     blocked_arrivals: int  # [veh] arrivals due in the block while N_max was reached
+    waiting: tuple[float, ...] = (math.nan,) * 4  # [s] mean waiting time of those leaving
+    # the box in the block, per lane (NaN: none left)
+
+    @property
+    def mean_waiting(self) -> float:
+        """[s] mean over the lanes that had vehicles leave the box; NaN if none did."""
+        vals = [w for w in self.waiting if not math.isnan(w)]
+        return sum(vals) / len(vals) if vals else math.nan
 
 
 @dataclass(slots=True)
@@ -115,9 +123,11 @@ class ControlLoop:
 
     def __init__(self, scenario: Scenario, seed: int, duration: float, work_dir: Path,
                  gui: bool = False, sumo_extra: tuple[str, ...] = (),
-                 arrivals: tuple[demand_mod.Arrival, ...] | None = None) -> None:
+                 arrivals: tuple[demand_mod.Arrival, ...] | None = None,
+                 outputs: bool = True) -> None:
         """``arrivals`` replaces the seeded demand (a scripted experiment); default: the
-        scenario's Poisson demand drawn from ``seed``."""
+        scenario's Poisson demand drawn from ``seed``. ``outputs`` = False skips SUMO's
+        file outputs (tripinfo, signal states, statistics): training needs none."""
         if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
             raise ConfigError(f"--seed={seed!r}: must be an integer in [0, 2^31 - 1]")
         t = scenario.timing
@@ -130,6 +140,7 @@ class ControlLoop:
         self.sumo_extra = sumo_extra
         self.sim: Sumo | None = None
         self._scripted_arrivals = arrivals
+        self.outputs = outputs
 
     # --- set-up ---------------------------------------------------------------------------
     def reset(self) -> Observation:
@@ -154,11 +165,16 @@ class ControlLoop:
             "</additional>\n")
         self.tripinfo_path = self.work_dir / "tripinfo.xml"
         statistics = self.work_dir / "statistics.xml"
+        outputs = dict(tripinfo=self.tripinfo_path.resolve(), additional=(additional.resolve(),),
+                       extra=("--statistic-output", str(statistics.resolve())))
+        if not self.outputs:
+            outputs = dict(tripinfo=None, additional=(), extra=())
+            self.tripinfo_path = None
         self.sumo_run = SumoRun(
             net=net_path.resolve(), routes=self.routes_path.resolve(), step=t.step,
-            seed=self.seed, n_max=sc.demand.n_max, tripinfo=self.tripinfo_path.resolve(),
-            additional=(additional.resolve(),), gui=self.gui,
-            extra=("--statistic-output", str(statistics.resolve()), *self.sumo_extra))
+            seed=self.seed, n_max=sc.demand.n_max, tripinfo=outputs["tripinfo"],
+            additional=outputs["additional"], gui=self.gui,
+            extra=(*outputs["extra"], *self.sumo_extra))
         self._due: dict[int, list[str]] = defaultdict(list)
         self.vehicles: dict[str, VehicleRecord] = {}
         for a in self.arrivals:
@@ -268,7 +284,7 @@ class ControlLoop:
         sim.install_program(self.net.tl_id, self.schedule.phases(block, prev))
         if self.fleet is not None:
             self._broadcast(block, obs.time)
-        outflow, blocked = self._run_steps(block, block_states(block, prev, t))
+        outflow, blocked, waiting = self._run_steps(block, block_states(block, prev, t))
         next_queues, _ = sim.lane_counts(self._cz_lanes)
         w = self.scenario.reward.weights
         # Eq. 12: g = ||W X_k||_1 - ||W X_{k+1}||_1 (counts are >= 0, W diagonal >= 0).
@@ -277,7 +293,7 @@ class ControlLoop:
             block=block.index, t_start=obs.time, decided=int(block.decided),
             applied=int(block.applied), amber=block.amber, queues=obs.queues,
             halting=obs.halting, reward=reward, outflow=outflow, in_system=in_system,
-            blocked_arrivals=blocked))
+            blocked_arrivals=blocked, waiting=waiting))
         self._obs = self._observe()
         return self._obs
 
@@ -293,6 +309,8 @@ class ControlLoop:
         waiting = self._unflagged_waiting
         box_lanes = [self.net.box_lane[j] for j in ARMS]
         outflow = blocked = 0
+        wait_sum, wait_n = [0.0] * 4, [0] * 4
+        free_flow = self.scenario.geometry.free_flow_to_box_exit
         fleet = self.fleet
         for i in range(len(expected)):
             if fleet is not None:
@@ -350,12 +368,17 @@ class ControlLoop:
                         v = vehicles[vid]
                         v.box_enter = now
                         v.entered_on_red = state[arm - 1] == "r"
-            for vid in in_box - now_in_box:
-                vehicles[vid].box_exit = now
+            for vid in sorted(in_box - now_in_box):
+                v = vehicles[vid]
+                v.box_exit = now
                 outflow += 1
+                # Eq. 2's waiting time, summed per lane for the block's record
+                wait_sum[v.lane - 1] += now - v.depart - free_flow
+                wait_n[v.lane - 1] += 1
             in_box = now_in_box
         self._in_box = in_box
-        return outflow, blocked
+        waiting = tuple(s / n if n else math.nan for s, n in zip(wait_sum, wait_n))
+        return outflow, blocked, waiting
 
     # --- end ------------------------------------------------------------------------------
     def close(self) -> None:

@@ -32,6 +32,7 @@ BLOCK_COLUMNS = (
     ["block", "t_start", "decided", "applied", "amber"]
     + [f"queue_{j}" for j in ARMS] + [f"halting_{j}" for j in ARMS]
     + ["reward", "outflow", "in_system", "blocked_arrivals"]
+    + [f"waiting_{j}" for j in ARMS]
 )
 # summary.json fields that measure the machine, not the run (besides planner.solve_ms)
 WALL_CLOCK_FIELDS = ("wall_seconds", "steps_per_wall_second")
@@ -55,6 +56,7 @@ def blocks_frame(result: RunResult) -> pd.DataFrame:
         row.update({f"halting_{j}": h for j, h in zip(ARMS, b.halting)})
         row.update(reward=b.reward, outflow=b.outflow, in_system=b.in_system,
                    blocked_arrivals=b.blocked_arrivals)
+        row.update({f"waiting_{j}": w for j, w in zip(ARMS, b.waiting)})
         rows.append(row)
     return pd.DataFrame(rows, columns=BLOCK_COLUMNS)
 
@@ -174,6 +176,11 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
     """summary.json: the run's headline numbers (see README for each definition)."""
     sim_s = result.steps * result.scenario.timing.step
     exited = vehicles[vehicles["box_exit"].notna()]
+    inserted = vehicles[vehicles["depart"].notna()]
+    free = result.scenario.geometry.free_flow_to_box_exit
+    waiting = inserted["waiting_time"].fillna((sim_s - inserted["depart"] - free).clip(lower=0))
+    total_delay = vehicles["total_delay"].fillna(
+        (sim_s - vehicles["scheduled_depart"] - free).clip(lower=0))
     done = vehicles[vehicles["arrival"].notna()]
     per_vtype = {}
     for vt in ("av", "hdv"):
@@ -201,12 +208,19 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
         "vehicles_inserted": int(vehicles["depart"].notna().sum()),
         "throughput": int(len(exited)),
         "throughput_per_hour": len(exited) * 3600.0 / sim_s if sim_s else None,
+        # Vehicles still short of the box exit at the end count with the waiting they have
+        # accrued (a lower bound): a policy that starves a lane cannot hide its queue.
         "mean_waiting_time": {
+            **{j: float(waiting.loc[inserted["lane"] == int(j)].mean()) for j in lanes},
+            "all": float(waiting.mean()),
+        },
+        "mean_waiting_time_exited": {
             **{j: float(exited.loc[exited["lane"] == int(j), "waiting_time"].mean())
                for j in lanes},
             "all": float(exited["waiting_time"].mean()),
         },
-        "mean_total_delay": float(exited["total_delay"].mean()),
+        "mean_total_delay": float(total_delay.mean()),
+        "throughput_per_lane": {j: int((exited["lane"] == int(j)).sum()) for j in lanes},
         "mean_queue": {
             **{j: float(blocks[f"queue_{j}"].mean()) for j in lanes},
             "all": float(blocks[[f"queue_{j}" for j in lanes]].sum(axis=1).mean()),
@@ -232,10 +246,12 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
                                       for vt in per_vtype},
         },
         "definitions": {
-            "waiting_time": "box_exit - depart - (L_C + L_M) / v_free [s], vehicles that left "
-                            "the box within the run",
+            "waiting_time": "box_exit - depart - (L_C + L_M) / v_free [s]; a vehicle still "
+                            "short of the box exit at the end counts with max(0, end - depart"
+                            " - (L_C + L_M) / v_free); _exited: those that left the box only",
             "mean_queue": "mean over block starts of the CZ vehicle count [veh]",
-            "total_delay": "waiting_time counted from the scheduled arrival [s]",
+            "total_delay": "waiting_time counted from the scheduled arrival [s], censored "
+                           "likewise (never-inserted arrivals included)",
             "hard_braking": "a step with deceleration above the driver's comfortable decel b",
             "emergency_braking": "braking at emergencyDecel; an event is a run of such steps, "
                                  "as SUMO's warnings and statistics count them",

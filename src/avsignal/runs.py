@@ -76,11 +76,12 @@ def write_run_dir(result: RunResult, loop: ControlLoop, staging: Path, out: Path
 
 
 def simulate(scenario: Scenario, controller_name: str, seed: int, duration: float, out: Path,
-             overwrite: bool = False, progress: bool = False) -> RunResult:
+             overwrite: bool = False, progress: bool = False,
+             policy: Path | None = None) -> RunResult:
     """Run ``controller_name`` on ``scenario`` headless and write the run directory ``out``."""
     out = Path(out)
     check_out_dir(out, overwrite)
-    controller = make_controller(controller_name, scenario)
+    controller = make_controller(controller_name, scenario, policy=policy)
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.staging-", dir=out.parent))
     try:

@@ -1,0 +1,254 @@
+"""Training the delayed-action Q-learning agent on the environment, with exact resume.
+
+The paper trains one infinite-horizon run from an empty intersection
+(``training.episode_blocks`` = 0); episodes are supported too. A training run directory
+holds ``policy.json``, ``training.csv`` (one row per block), the learning-curve figures,
+``summary.json`` and ``checkpoints/``.
+
+Resume is exact: a checkpoint holds the agent (Q-table, step count, its generator's state)
+and the actions taken since the current episode started; ``--resume`` rebuilds that episode
+and replays those actions (SUMO is deterministic for one seed), then learns on. A resumed
+training therefore writes the same ``policy.json`` as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from avsignal.config import ConfigError, Scenario, scenario_from_dict
+from avsignal.controllers.qlearning import QLearningAgent, QTable, save_policy
+from avsignal.env import AVSignalEnv, episode_seed
+from avsignal.files import atomic_write
+from avsignal.loop import ARMS, rng_streams
+from avsignal.sumo import sumo_version
+
+CHECKPOINT_SCHEMA = "avsignal.checkpoint"
+CHECKPOINT_VERSION = 1
+COLUMNS = (["block", "episode", "action", "reward", "cumulative_reward",
+            "average_cumulative_reward"]
+           + [f"waiting_{j}" for j in ARMS] + ["mean_waiting"]
+           + [f"queue_{j}" for j in ARMS] + ["epsilon", "td_error"])
+
+
+@dataclass
+class TrainState:
+    """Where a training run stands (what a checkpoint stores besides the agent)."""
+
+    block: int = 0  # next training block to run
+    episode: int = 0
+    episode_start: int = 0  # training block at which the current episode started
+    cumulative_reward: float = 0.0
+
+    def episode_length(self, sc: Scenario) -> int:
+        t = sc.training
+        return t.episode_blocks or t.blocks
+
+
+def _checkpoint(path: Path, sc: Scenario, seed: int, st: TrainState,
+                agent: QLearningAgent, actions: list[int]) -> None:
+    data = {
+        "schema": CHECKPOINT_SCHEMA, "schema_version": CHECKPOINT_VERSION,
+        "scenario": sc.to_dict(), "seed": seed,
+        "block": st.block, "episode": st.episode, "episode_start": st.episode_start,
+        "cumulative_reward": st.cumulative_reward, "episode_actions": actions,
+        "agent": {"steps": agent.steps, "rng": agent.rng.bit_generator.state,
+                  "q": agent.table.to_json()},
+    }
+    atomic_write(path, json.dumps(data) + "\n")
+
+
+def _load_checkpoint(run_dir: Path, sc: Scenario, seed: int):
+    files = sorted((run_dir / "checkpoints").glob("block*.json"))
+    if not files:
+        raise ConfigError(f"--resume: {str(run_dir)!r} has no checkpoints to resume from")
+    where = f"--resume={str(files[-1])!r}"
+    try:
+        data = json.loads(files[-1].read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"{where}: must be a complete checkpoint ({exc})") from None
+    if data.get("schema") != CHECKPOINT_SCHEMA or data.get("schema_version") != \
+            CHECKPOINT_VERSION:
+        raise ConfigError(f"{where}: must be an avsignal checkpoint, version "
+                          f"{CHECKPOINT_VERSION}")
+    if scenario_from_dict(data["scenario"], base=Scenario()) != sc or data["seed"] != seed:
+        raise ConfigError(f"{where}: was made with another configuration or seed")
+    st = TrainState(data["block"], data["episode"], data["episode_start"],
+                    data["cumulative_reward"])
+    return st, data["agent"], list(data["episode_actions"])
+
+
+def _row(st: TrainState, action: int, reward: float, rec, agent, td: float) -> dict:
+    row = {"block": st.block, "episode": st.episode, "action": action, "reward": reward,
+           "cumulative_reward": st.cumulative_reward,
+           "average_cumulative_reward": st.cumulative_reward / (st.block + 1)}
+    row.update({f"waiting_{j}": w for j, w in zip(ARMS, rec.waiting)})
+    row["mean_waiting"] = rec.mean_waiting
+    row.update({f"queue_{j}": q for j, q in zip(ARMS, rec.queues)})
+    row.update(epsilon=agent.epsilon, td_error=td)
+    return row
+
+
+def _csv_rows(rows: list[dict]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
+    for r in rows:
+        w.writerow({k: (f"{v:.9g}" if isinstance(v, float) else v) for k, v in r.items()})
+    return buf.getvalue()
+
+
+def train(sc: Scenario, seed: int, out: Path, resume: bool = False, overwrite: bool = False,
+          progress: bool = True) -> dict:
+    """Train on ``sc`` with ``seed`` into ``out``; returns the training summary."""
+    out = Path(out)
+    if out.exists() and any(out.iterdir()) and not (resume or overwrite):
+        raise ConfigError(f"--out={str(out)!r}: holds a training run; pass --resume to "
+                          "continue it or --overwrite to start again")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
+        raise ConfigError(f"--seed={seed!r}: must be an integer in [0, 2^31 - 1]")
+    if resume:
+        st, agent_data, actions = _load_checkpoint(out, sc, seed)
+        rng = np.random.default_rng()
+        rng.bit_generator.state = agent_data["rng"]
+        agent = QLearningAgent(sc.qlearning, sc.timing.delay_blocks, rng,
+                               QTable.from_json(agent_data["q"], "checkpoint"),
+                               agent_data["steps"])
+        csv_path = out / "training.csv"
+        lines = csv_path.read_text().splitlines(keepends=True) if csv_path.exists() else []
+        head, rows_text = (lines[0] if lines else ",".join(COLUMNS) + "\n"), lines[1:st.block + 1]
+        if len(rows_text) != st.block:
+            raise ConfigError(f"--resume: training.csv has {len(rows_text)} rows before the "
+                              f"checkpoint at block {st.block}")
+        logged = head + "".join(rows_text)
+    else:
+        if overwrite and out.exists():
+            for p in sorted(out.rglob("*"), reverse=True):
+                p.unlink() if p.is_file() else p.rmdir()
+        st, actions = TrainState(), []
+        agent = QLearningAgent(sc.qlearning, sc.timing.delay_blocks, rng_streams(seed)["agent"])
+        logged = ",".join(COLUMNS) + "\n"
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    total, ep_len, every = sc.training.blocks, st.episode_length(sc), sc.training.checkpoint_every
+    env = AVSignalEnv(sc, seed=seed, episode_blocks=ep_len)
+    env.episode = st.episode - 1
+    wall0 = time.perf_counter()
+    pending_rows: list[dict] = []
+    try:
+        obs, info = env.reset()
+        for a in actions:  # exact replay of the current episode up to the checkpoint
+            obs, *_ = env.step(a)
+        state = agent.state(env.loop.observation.queues, env.loop.observation.pending)
+        bar = range(st.block, total)
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(bar, initial=st.block, total=total, unit="block",
+                       desc=f"train {sc.name} seed{seed}")
+        recent: list[float] = []
+        for _ in bar:
+            action = agent.act(state)
+            obs, reward, _, truncated, info = env.step(action)
+            nxt = env.loop.observation
+            next_state = agent.state(nxt.queues, nxt.pending)
+            td = agent.learn(state, action, reward, next_state)
+            st.cumulative_reward += reward
+            pending_rows.append(_row(st, action, reward, env.loop.blocks[-1], agent, td))
+            actions.append(action)
+            recent = (recent + [reward])[-240:]
+            st.block += 1
+            state = next_state
+            if progress:
+                bar.set_postfix(reward=f"{np.mean(recent):+.2f}", eps=f"{agent.epsilon:.3f}")
+            if truncated and st.block < total:
+                st.episode += 1
+                st.episode_start, actions = st.block, []
+                env.reset()
+                o = env.loop.observation
+                state = agent.state(o.queues, o.pending)
+            if st.block % every == 0 or st.block == total:
+                logged += _csv_rows(pending_rows)
+                pending_rows = []
+                atomic_write(out / "training.csv", logged)
+                _checkpoint(out / "checkpoints" / f"block{st.block:07d}.json", sc, seed, st,
+                            agent, actions)
+    finally:
+        env.close()
+    wall = time.perf_counter() - wall0
+    seeds = [episode_seed(seed, e) for e in range(st.episode + 1)]
+    training = {"seed": seed, "blocks": total, "episode_blocks": sc.training.episode_blocks,
+                "episodes": st.episode + 1, "episode_seeds": seeds,
+                "simulated_hours": total * sc.timing.block / 3600.0}
+    save_policy(out / "policy.json", agent.table, sc, training, sumo_version())
+    log = pd.read_csv(out / "training.csv")
+    summary = learning_summary(log)
+    summary.update(training=training, wall_seconds_this_session=wall,
+                   states_visited=len(agent.table.values))
+    atomic_write(out / "summary.json", json.dumps(_finite(summary), indent=2) + "\n")
+    learning_figures(log, out, sc.name)
+    return summary
+
+
+def learning_summary(log: pd.DataFrame) -> dict:
+    """The learning curve's first and last 10 % (reward, waiting time, queue)."""
+    n = max(1, len(log) // 10)
+    first, last = log.iloc[:n], log.iloc[-n:]
+    queue = [f"queue_{j}" for j in ARMS]
+
+    def part(df):
+        return {"reward": float(df["reward"].mean()),
+                "mean_waiting": float(df["mean_waiting"].mean()),
+                "queue": float(df[queue].sum(axis=1).mean())}
+
+    return {"blocks_logged": int(len(log)), "first_10pct": part(first), "last_10pct": part(last)}
+
+
+def _finite(obj):
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def learning_figures(log: pd.DataFrame, out: Path, name: str, window: int = 240) -> None:
+    """The paper's Fig. 2 (waiting time per lane, average cumulative reward) and Fig. 3
+    (queue length per lane) over training, as PNG; running means over ``window`` blocks."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    hours = (log["block"] + 1) * 15.0 / 3600.0
+    roll = dict(window=min(window, max(1, len(log))), min_periods=1)
+    panels = [
+        ("fig2_waiting.png", "average waiting time [s]", [f"waiting_{j}" for j in ARMS]),
+        ("fig3_queues.png", "average queue length [veh]", [f"queue_{j}" for j in ARMS]),
+    ]
+    for fname, ylabel, cols in panels:
+        fig, ax = plt.subplots(figsize=(7, 3.5), dpi=110)
+        for j, c in zip(ARMS, cols):
+            ax.plot(hours, log[c].rolling(**roll).mean(), label=f"lane {j}", lw=1)
+        ax.set(xlabel="training time [simulated h]", ylabel=ylabel, title=f"{name}: {ylabel}")
+        ax.legend(ncol=4, fontsize=8)
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+        fig.savefig(out / fname)
+        plt.close(fig)
+    fig, ax = plt.subplots(figsize=(7, 3.5), dpi=110)
+    ax.plot(hours, log["average_cumulative_reward"], lw=1, label="cumulative / blocks")
+    ax.plot(hours, log["reward"].rolling(**roll).mean(), lw=1, label=f"running mean ({window})")
+    ax.set(xlabel="training time [simulated h]", ylabel="reward [veh / block]",
+           title=f"{name}: average cumulative reward")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "fig2_reward.png")
+    plt.close(fig)
