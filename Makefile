@@ -9,7 +9,7 @@ CONTROLLER ?= fixed
 SEED ?= 1
 DURATION ?= 3600
 
-.PHONY: venv test test-slow lint net simulate bench bench-planner bench-loop clean
+.PHONY: venv test test-slow lint net simulate train replay bench bench-planner bench-loop clean
 
 venv: $(STAMP)
 
@@ -37,6 +37,15 @@ simulate: $(STAMP)
 	    --duration $(DURATION) --out runs/$(SCENARIO)/$(CONTROLLER)-seed$(SEED) --overwrite
 
 # Ratios against baselines measured in the same run; never timed assertions.
+# Train the Q-learning agent (default budget: 40 simulated hours) -> runs/$(SCENARIO)/seed$(SEED)/
+train: $(STAMP)
+	$(BIN)/avsignal train --scenario $(SCENARIO) --seed $(SEED) $(if $(RESUME),--resume)
+
+# Watch a policy in sumo-gui (needs a display; headless: xvfb-run make replay POLICY=...)
+POLICY ?= runs/$(SCENARIO)/seed$(SEED)/policy.json
+replay: $(STAMP)
+	$(BIN)/avsignal replay --scenario $(SCENARIO) --seed $(SEED) --policy $(POLICY)
+
 bench: bench-planner bench-loop
 
 bench-planner: $(STAMP)

@@ -40,6 +40,17 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--overwrite", action="store_true", help="discard an existing run")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
 
+    rp = sub.add_parser("replay", help="watch a controller or a policy in sumo-gui")
+    rsrc = rp.add_mutually_exclusive_group()
+    rsrc.add_argument("--scenario", choices=sorted(SCENARIOS), default="50av")
+    rsrc.add_argument("--config", type=Path, help="TOML file mapping onto the config")
+    rp.add_argument("--policy", type=Path, help="policy.json (implies --controller qlearning)")
+    rp.add_argument("--controller", choices=sorted(CONTROLLERS), default=None)
+    rp.add_argument("--seed", type=int, default=1)
+    rp.add_argument("--duration", type=float, default=900.0, help="[s] simulated time")
+    rp.add_argument("--screenshot", type=Path, help="save the final view as PNG")
+    rp.add_argument("--delay", type=int, default=20, help="[ms] sumo-gui delay per step")
+
     net = sub.add_parser("net", help="write the plain-XML sources and build the SUMO net")
     net.add_argument("--out", type=Path, default=Path("sumo_net"))
     net.add_argument("--config", type=Path, help="TOML file whose geometry to build")
@@ -95,6 +106,16 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {out}: reward {first['reward']:+.3f} -> {last['reward']:+.3f}, "
                   f"waiting {first['mean_waiting']:.1f} -> {last['mean_waiting']:.1f} s "
                   "(first -> last 10 % of training)")
+        elif args.command == "replay":
+            from avsignal.runs import replay
+
+            sc = load_toml(args.config) if args.config else scenario(args.scenario)
+            name = args.controller or ("qlearning" if args.policy else "fixed")
+            result = replay(sc, name, args.seed, args.duration, policy=args.policy,
+                            screenshot=args.screenshot, delay_ms=args.delay)
+            print(f"replayed {result.steps} steps of {sc.name} with {name}")
+            for problem in safety_problems(result):
+                print(f"avsignal: warning: {problem}", file=sys.stderr)
         elif args.command == "net":
             from avsignal.network import build_net
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import time
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -124,10 +125,13 @@ class ControlLoop:
     def __init__(self, scenario: Scenario, seed: int, duration: float, work_dir: Path,
                  gui: bool = False, sumo_extra: tuple[str, ...] = (),
                  arrivals: tuple[demand_mod.Arrival, ...] | None = None,
-                 outputs: bool = True) -> None:
+                 outputs: bool = True,
+                 on_step: Callable[[Sumo, str], None] | None = None) -> None:
         """``arrivals`` replaces the seeded demand (a scripted experiment); default: the
         scenario's Poisson demand drawn from ``seed``. ``outputs`` = False skips SUMO's
-        file outputs (tripinfo, signal states, statistics): training needs none."""
+        file outputs (tripinfo, signal states, statistics): training needs none.
+        ``on_step(sim, state)`` is called after every step with the light's state (the
+        sumo-gui replay uses it to paint the lights)."""
         if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
             raise ConfigError(f"--seed={seed!r}: must be an integer in [0, 2^31 - 1]")
         t = scenario.timing
@@ -141,6 +145,7 @@ class ControlLoop:
         self.sim: Sumo | None = None
         self._scripted_arrivals = arrivals
         self.outputs = outputs
+        self.on_step = on_step
 
     # --- set-up ---------------------------------------------------------------------------
     def reset(self) -> Observation:
@@ -322,6 +327,8 @@ class ControlLoop:
             now = (step - 1) * dt
             state = sim.tls_state(tl)
             monitor.observe(state, expected[i])
+            if self.on_step is not None:
+                self.on_step(sim, state)
             departed = sim.departed()
             for vid in departed:
                 vehicles[vid].depart = now

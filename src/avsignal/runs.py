@@ -91,3 +91,71 @@ def simulate(scenario: Scenario, controller_name: str, seed: int, duration: floa
         return result
     finally:
         shutil.rmtree(staging, ignore_errors=True)
+
+
+GUI_SETTINGS = """<viewsettings>
+    <scheme name="avsignal">
+        <background backgroundColor="white" showGrid="0"/>
+        <edges laneEdgeMode="0" laneShowBorders="1" showLinkDecals="1"
+               laneWidthExaggeration="3"/>
+        <vehicles vehicleMode="0" vehicleQuality="2" vehicle_exaggeration="2" vehicle_minSize="2"
+                  showBlinker="1"/>
+        <pois poiSize="6" poi_exaggeration="1"/>
+        <junctions junctionMode="0" drawLinkTLIndex="0" drawLinkJunctionIndex="0"
+                   junction_exaggeration="1"/>
+    </scheme>
+    <viewport zoom="{zoom}" x="0" y="0"/>
+    <delay value="{delay}"/>
+</viewsettings>
+"""
+
+
+class _LightPainter:
+    """Four big lamps beside the stop lines in sumo-gui, painted with the light's state."""
+
+    COLORS = {"G": (0, 200, 0, 255), "g": (0, 200, 0, 255), "y": (255, 190, 0, 255),
+              "r": (230, 0, 0, 255)}
+    HEADING = {1: (1, 0), 2: (0, 1), 3: (-1, 0), 4: (0, -1)}  # arm j's direction of travel
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.box = scenario.geometry.box
+        self.last: str | None = None
+
+    def __call__(self, sim, state: str) -> None:
+        if self.last is None:
+            for j, (hx, hy) in self.HEADING.items():
+                back, right = self.box / 2 + 8.0, 9.0  # before the line, right of the lane
+                sim.add_poi(f"lamp{j}", -back * hx + right * hy, -back * hy - right * hx,
+                            self.COLORS[state[j - 1]])
+        elif state != self.last:
+            for j in self.HEADING:
+                if state[j - 1] != self.last[j - 1]:
+                    sim.set_poi_color(f"lamp{j}", self.COLORS[state[j - 1]])
+        self.last = state
+
+
+def replay(scenario: Scenario, controller_name: str, seed: int, duration: float,
+           policy: Path | None = None, screenshot: Path | None = None,
+           delay_ms: int = 20) -> RunResult:
+    """The same run in sumo-gui, driven through traci: the lights, the AVs (blue) and the
+    HDVs (yellow) around the junction. ``screenshot`` saves the view at the end."""
+    controller = make_controller(controller_name, scenario, policy=policy)
+    with tempfile.TemporaryDirectory(prefix="avsignal-replay-") as tmp:
+        settings = Path(tmp) / "view.xml"
+        g = scenario.geometry
+        zoom = 100.0 * 2000.0 / (2 * g.control_zone + g.box)  # the box and ~250 m of CZ
+        settings.write_text(GUI_SETTINGS.format(zoom=f"{zoom:.0f}", delay=delay_ms))
+        extra = ("--gui-settings-file", str(settings), "--start", "true",
+                 "--quit-on-end", "true", "--window-size", "1000,1000")
+        lights = _LightPainter(scenario)
+        loop = ControlLoop(scenario, seed, duration, Path(tmp) / "run", gui=True,
+                           sumo_extra=extra, on_step=lights)
+        try:
+            obs = loop.reset()
+            while not loop.done:
+                if screenshot is not None and loop.block == loop.n_blocks - 1:
+                    loop.sim.screenshot(Path(screenshot).resolve())  # taken at the next step
+                obs = loop.step_block(controller.decide(obs))
+            return loop.result(controller.name)
+        finally:
+            loop.close()

@@ -184,6 +184,13 @@ class Sumo:
         """Save the sumo-gui view as an image (gui runs only); written at the next step."""
         self._api.gui.screenshot(view, str(path))
 
+    def add_poi(self, poi: str, x: float, y: float, color: tuple[int, int, int, int]) -> None:
+        """A point of interest (sumo-gui decoration) at (x, y) [m]."""
+        self._api.poi.add(poi, x, y, color, layer=10, width=8.0, height=8.0)
+
+    def set_poi_color(self, poi: str, color: tuple[int, int, int, int]) -> None:
+        self._api.poi.setColor(poi, color)
+
     def close(self) -> None:
         if self._open:
             self._api.close()

@@ -1,0 +1,39 @@
+"""The sumo-gui replay under a virtual screen (xvfb-run, installed by .ci/run)."""
+
+import shutil
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from matplotlib import image
+
+from avsignal.config import Training, scenario
+from avsignal.training import train
+
+pytestmark = pytest.mark.skipif(shutil.which("xvfb-run") is None,
+                                reason="xvfb-run missing (.ci/run installs xvfb)")
+
+
+def test_replay_shows_the_lights_and_the_vehicles(tmp_path):
+    sc = replace(scenario("50av"), name="tiny", training=Training(8, 0, 8))
+    train(sc, 1, tmp_path / "train", progress=False)
+    shot = tmp_path / "view.png"
+    res = subprocess.run(
+        ["xvfb-run", "-a", "-s", "-screen 0 1280x1024x24", sys.executable, "-m",
+         "avsignal.cli", "replay", "--scenario", "50av", "--policy",
+         str(tmp_path / "train" / "policy.json"), "--duration", "90", "--delay", "0",
+         "--screenshot", str(shot)],
+        capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert "replayed 900 steps of 50av with qlearning" in res.stdout
+    img = image.imread(shot)[..., :3]
+    assert img.shape[0] >= 500 and img.shape[1] >= 500
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    assert img.std() > 0.1  # not blank
+    assert ((g > 0.7) & (r < 0.2) & (b < 0.2)).sum() > 50  # a green lamp
+    assert ((r > 0.8) & (g < 0.2) & (b < 0.2)).sum() > 50  # a red lamp
+    assert ((b > 0.8) & (r < 0.2)).sum() > 20  # AVs (blue)
+    assert ((r > 0.9) & (g > 0.7) & (b < 0.2)).sum() > 20  # HDVs (yellow)
+    assert len(np.unique((img * 255).astype(int).reshape(-1, 3), axis=0)) > 10
