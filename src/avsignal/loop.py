@@ -19,6 +19,7 @@ import numpy as np
 from avsignal import demand as demand_mod
 from avsignal import network
 from avsignal.config import AVMode, ConfigError, Pair, Scenario, whole_steps
+from avsignal.controllers.actuated import SumoProgram
 from avsignal.files import atomic_write
 from avsignal.fleet import AVReading, Fleet
 from avsignal.planner import Planner
@@ -126,12 +127,15 @@ class ControlLoop:
                  gui: bool = False, sumo_extra: tuple[str, ...] = (),
                  arrivals: tuple[demand_mod.Arrival, ...] | None = None,
                  outputs: bool = True,
-                 on_step: Callable[[Sumo, str], None] | None = None) -> None:
+                 on_step: Callable[[Sumo, str], None] | None = None,
+                 program: SumoProgram | None = None) -> None:
         """``arrivals`` replaces the seeded demand (a scripted experiment); default: the
         scenario's Poisson demand drawn from ``seed``. ``outputs`` = False skips SUMO's
         file outputs (tripinfo, signal states, statistics): training needs none.
         ``on_step(sim, state)`` is called after every step with the light's state (the
-        sumo-gui replay uses it to paint the lights)."""
+        sumo-gui replay uses it to paint the lights). ``program``: SUMO runs this program
+        of its own (the actuated baseline); no decision is committed, AVs get no
+        announcement, and blocks.csv's ``decided`` is 0."""
         if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
             raise ConfigError(f"--seed={seed!r}: must be an integer in [0, 2^31 - 1]")
         t = scenario.timing
@@ -146,6 +150,7 @@ class ControlLoop:
         self._scripted_arrivals = arrivals
         self.outputs = outputs
         self.on_step = on_step
+        self.program = program
 
     # --- set-up ---------------------------------------------------------------------------
     def reset(self) -> Observation:
@@ -169,11 +174,16 @@ class ControlLoop:
             f'dest="{self.tls_path.resolve()}"/>\n'
             "</additional>\n")
         self.tripinfo_path = self.work_dir / "tripinfo.xml"
+        own = ()
+        if self.program is not None:
+            own = (self.work_dir / "program.add.xml",)
+            atomic_write(own[0], f"<additional>\n{self.program.xml}</additional>\n")
         statistics = self.work_dir / "statistics.xml"
-        outputs = dict(tripinfo=self.tripinfo_path.resolve(), additional=(additional.resolve(),),
+        outputs = dict(tripinfo=self.tripinfo_path.resolve(),
+                       additional=(additional.resolve(), *(p.resolve() for p in own)),
                        extra=("--statistic-output", str(statistics.resolve())))
         if not self.outputs:
-            outputs = dict(tripinfo=None, additional=(), extra=())
+            outputs = dict(tripinfo=None, additional=tuple(p.resolve() for p in own), extra=())
             self.tripinfo_path = None
         self.sumo_run = SumoRun(
             net=net_path.resolve(), routes=self.routes_path.resolve(), step=t.step,
@@ -194,6 +204,8 @@ class ControlLoop:
         self.max_in_system = 0
         self._wall0 = time.perf_counter()
         self.sim = Sumo(self.sumo_run)
+        if self.program is not None:
+            self.sim.set_program(self.net.tl_id, self.program.program_id)
         self._cz_lanes = [self.net.cz_lane[j] for j in ARMS]
         self._cz_lane_arm = {self.net.cz_lane[j]: j for j in ARMS}
         self._in_box: set[str] = set()
@@ -205,7 +217,8 @@ class ControlLoop:
 
     def _make_fleet(self) -> Fleet | None:
         sc = self.scenario
-        if sc.avs.mode is not AVMode.PLANNER or not any(a.vtype == "av" for a in self.arrivals):
+        if (sc.avs.mode is not AVMode.PLANNER or self.program is not None
+                or not any(a.vtype == "av" for a in self.arrivals)):
             return None
         return Fleet(Planner.from_scenario(sc), d_follow=sc.avs.d_follow,
                      v_max=sc.geometry.v_max, control_zone=sc.geometry.control_zone,
@@ -278,31 +291,41 @@ class ControlLoop:
             previous=self.schedule.previous)
 
     # --- one block ------------------------------------------------------------------------
-    def step_block(self, decision: Pair) -> Observation:
-        """Commit ``decision`` for block k + d_a, run block k in SUMO, observe block k + 1."""
+    def step_block(self, decision: Pair | None) -> Observation:
+        """Commit ``decision`` for block k + d_a, run block k in SUMO, observe block k + 1.
+
+        With a SUMO ``program`` the decision is ignored (None) and SUMO's program runs on.
+        """
         assert self.sim is not None and not self.done, "reset() first; run ended"
         sim, t = self.sim, self.scenario.timing
         obs = self._obs
         in_system = sim.running()
-        prev = self.schedule.previous
-        block = self.schedule.commit(Pair(decision))
-        sim.install_program(self.net.tl_id, self.schedule.phases(block, prev))
-        if self.fleet is not None:
-            self._broadcast(block, obs.time)
-        outflow, blocked, waiting = self._run_steps(block, block_states(block, prev, t))
+        if self.program is None:
+            prev = self.schedule.previous
+            block = self.schedule.commit(Pair(decision))
+            sim.install_program(self.net.tl_id, self.schedule.phases(block, prev))
+            if self.fleet is not None:
+                self._broadcast(block, obs.time)
+            expected = block_states(block, prev, t)
+            decided, applied = int(block.decided), int(block.applied)
+        else:
+            state = sim.tls_state(self.net.tl_id)
+            expected = [None] * t.block_steps
+            decided, applied = 0, int(Pair.P13 if state[0] != "r" else Pair.P24)
+        outflow, blocked, waiting, amber = self._run_steps(expected)
         next_queues, _ = sim.lane_counts(self._cz_lanes)
         w = self.scenario.reward.weights
         # Eq. 12: g = ||W X_k||_1 - ||W X_{k+1}||_1 (counts are >= 0, W diagonal >= 0).
         reward = float(np.dot(w, obs.queues) - np.dot(w, next_queues))
         self.blocks.append(BlockRecord(
-            block=block.index, t_start=obs.time, decided=int(block.decided),
-            applied=int(block.applied), amber=block.amber, queues=obs.queues,
+            block=self.block, t_start=obs.time, decided=decided, applied=applied,
+            amber=amber if self.program is not None else block.amber, queues=obs.queues,
             halting=obs.halting, reward=reward, outflow=outflow, in_system=in_system,
             blocked_arrivals=blocked, waiting=waiting))
         self._obs = self._observe()
         return self._obs
 
-    def _run_steps(self, block: Block, expected: list[str]) -> tuple[int, int]:
+    def _run_steps(self, expected: list[str | None]) -> tuple:
         sim, dt = self.sim, self.scenario.timing.step
         tl = self.net.tl_id
         n_max = self.scenario.demand.n_max
@@ -314,6 +337,7 @@ class ControlLoop:
         waiting = self._unflagged_waiting
         box_lanes = [self.net.box_lane[j] for j in ARMS]
         outflow = blocked = 0
+        amber = False
         wait_sum, wait_n = [0.0] * 4, [0] * 4
         free_flow = self.scenario.geometry.free_flow_to_box_exit
         fleet = self.fleet
@@ -327,6 +351,7 @@ class ControlLoop:
             now = (step - 1) * dt
             state = sim.tls_state(tl)
             monitor.observe(state, expected[i])
+            amber = amber or "y" in state
             if self.on_step is not None:
                 self.on_step(sim, state)
             departed = sim.departed()
@@ -385,7 +410,7 @@ class ControlLoop:
             in_box = now_in_box
         self._in_box = in_box
         waiting = tuple(s / n if n else math.nan for s, n in zip(wait_sum, wait_n))
-        return outflow, blocked, waiting
+        return outflow, blocked, waiting, amber
 
     # --- end ------------------------------------------------------------------------------
     def close(self) -> None:

@@ -85,7 +85,8 @@ def simulate(scenario: Scenario, controller_name: str, seed: int, duration: floa
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.staging-", dir=out.parent))
     try:
-        loop = ControlLoop(scenario, seed, duration, staging)
+        loop = ControlLoop(scenario, seed, duration, staging,
+                           program=getattr(controller, "program", None))
         result = run(loop, controller, progress=progress)
         write_run_dir(result, loop, staging, out)
         return result
@@ -149,7 +150,8 @@ def replay(scenario: Scenario, controller_name: str, seed: int, duration: float,
                  "--quit-on-end", "true", "--window-size", "1000,1000")
         lights = _LightPainter(scenario)
         loop = ControlLoop(scenario, seed, duration, Path(tmp) / "run", gui=True,
-                           sumo_extra=extra, on_step=lights)
+                           sumo_extra=extra, on_step=lights,
+                           program=getattr(controller, "program", None))
         try:
             obs = loop.reset()
             while not loop.done:

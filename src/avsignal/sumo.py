@@ -166,6 +166,10 @@ class Sumo:
         """SUMO's time [s] of the light's next phase switch."""
         return self._api.trafficlight.getNextSwitch(tl)
 
+    def set_program(self, tl: str, program_id: str) -> None:
+        """Switch the light to a program loaded from the additional files."""
+        self._api.trafficlight.setProgram(tl, program_id)
+
     def install_program(self, tl: str, phases: Sequence[Phase]) -> None:
         """Install ``phases`` as the light's program, starting now at phase 0.
 

@@ -10,6 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from avsignal.config import ConfigError, Scenario
+from avsignal.controllers.actuated import ActuatedController
 from avsignal.controllers.fixed import FixedTimeController
 from avsignal.controllers.maxpressure import MaxPressureController
 from avsignal.controllers.qlearning import QLearningController, load_policy
@@ -28,6 +29,7 @@ def _qlearning(scenario: Scenario, policy: Path | None = None) -> Controller:
 
 CONTROLLERS: dict[str, Callable[..., Controller]] = {
     "fixed": lambda scenario, policy=None: FixedTimeController.from_scenario(scenario),
+    "actuated": lambda scenario, policy=None: ActuatedController.from_scenario(scenario),
     "maxpressure": lambda scenario, policy=None: MaxPressureController.from_scenario(scenario),
     "qlearning": _qlearning,
 }
