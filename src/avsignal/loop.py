@@ -19,11 +19,10 @@ import numpy as np
 from avsignal import demand as demand_mod
 from avsignal import network
 from avsignal.config import AVMode, ConfigError, Pair, Scenario, whole_steps
-from avsignal.controllers.actuated import SumoProgram
 from avsignal.files import atomic_write
 from avsignal.fleet import AVReading, Fleet
 from avsignal.planner import Planner
-from avsignal.signal import Block, SignalMonitor, SignalSchedule, block_states
+from avsignal.signal import Block, SignalMonitor, SignalSchedule, SumoProgram, block_states
 from avsignal.sumo import DEFAULT_SPEED_MODE, PLANNED_SPEED_MODE, Sumo, SumoRun
 
 ARMS = (1, 2, 3, 4)
