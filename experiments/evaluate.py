@@ -81,7 +81,7 @@ def main() -> None:
     df.to_csv(args.out / "evaluation.csv", index=False)
     table = df.groupby("controller", sort=False)[list(METRICS)].agg(ci95)
     print(f"{sc.name}, seeds {args.seeds}, {args.duration:.0f} s each (mean +- 95 % CI)")
-    print(table.to_markdown() if hasattr(table, "to_markdown") else table.to_string())
+    print(table.to_string())
 
 
 if __name__ == "__main__":

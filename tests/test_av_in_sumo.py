@@ -12,19 +12,7 @@ from avsignal.demand import Arrival
 from avsignal.loop import ControlLoop, run
 from avsignal.metrics import vehicles_frame
 from avsignal.runs import simulate
-
-
-class Scripted:
-    """A controller replaying a fixed list of decisions."""
-
-    name = "scripted"
-
-    def __init__(self, decisions):
-        self.decisions = list(decisions)
-
-    def decide(self, obs):
-        return self.decisions[obs.block]
-
+from helpers import Scripted
 
 # Lane 1 is red in blocks 0-2 and green from block 3 (45 s, after 3 s of amber); the
 # decision for block 3 is announced at t = 15 s. One vehicle enters lane 1 at t = 11 s.

@@ -11,6 +11,7 @@ from avsignal.config import Demand, Pair, Scenario, Timing, scenario
 from avsignal.loop import ControlLoop, run
 from avsignal.metrics import BLOCK_COLUMNS, VEHICLE_COLUMNS, WALL_CLOCK_FIELDS
 from avsignal.runs import RUN_FILES, simulate
+from helpers import Scripted
 
 DURATION = 600.0
 
@@ -134,18 +135,6 @@ def test_n_max_holds_arrivals_back(tmp_path):
     assert summary["blocked_arrivals"] == int(v["held_by_n_max"].sum()) > 0
     held = v[v["held_by_n_max"] & v["depart"].notna()]
     assert (held["depart"] > held["scheduled_depart"]).all()
-
-
-class Scripted:
-    """A controller replaying a fixed list of decisions."""
-
-    name = "scripted"
-
-    def __init__(self, decisions):
-        self.decisions = list(decisions)
-
-    def decide(self, obs):
-        return self.decisions[obs.block]
 
 
 def test_installed_program_reports_the_next_switch(tmp_path):
