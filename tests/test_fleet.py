@@ -73,13 +73,42 @@ def test_followers_do_not_plan_and_crossed_avs_go_back_to_idm(planner):
     assert f.driven == [] and not f.avs["lead"].fell_back
 
 
-def test_a_held_up_green_plan_is_dropped_after_its_window(planner):
+def test_a_held_up_green_plan_expires_and_the_av_follows_idm(planner):
     f = make_fleet(planner)
     f.enter(AVReading("a", 4, 0.0, 10.0, INF))
     f.broadcast(15.0, (2, 4), False, [AVReading("a", 4, 100.0, 10.0, INF)])
     late = f.avs["a"].plan.t_end + 1.5
     assert f.speeds(late, {"a": AVReading("a", 4, 390.0, 0.0, INF)}) == {"a": -1.0}
-    assert f.avs["a"].fell_back
+    st = f.avs["a"]
+    assert st.expired == 1 and st.fell_back and st.mode is Mode.IDM
+    f.broadcast(75.0, (2, 4), False, [AVReading("a", 4, 390.0, 0.0, INF)])
+    assert st.plans == 1
+
+
+def test_red_guard_hands_over_an_av_that_would_reach_the_line_on_red(planner):
+    f = make_fleet(planner)
+    f.enter(AVReading("h", 1, 0.0, 11.0, INF))
+
+    def red(lane, t):
+        return "r"
+
+    # far from the line: the holding AV keeps its speed
+    assert f.speeds(1.0, {"h": AVReading("h", 1, 300.0, 11.0, INF)}, red) == {"h": 11.0}
+    # within its stopping distance (11^2 / 9 + 2.2 m) of a red line: SUMO takes over
+    assert f.speeds(2.0, {"h": AVReading("h", 1, 390.0, 11.0, INF)}, red) == {"h": -1.0}
+    assert f.avs["h"].red_guard == 1 and f.avs["h"].fell_back
+    # a plan arriving in its green is left alone, however close
+    f.enter(AVReading("g", 3, 0.0, 10.0, INF))
+    f.broadcast(15.0, (1, 3), False, [AVReading("g", 3, 100.0, 10.0, INF)])
+    plan = f.avs["g"].plan
+
+    def green_at_cross(lane, t):
+        return "G" if t >= plan.t_cross - 1.0 else "r"
+
+    t = plan.t_cross - 0.3
+    near = AVReading("g", 3, 400.0 - 3.0, float(plan.speed_at(t)), INF)
+    assert f.speeds(t, {"g": near}, green_at_cross)["g"] > 0
+    assert f.avs["g"].red_guard == 0
 
 
 def test_past_the_line_an_av_regains_v_max_at_the_configured_rate(planner):

@@ -287,6 +287,13 @@ class AVs:
     # [s] a green plan crosses at least this long after its green starts: a margin for
     # SUMO's Euler steps, since a planned AV's speed is commanded past SUMO's red check
     green_margin: float = 0.5
+    # [s] a green plan crosses at least this long before its block ends, so that with the
+    # next block's amber a slow crossing (an AV that waited at the line) clears the box
+    # before the conflicting green
+    end_margin: float = 3.0
+    # [s] a green plan this long over with the AV still short of the line expires (SUMO's
+    # safe speed held it behind a slower vehicle); the AV then follows IDM
+    late_tolerance: float = 1.0
     # [m/s^2] past the line an AV regains v_max at this constant rate, then SUMO's IDM
     # drives it; 0: SUMO's IDM at once. The paper jumps to v_max at no cost in u^2; in
     # SUMO regaining costs ~1/2 a dv. Measured (50av, fixed, 1 h): at 0.5 or 1.0 m/s^2
@@ -300,7 +307,7 @@ class AVs:
     def __post_init__(self) -> None:
         if not isinstance(self.mode, AVMode):
             object.__setattr__(self, "mode", _enum("avs.mode", self.mode, AVMode))
-        for name in ("d_follow", "green_margin"):
+        for name in ("d_follow", "green_margin", "end_margin", "late_tolerance"):
             _check_number(f"avs.{name}", getattr(self, name), positive=False)
         _check_number("avs.regain_accel", self.regain_accel, positive=False)
         if not isinstance(self.price_regain, bool):

@@ -14,16 +14,19 @@ The rules are the paper's (Section II-C):
   cost in its integral of u^2; SUMO cannot jump (see ``avsignal.config.AVs``).
 - An AV that enters mid-block keeps its entry speed until the next block start, unless
   it closes within ``d_follow`` of its leader (then SUMO's IDM drives it).
-- A plan whose window passes with the AV still short of the line (it was held up) is
-  dropped too: the AV falls back to IDM.
-- Red guard: a plan that would take its AV over the line while its light is red is
-  dropped (never expected: the plan crosses inside the announced green; counted).
+- A green plan that runs out with the AV still short of the line (SUMO's safe speed held
+  it behind a slower vehicle) expires: the AV follows SUMO's IDM from then on (counted as
+  ``expired`` and as a fall-back).
+- Red guard: a planned or holding AV that, at its commanded speed, would reach the line
+  on red and could not stop any later is handed to SUMO's full checks while it can still
+  stop (never expected: plans cross inside the announced green; counted).
 """
 
 from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from avsignal.planner import Plan, Planner, PlanStatus
@@ -69,6 +72,7 @@ class AVState:
     fell_back: bool = False
     planned_t_cross: float = math.nan  # [s] t_cross of the last green plan
     red_guard: int = 0  # times the red guard stopped a plan from crossing on red
+    expired: int = 0  # green plans that ran out short of the line (the AV was held up)
     solve_times: list[float] = field(default_factory=list)
 
 
@@ -80,7 +84,8 @@ class Fleet:
     d_follow: float  # [m] an AV this close to its leader drops its plan
     v_max: float  # [m/s]
     control_zone: float  # [m] L_C, stop line position
-    late_tolerance: float = 1.0  # [s] a green plan this long over with no crossing is dropped
+    late_tolerance: float = 1.0  # [s] a green plan this long over with no crossing expires
+    guard_decel: float = 4.5  # [m/s^2] braking the red guard leaves SUMO to stop with
     regain_accel: float = 0.0  # [m/s^2] past the line, regain v_max at this rate (0: IDM)
     avs: dict[str, AVState] = field(default_factory=dict)
     _driven: set[str] = field(default_factory=set)  # HOLD, GREEN, RED: speed set each step
@@ -146,11 +151,13 @@ class Fleet:
             if green and plan.t_cross is not None:
                 st.planned_t_cross = plan.t_cross
 
-    def speeds(self, t: float, readings: dict[str, AVReading], red: set[int] = frozenset(),
+    def speeds(self, t: float, readings: dict[str, AVReading],
+               light: Callable[[int, float], str] = lambda lane, t: "G",
                dt: float = 0.1) -> dict[str, float]:
         """Speeds [m/s] to command for the step ending at ``t`` for the ``driven`` AVs
         read in ``readings``; -1 hands an AV back to SUMO's IDM (the loop also hands back
-        every AV that stops being driven)."""
+        every AV that stops being driven). ``light(lane, time)`` is the committed signal
+        plan's state character for the lane at that time (for the red guard)."""
         out: dict[str, float] = {}
         for vid, r in readings.items():
             st = self.avs[vid]
@@ -171,21 +178,31 @@ class Fleet:
                 else:
                     self._fall_back(st)
                 out[vid] = -1.0
-            elif st.mode is Mode.HOLD:
-                out[vid] = st.hold_speed
             elif st.mode is Mode.GREEN and t > st.plan.t_end + self.late_tolerance:
-                # the plan ended with the AV still short of the line: it was held up
+                # The plan ran out short of the line: SUMO's safe speed held the AV behind
+                # a slower vehicle. The plan expires and the AV follows IDM from here on
+                # (measured: letting it plan again cost 16 % of the throughput, see README).
+                st.expired += 1
                 self._fall_back(st)
                 out[vid] = -1.0
             else:
-                v = max(0.0, st.plan.speed_now(t))
-                if r.lane in red and r.pos + v * dt >= self.control_zone - 1e-6:
-                    # red guard: the plan would cross on red; SUMO's full checks take over
+                v = st.hold_speed if st.mode is Mode.HOLD else max(0.0, st.plan.speed_now(t))
+                if self._would_run_red(r, v, t, light, dt):
+                    # red guard: at this speed the AV would reach the line on red and could
+                    # not stop any later; SUMO's full checks take over while it still can
                     st.red_guard += 1
                     self._fall_back(st)
                     v = -1.0
                 out[vid] = v
         return out
+
+    def _would_run_red(self, r: AVReading, v: float, t: float,
+                       light: Callable[[int, float], str], dt: float) -> bool:
+        to_line = self.control_zone - r.pos
+        stopping = 2 * v * dt + v * v / (2 * self.guard_decel)
+        if v <= 0.0 or to_line > stopping:
+            return False
+        return light(r.lane, t + to_line / v) == "r"
 
     def leave(self, vehicle: str) -> None:
         """The AV left the network."""

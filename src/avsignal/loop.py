@@ -221,6 +221,7 @@ class ControlLoop:
             return None
         return Fleet(Planner.from_scenario(sc), d_follow=sc.avs.d_follow,
                      v_max=sc.geometry.v_max, control_zone=sc.geometry.control_zone,
+                     late_tolerance=sc.avs.late_tolerance, guard_decel=sc.driver.decel,
                      regain_accel=sc.avs.regain_accel)
 
     def _av_readings(self, vids: list[str]) -> list[AVReading]:
@@ -243,7 +244,17 @@ class ControlLoop:
         readings = self._av_readings(self.fleet.listening)
         self.fleet.broadcast(t_k, block.decided.lanes, block.decided_amber, readings)
 
-    def _drive_avs(self, t_next: float, next_state: str) -> None:
+    def _light_at(self, lane: int, t: float) -> str:
+        """The committed plan's state for ``lane`` at time ``t`` [s]; red past its end."""
+        start, phases = self._light_plan
+        dt = self.scenario.timing.step
+        for steps, end_state in phases:
+            start += steps * dt
+            if t < start:
+                return end_state[lane - 1]
+        return "r"
+
+    def _drive_avs(self, t_next: float) -> None:
         """Set, for the coming step, the speed of every AV the fleet drives.
 
         A driven AV runs in PLANNED_SPEED_MODE; one the fleet lets go (here or at the
@@ -252,8 +263,7 @@ class ControlLoop:
         sim, moded = self.sim, self._plan_moded
         driven = self.fleet.driven
         readings = {r.vehicle: r for r in self._av_readings(driven)}
-        red = {arm for arm in ARMS if next_state[arm - 1] == "r"}
-        commands = self.fleet.speeds(t_next, readings, red, self.scenario.timing.step)
+        commands = self.fleet.speeds(t_next, readings, self._light_at, self.scenario.timing.step)
         now_driven = set(self.fleet.driven)
         for vid in sorted(now_driven - moded):
             sim.set_speed_mode(vid, PLANNED_SPEED_MODE)
@@ -302,7 +312,9 @@ class ControlLoop:
         if self.program is None:
             prev = self.schedule.previous
             block = self.schedule.commit(Pair(decision))
-            sim.install_program(self.net.tl_id, self.schedule.phases(block, prev))
+            phases = self.schedule.phases(block, prev)
+            sim.install_program(self.net.tl_id, phases)
+            self._light_plan = (obs.time, [(ph.steps, ph.state) for ph in phases])
             if self.fleet is not None:
                 self._broadcast(block, obs.time)
             expected = block_states(block, prev, t)
@@ -342,7 +354,7 @@ class ControlLoop:
         fleet = self.fleet
         for i in range(len(expected)):
             if fleet is not None:
-                self._drive_avs((sim.steps + 1) * dt, expected[i])
+                self._drive_avs((sim.steps + 1) * dt)
             sim.step()
             step = sim.steps
             # SUMO labels a step's events with its time before the clock advances

@@ -152,6 +152,7 @@ def planner_summary(result: RunResult, vehicles: pd.DataFrame) -> dict | None:
         "avs_planned": int(sum(st.plans > 0 for st in avs)),
         "avs_fell_back": int(sum(st.fell_back for st in avs)),
         "red_guard": int(sum(st.red_guard for st in avs)),
+        "plans_expired": int(sum(st.expired for st in avs)),
         "solve_ms": ({"median": float(np.median(times)), "p99": float(np.percentile(times, 99)),
                       "max": float(times.max())} if times.size else None),
         "t_cross_error_s": ({

@@ -435,8 +435,9 @@ class Planner:
 
     def __init__(self, config: PlannerConfig, L_C: float, v_max: float, T_RL: float,
                  T_delay: float, T_alert: float, *, green_margin: float = 0.0,
-                 regain_accel: float = 0.0):
-        """``green_margin`` [s] delays the window's start (SUMO adaptation, see
+                 end_margin: float = 0.0, regain_accel: float = 0.0):
+        """``green_margin`` [s] delays the window's start and ``end_margin`` [s] advances
+        its end (SUMO adaptations, see
         :class:`avsignal.config.AVs`); ``regain_accel`` [m/s^2] > 0 adds to P1's cost the
         energy of regaining v_max after the line at that constant acceleration,
         regain_accel / 2 * (v_max - v(t_cross)); 0 is the paper's P1."""
@@ -452,7 +453,9 @@ class Planner:
         _check_number("planner.green_margin", green_margin, positive=False)
         _check_number("planner.regain_accel", regain_accel, positive=False)
         self.config = config
+        _check_number("planner.end_margin", end_margin, positive=False)
         self.green_margin, self.reward = float(green_margin), 0.5 * float(regain_accel)
+        self.end_margin = float(end_margin)
         self.L_C, self.v_max = float(L_C), float(v_max)
         self.T_RL, self.T_delay, self.T_alert = float(T_RL), float(T_delay), float(T_alert)
         n = config.n_intervals
@@ -465,6 +468,7 @@ class Planner:
         geo, tim, avs = scenario.geometry, scenario.timing, scenario.avs
         return cls(config or scenario.planner, geo.control_zone, geo.v_max, tim.block,
                    tim.delay_blocks * tim.block, tim.amber, green_margin=avs.green_margin,
+                   end_margin=avs.end_margin,
                    regain_accel=avs.regain_accel if avs.price_regain else 0.0)
 
     # ---- public API ----------------------------------------------------------------
@@ -553,7 +557,9 @@ class Planner:
             return self._keep(kind, PlanStatus.PASSED, t0, p0, v0, "already past the stop line")
         lo = t_k + self.T_delay + (self.T_alert if amber else 0.0) - t0
         hi = t_k + self.T_delay + self.T_RL - t0
-        lo = min(lo + self.green_margin, hi)
+        lo = lo + self.green_margin
+        hi = max(hi - self.end_margin, min(lo, hi))  # margins never empty the window
+        lo = min(lo, hi)
         if hi < c.min_horizon:
             return self._keep(kind, PlanStatus.PASSED, t0, p0, v0, "crossing window is over")
         lo = max(lo, c.min_horizon)
