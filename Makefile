@@ -8,6 +8,7 @@ SCENARIO ?= 50av
 CONTROLLER ?= fixed
 SEED ?= 1
 DURATION ?= 3600
+POLICY ?= runs/$(SCENARIO)/seed$(SEED)/policy.json
 
 .PHONY: venv test test-slow lint net simulate train replay bench bench-planner bench-loop clean
 
@@ -34,7 +35,8 @@ net: $(STAMP)
 
 simulate: $(STAMP)
 	$(BIN)/avsignal simulate --scenario $(SCENARIO) --controller $(CONTROLLER) --seed $(SEED) \
-	    --duration $(DURATION) --out runs/$(SCENARIO)/$(CONTROLLER)-seed$(SEED) --overwrite
+	    --duration $(DURATION) --out runs/$(SCENARIO)/$(CONTROLLER)-seed$(SEED) --overwrite \
+	    $(if $(filter qlearning,$(CONTROLLER)),--policy $(POLICY))
 
 # Ratios against baselines measured in the same run; never timed assertions.
 # Train the Q-learning agent (default budget: 40 simulated hours) -> runs/$(SCENARIO)/seed$(SEED)/
@@ -42,9 +44,8 @@ train: $(STAMP)
 	$(BIN)/avsignal train --scenario $(SCENARIO) --seed $(SEED) $(if $(RESUME),--resume)
 
 # Watch a policy in sumo-gui (needs a display; headless: xvfb-run make replay POLICY=...)
-POLICY ?= runs/$(SCENARIO)/seed$(SEED)/policy.json
 replay: $(STAMP)
-	$(BIN)/avsignal replay --scenario $(SCENARIO) --seed $(SEED) --policy $(POLICY)
+	$(BIN)/avsignal replay --policy $(POLICY)
 
 bench: bench-planner bench-loop
 

@@ -37,15 +37,17 @@ def ci95(x: pd.Series) -> str:
     return f"{x.mean():.1f} +- {half:.1f}"
 
 
-def complete(out: Path, sc, controller: str, seed: int, duration: float) -> bool:
-    """The run in ``out`` finished with this very configuration."""
+def complete(out: Path, sc, controller: str, seed: int, duration: float,
+             policy: Path | None) -> bool:
+    """The run in ``out`` finished with this very configuration (and policy file)."""
     try:
         cfg = json.loads((out / "config.json").read_text())
     except (OSError, json.JSONDecodeError):
         return False
-    want = run_config(sc, controller, seed, duration, [])
+    want = run_config(sc, controller, seed, duration, [], policy)
+    same_policy = (cfg.get("policy") or {}).get("sha256") == (want["policy"] or {}).get("sha256")
     return (cfg["scenario"] == want["scenario"] and cfg["controller"] == controller
-            and cfg["seed"] == seed and cfg["duration"] == duration
+            and cfg["seed"] == seed and cfg["duration"] == duration and same_policy
             and (out / "summary.json").exists())
 
 
@@ -71,9 +73,9 @@ def main() -> None:
     for c in controllers:
         for seed in args.seeds:
             out = args.out / c / f"seed{seed}"
-            if not complete(out, sc, c, seed, args.duration):
-                simulate(sc, c, seed, args.duration, out, overwrite=True,
-                         policy=args.policy if c == "qlearning" else None)
+            policy = args.policy if c == "qlearning" else None
+            if not complete(out, sc, c, seed, args.duration, policy):
+                simulate(sc, c, seed, args.duration, out, overwrite=True, policy=policy)
             s = json.loads((out / "summary.json").read_text())
             rows.append({"controller": c, "seed": seed, **{k: f(s) for k, f in METRICS.items()}})
     df = pd.DataFrame(rows)

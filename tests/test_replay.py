@@ -22,12 +22,13 @@ def test_replay_shows_the_lights_and_the_vehicles(tmp_path):
     shot = tmp_path / "view.png"
     res = subprocess.run(
         ["xvfb-run", "-a", "-s", "-screen 0 1280x1024x24", sys.executable, "-m",
-         "avsignal.cli", "replay", "--scenario", "50av", "--policy",
+         "avsignal.cli", "replay", "--policy",
          str(tmp_path / "train" / "policy.json"), "--duration", "90", "--delay", "0",
          "--screenshot", str(shot)],
         capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
-    assert "replayed 900 steps of 50av with qlearning" in res.stdout
+    # the policy's own scenario ("tiny", a 50av copy) and training seed
+    assert "replayed 900 steps of tiny with qlearning" in res.stdout
     img = image.imread(shot)[..., :3]
     assert img.shape[0] >= 500 and img.shape[1] >= 500
     r, g, b = img[..., 0], img[..., 1], img[..., 2]

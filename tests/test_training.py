@@ -35,7 +35,7 @@ def test_training_writes_its_run_directory(trained):
     log = pd.read_csv(trained / "training.csv")
     assert list(log.columns) == COLUMNS and log["block"].tolist() == list(range(40))
     assert log["cumulative_reward"].iloc[-1] == pytest.approx(log["reward"].sum())
-    assert (log["epsilon"].diff().dropna() < 0).all()
+    assert (log["epsilon"].diff().dropna() < 0).all() and log["epsilon"].iloc[0] == 1.0
     policy = json.loads((trained / "policy.json").read_text())
     assert policy["schema_version"] == 1 and policy["delay_blocks"] == 2
     assert policy["training"]["episode_seeds"] == [1] and len(policy["q"]) > 0

@@ -42,11 +42,12 @@ def _parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser("replay", help="watch a controller or a policy in sumo-gui")
     rsrc = rp.add_mutually_exclusive_group()
-    rsrc.add_argument("--scenario", choices=sorted(SCENARIOS), default="50av")
+    rsrc.add_argument("--scenario", choices=sorted(SCENARIOS),
+                      help="default: the policy's scenario, else 50av")
     rsrc.add_argument("--config", type=Path, help="TOML file mapping onto the config")
     rp.add_argument("--policy", type=Path, help="policy.json (implies --controller qlearning)")
     rp.add_argument("--controller", choices=sorted(CONTROLLERS), default=None)
-    rp.add_argument("--seed", type=int, default=1)
+    rp.add_argument("--seed", type=int, help="default: the policy's training seed, else 1")
     rp.add_argument("--duration", type=float, default=900.0, help="[s] simulated time")
     rp.add_argument("--screenshot", type=Path, help="save the final view as PNG")
     rp.add_argument("--delay", type=int, default=20, help="[ms] sumo-gui delay per step")
@@ -107,11 +108,20 @@ def main(argv: list[str] | None = None) -> int:
                   f"waiting {first['mean_waiting']:.1f} -> {last['mean_waiting']:.1f} s "
                   "(first -> last 10 % of training)")
         elif args.command == "replay":
+            from avsignal.controllers.qlearning import load_policy
             from avsignal.runs import replay
 
-            sc = load_toml(args.config) if args.config else scenario(args.scenario)
+            policy = load_policy(args.policy) if args.policy else None
+            if args.config:
+                sc = load_toml(args.config)
+            elif args.scenario or policy is None:
+                sc = scenario(args.scenario or "50av")
+            else:
+                sc = policy.scenario  # same scenario as in training
+            seed = args.seed if args.seed is not None else (
+                policy.training.get("seed", 1) if policy else 1)
             name = args.controller or ("qlearning" if args.policy else "fixed")
-            result = replay(sc, name, args.seed, args.duration, policy=args.policy,
+            result = replay(sc, name, seed, args.duration, policy=args.policy,
                             screenshot=args.screenshot, delay_ms=args.delay)
             print(f"replayed {result.steps} steps of {sc.name} with {name}")
             for problem in safety_problems(result):

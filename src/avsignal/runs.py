@@ -6,6 +6,7 @@ when the run has finished, so a failed or interrupted run overwrites nothing.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import shutil
 import tempfile
@@ -32,7 +33,7 @@ def check_out_dir(out: Path, overwrite: bool) -> None:
 
 
 def run_config(scenario: Scenario, controller: str, seed: int, duration: float,
-               sumo_command: list[str]) -> dict:
+               sumo_command: list[str], policy: Path | None = None) -> dict:
     """config.json: the whole resolved configuration and the versions that produced it."""
     return {
         "schema_version": 1,
@@ -40,6 +41,8 @@ def run_config(scenario: Scenario, controller: str, seed: int, duration: float,
         "controller": controller,
         "seed": seed,
         "duration": duration,
+        "policy": None if policy is None else {
+            "path": str(policy), "sha256": hashlib.sha256(Path(policy).read_bytes()).hexdigest()},
         "versions": {"avsignal": avsignal.__version__, "sumo": sumo_version()},
         "sumo_command": sumo_command,
     }
@@ -51,7 +54,8 @@ def _relative_command(command: list[str], staging: Path) -> list[str]:
     return [arg.replace(prefix, "") for arg in command]
 
 
-def write_run_dir(result: RunResult, loop: ControlLoop, staging: Path, out: Path) -> None:
+def write_run_dir(result: RunResult, loop: ControlLoop, staging: Path, out: Path,
+                  policy: Path | None = None) -> None:
     """Tables and summary into ``staging``, then ``staging`` swapped in as ``out``.
 
     An existing ``out`` (``--overwrite``) is renamed aside first and removed only once the
@@ -64,7 +68,7 @@ def write_run_dir(result: RunResult, loop: ControlLoop, staging: Path, out: Path
     metrics.write_json(staging / "summary.json", metrics.summary(result, blocks, vehicles))
     metrics.write_json(staging / "config.json", run_config(
         result.scenario, result.controller, result.seed, result.duration,
-        _relative_command(loop.sumo_run.command(), staging)))
+        _relative_command(loop.sumo_run.command(), staging), policy))
     staging.chmod(0o755)  # mkdtemp makes it private
     backup = None
     if out.exists():
@@ -88,7 +92,7 @@ def simulate(scenario: Scenario, controller_name: str, seed: int, duration: floa
         loop = ControlLoop(scenario, seed, duration, staging,
                            program=getattr(controller, "program", None))
         result = run(loop, controller, progress=progress)
-        write_run_dir(result, loop, staging, out)
+        write_run_dir(result, loop, staging, out, policy)
         return result
     finally:
         shutil.rmtree(staging, ignore_errors=True)

@@ -17,8 +17,9 @@ import csv
 import io
 import json
 import math
+import shutil
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -79,21 +80,24 @@ def _load_checkpoint(run_dir: Path, sc: Scenario, seed: int):
             CHECKPOINT_VERSION:
         raise ConfigError(f"{where}: must be an avsignal checkpoint, version "
                           f"{CHECKPOINT_VERSION}")
-    if scenario_from_dict(data["scenario"], base=Scenario()) != sc or data["seed"] != seed:
+    made = scenario_from_dict(data["scenario"], base=Scenario())
+    # the budget may grow on resume (an infinite-horizon run goes on); nothing else may
+    same = replace(made, training=replace(made.training, blocks=sc.training.blocks)) == sc
+    if not same or data["seed"] != seed or sc.training.blocks < data["block"]:
         raise ConfigError(f"{where}: was made with another configuration or seed")
     st = TrainState(data["block"], data["episode"], data["episode_start"],
                     data["cumulative_reward"])
     return st, data["agent"], list(data["episode_actions"])
 
 
-def _row(st: TrainState, action: int, reward: float, rec, agent, td: float) -> dict:
+def _row(st: TrainState, action: int, reward: float, rec, epsilon: float, td: float) -> dict:
     row = {"block": st.block, "episode": st.episode, "action": action, "reward": reward,
            "cumulative_reward": st.cumulative_reward,
            "average_cumulative_reward": st.cumulative_reward / (st.block + 1)}
     row.update({f"waiting_{j}": w for j, w in zip(ARMS, rec.waiting)})
     row["mean_waiting"] = rec.mean_waiting
     row.update({f"queue_{j}": q for j, q in zip(ARMS, rec.queues)})
-    row.update(epsilon=agent.epsilon, td_error=td)
+    row.update(epsilon=epsilon, td_error=td)
     return row
 
 
@@ -109,9 +113,13 @@ def train(sc: Scenario, seed: int, out: Path, resume: bool = False, overwrite: b
           progress: bool = True) -> dict:
     """Train on ``sc`` with ``seed`` into ``out``; returns the training summary."""
     out = Path(out)
-    if out.exists() and any(out.iterdir()) and not (resume or overwrite):
-        raise ConfigError(f"--out={str(out)!r}: holds a training run; pass --resume to "
-                          "continue it or --overwrite to start again")
+    if out.exists() and any(out.iterdir()):
+        if not (out / "training.csv").exists() and not (out / "checkpoints").is_dir():
+            raise ConfigError(f"--out={str(out)!r}: must be a new, empty or training run "
+                              "directory")
+        if not (resume or overwrite):
+            raise ConfigError(f"--out={str(out)!r}: holds a training run; pass --resume to "
+                              "continue it or --overwrite to start again")
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
         raise ConfigError(f"--seed={seed!r}: must be an integer in [0, 2^31 - 1]")
     if resume:
@@ -130,8 +138,7 @@ def train(sc: Scenario, seed: int, out: Path, resume: bool = False, overwrite: b
         logged = head + "".join(rows_text)
     else:
         if overwrite and out.exists():
-            for p in sorted(out.rglob("*"), reverse=True):
-                p.unlink() if p.is_file() else p.rmdir()
+            shutil.rmtree(out)
         st, actions = TrainState(), []
         agent = QLearningAgent(sc.qlearning, sc.timing.delay_blocks, rng_streams(seed)["agent"])
         logged = ",".join(COLUMNS) + "\n"
@@ -154,13 +161,14 @@ def train(sc: Scenario, seed: int, out: Path, resume: bool = False, overwrite: b
                        desc=f"train {sc.name} seed{seed}")
         recent: list[float] = []
         for _ in bar:
+            epsilon = agent.epsilon  # the rate this block's action was drawn with
             action = agent.act(state)
             obs, reward, _, truncated, info = env.step(action)
             nxt = env.loop.observation
             next_state = agent.state(nxt.queues, nxt.pending)
             td = agent.learn(state, action, reward, next_state)
             st.cumulative_reward += reward
-            pending_rows.append(_row(st, action, reward, env.loop.blocks[-1], agent, td))
+            pending_rows.append(_row(st, action, reward, env.loop.blocks[-1], epsilon, td))
             actions.append(action)
             recent = (recent + [reward])[-240:]
             st.block += 1

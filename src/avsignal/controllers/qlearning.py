@@ -163,16 +163,22 @@ def load_policy(path: str | Path) -> Policy:
     try:
         sc = scenario_from_dict(data["scenario"], base=Scenario())
         table = QTable.from_json(data["q"], where)
-        training = data["training"]
+        training = dict(data["training"])
+        edges = data["discretisation"]["count_edges"]
     except KeyError as exc:
         raise ConfigError(f"{where}: must hold {exc.args[0]!r}") from None
-    if data.get("delay_blocks") != sc.timing.delay_blocks or data.get(
-            "discretisation", {}).get("count_edges") != list(sc.qlearning.count_edges):
+    except (TypeError, ValueError, AttributeError) as exc:
+        raise ConfigError(f"{where}: must be a well-formed policy ({exc})") from None
+    if data.get("delay_blocks") != sc.timing.delay_blocks or edges != list(
+            sc.qlearning.count_edges):
         raise ConfigError(f"{where}: its delay_blocks / count_edges disagree with its scenario")
-    d = sc.timing.delay_blocks
-    for s in table.values:
-        if len(s) != 4 + d or any(not 0 <= b < len(sc.qlearning.count_edges) for b in s[:4]):
+    d, n_bins = sc.timing.delay_blocks, len(sc.qlearning.count_edges)
+    for s, q in table.values.items():
+        if (len(s) != 4 + d or any(not 0 <= b < n_bins for b in s[:4])
+                or any(a not in (0, 1) for a in s[4:])):
             raise ConfigError(f"{where}: state {list(s)} does not fit its discretisation")
+        if not np.all(np.isfinite(q)):
+            raise ConfigError(f"{where}: Q-values {q.tolist()} of state {list(s)} not finite")
     return Policy(table, sc, training)
 
 
