@@ -94,3 +94,14 @@ def test_avs_without_announcement_drive_exactly_like_hdvs(tmp_path):
     pd.testing.assert_frame_equal(a, b)
     s = json.loads((tmp_path / "idm" / "summary.json").read_text())
     assert s["planner"] is None
+
+
+def test_red_guard_keeps_holding_avs_off_a_short_control_zones_red(tmp_path):
+    # 100 m of CZ: an AV holding its entry speed for up to a block reaches the line
+    short = replace(scenario("50av"), name="short-cz",
+                    geometry=replace(scenario("50av").geometry, control_zone=100.0))
+    simulate(short, "fixed", seed=1, duration=900.0, out=tmp_path / "cz")
+    s = json.loads((tmp_path / "cz" / "summary.json").read_text())
+    assert s["safety"]["entered_on_red"] == {"av": 0, "hdv": 0}
+    assert s["safety"]["collisions"] == 0
+    assert s["planner"]["red_guard"] >= 1  # it had to act, and it did
