@@ -138,10 +138,6 @@ class Sumo:
         """Vehicles inside the network now."""
         return self._api.vehicle.getIDCount()
 
-    def pending(self) -> int:
-        """Vehicles due but not yet inserted (held by N_max or a blocked entry)."""
-        return len(self._api.simulation.getPendingVehicles())
-
     def collisions(self) -> list[tuple[str, str]]:
         """(collider, victim) pairs SUMO detected in the last step."""
         return [(c.collider, c.victim) for c in self._api.simulation.getCollisions()]
