@@ -19,7 +19,8 @@ PROGRAM_ID = "avsignal"
 # Speed modes (bit 0 safe speed to the leader, 1 max accel, 2 max decel, 3 right of way,
 # 4 brake hard for a red light). SUMO's default, 31, keeps all. A planned AV gets 7: its
 # car-following model (IDM) still caps the speed to keep it off its leader, within its
-# accel / decel limits, but SUMO no longer brakes it for a red light: with tau = 5 s the
+# accel / decel limits, and foes already in the box still stop it (bit 5 unset), but SUMO
+# no longer brakes it for a red light nor yields to approaching foes: with tau = 5 s the
 # IDM brakes ~100 m before any red line, which would override every plan that approaches
 # a light turning green. The plan never crosses on red (its window is the announced
 # green) and the fleet's red guard hands an AV back to mode 31 before it could.
