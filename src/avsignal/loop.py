@@ -211,7 +211,7 @@ class ControlLoop:
         self._plan_moded: set[str] = set()  # AVs in PLANNED_SPEED_MODE
         self._running_avs: set[str] = set()
         self._unflagged_waiting: set[str] = set()  # due, not inserted, not yet held by N_max
-        self._obs = self._observe()
+        self._obs = self._observe(0)
         return self._obs
 
     def _make_fleet(self) -> Fleet | None:
@@ -248,10 +248,10 @@ class ControlLoop:
         """The committed plan's state for ``lane`` at time ``t`` [s]; red past its end."""
         start, phases = self._light_plan
         dt = self.scenario.timing.step
-        for steps, end_state in phases:
-            start += steps * dt
+        for ph in phases:
+            start += ph.steps * dt
             if t < start:
-                return end_state[lane - 1]
+                return ph.state[lane - 1]
         return "r"
 
     def _drive_avs(self, t_next: float) -> None:
@@ -292,10 +292,11 @@ class ControlLoop:
     def observation(self) -> Observation:
         return self._obs
 
-    def _observe(self) -> Observation:
+    def _observe(self, block: int) -> Observation:
+        """What a controller sees at the start of ``block`` (now)."""
         queues, halting = self.sim.lane_counts(self._cz_lanes)
         return Observation(
-            block=self.block, time=self.time,
+            block=block, time=self.time,
             queues=tuple(queues), halting=tuple(halting), pending=self.schedule.pending,
             previous=self.schedule.previous)
 
@@ -314,7 +315,7 @@ class ControlLoop:
             block = self.schedule.commit(Pair(decision))
             phases = self.schedule.phases(block, prev)
             sim.install_program(self.net.tl_id, phases)
-            self._light_plan = (obs.time, [(ph.steps, ph.state) for ph in phases])
+            self._light_plan = (obs.time, phases)
             if self.fleet is not None:
                 self._broadcast(block, obs.time)
             expected = block_states(block, prev, t)
@@ -324,16 +325,16 @@ class ControlLoop:
             expected = [None] * t.block_steps
             decided, applied = 0, int(Pair.P13 if state[0] != "r" else Pair.P24)
         outflow, blocked, waiting, amber = self._run_steps(expected)
-        next_queues, _ = sim.lane_counts(self._cz_lanes)
+        nxt = self._observe(self.block + 1)
         w = self.scenario.reward.weights
         # Eq. 12: g = ||W X_k||_1 - ||W X_{k+1}||_1 (counts are >= 0, W diagonal >= 0).
-        reward = float(np.dot(w, obs.queues) - np.dot(w, next_queues))
+        reward = float(np.dot(w, obs.queues) - np.dot(w, nxt.queues))
         self.blocks.append(BlockRecord(
             block=self.block, t_start=obs.time, decided=decided, applied=applied,
             amber=amber if self.program is not None else block.amber, queues=obs.queues,
             halting=obs.halting, reward=reward, outflow=outflow, in_system=in_system,
             blocked_arrivals=blocked, waiting=waiting))
-        self._obs = self._observe()
+        self._obs = nxt
         return self._obs
 
     def _run_steps(self, expected: list[str | None]) -> tuple:

@@ -16,7 +16,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 import shutil
 import time
 from dataclasses import dataclass, replace
@@ -30,6 +29,7 @@ from avsignal.controllers.qlearning import QLearningAgent, QTable, save_policy
 from avsignal.env import AVSignalEnv, episode_seed
 from avsignal.files import atomic_write
 from avsignal.loop import ARMS, rng_streams
+from avsignal.metrics import write_json
 from avsignal.sumo import sumo_version
 
 CHECKPOINT_SCHEMA = "avsignal.checkpoint"
@@ -199,7 +199,7 @@ def train(sc: Scenario, seed: int, out: Path, resume: bool = False, overwrite: b
     summary = learning_summary(log)
     summary.update(training=training, wall_seconds_this_session=wall,
                    states_visited=len(agent.table.values))
-    atomic_write(out / "summary.json", json.dumps(_finite(summary), indent=2) + "\n")
+    write_json(out / "summary.json", summary)
     learning_figures(log, out, sc.name)
     return summary
 
@@ -216,14 +216,6 @@ def learning_summary(log: pd.DataFrame) -> dict:
                 "queue": float(df[queue].sum(axis=1).mean())}
 
     return {"blocks_logged": int(len(log)), "first_10pct": part(first), "last_10pct": part(last)}
-
-
-def _finite(obj):
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def learning_figures(log: pd.DataFrame, out: Path, name: str, window: int = 240) -> None:
