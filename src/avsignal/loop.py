@@ -268,7 +268,8 @@ class ControlLoop:
         for vid in sorted(now_driven - moded):
             sim.set_speed_mode(vid, PLANNED_SPEED_MODE)
         for vid, v in commands.items():
-            sim.set_speed(vid, v)
+            if v >= 0.0:  # a hand-back (-1) is done below, with the speed mode
+                sim.set_speed(vid, v)
         for vid in sorted(moded - now_driven):
             if vid in self._running_avs:
                 sim.set_speed(vid, -1.0)
