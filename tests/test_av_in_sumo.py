@@ -20,10 +20,10 @@ PLAN = [Pair.P24, Pair.P13] + [Pair.P13] * 6
 ENTRY = 11.0
 
 
-def lone_vehicle(tmp_path, vtype):
-    sc = Scenario(timing=Timing(initial_pending=(24, 24)))
+def lone_vehicle(tmp_path, vtype, mode=AVMode.PLANNER):
+    sc = Scenario(timing=Timing(initial_pending=(24, 24)), avs=AVs(mode=mode))
     arrival = Arrival("1.0000", 1, ENTRY, round(ENTRY / 0.1), vtype, 10.0)
-    loop = ControlLoop(sc, 1, 120.0, tmp_path / vtype, arrivals=(arrival,))
+    loop = ControlLoop(sc, 1, 120.0, tmp_path / f"{vtype}-{mode.value}", arrivals=(arrival,))
     res = run(loop, Scripted(PLAN))
     trip = next(sumolib.xml.parse_fast(str(res.tripinfo), "tripinfo",
                                        ["id", "waitingTime", "waitingCount"]))
@@ -44,6 +44,20 @@ def test_lone_av_glides_through_its_green_window_at_a_tenth_of_the_hdvs_u2(tmp_p
     assert hdv["box_enter"] >= 48.0  # the HDV was held by the red too
     assert av["u2_integral"] * 10 <= hdv["u2_integral"]
     assert not av["entered_on_red"] and not hdv["entered_on_red"]
+    # SUMO's emissions device ran for both: fuel [g] and CO2 [g] over the 830 m trip
+    for v in (av, hdv):
+        assert 20.0 < v["fuel"] < 100.0 and 2.5 < v["co2"] / v["fuel"] < 3.5
+
+
+def test_glosa_mode_gives_avs_sumos_device_instead_of_the_planner(tmp_path):
+    glosa, g, g_trip = lone_vehicle(tmp_path, "av", AVMode.GLOSA)
+    _, idm, _ = lone_vehicle(tmp_path, "av", AVMode.IDM)
+    assert glosa.fleet is None  # no plans: SUMO's device drives
+    assert 'key="has.glosa.device" value="true"' in (tmp_path / "av-glosa/routes.rou.xml"
+                                                      ).read_text()
+    # GLOSA read the installed program's switch at 48 s and changed the approach
+    assert float(g_trip.waitingTime) == 0.0 and 48.0 <= g["box_enter"] <= 60.0
+    assert abs(g["u2_integral"] - idm["u2_integral"]) > 1.0
 
 
 def test_av_told_red_stops_short_of_the_line_then_crosses_in_its_green(tmp_path):

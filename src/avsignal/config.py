@@ -276,13 +276,16 @@ class AVMode(enum.Enum):
 
     PLANNER = "planner"  # hear the broadcast and follow the paper's P1 / P2 plans
     IDM = "idm"  # no announcement: drive like HDVs (SUMO's IDM)
+    # SUMO's own GLOSA device instead of the planner: it reads the installed program (the
+    # committed plan, with real switch times) and adapts the AV's speed factor
+    GLOSA = "glosa"
 
 
 @dataclass(frozen=True)
 class AVs:
     """The AVs' reaction to the broadcast (Section II-C)."""
 
-    mode: AVMode = AVMode.PLANNER  # planner | idm
+    mode: AVMode = AVMode.PLANNER  # planner | idm | glosa
     d_follow: float = 5.0  # [m] an AV this close to its leader drops its plan for IDM
     # [s] a green plan crosses at least this long after its green starts: a margin for
     # SUMO's Euler steps, since a planned AV's speed is commanded past SUMO's red check
@@ -303,6 +306,10 @@ class AVs:
     # P1 also prices regaining v_max after the line, linearly at regain_accel (off: the
     # paper's free-end P1; measured on a lone AV, pricing it made plans dip to cross fast)
     price_regain: bool = False
+    # [m] mode glosa: the GLOSA device's range to the light (the CZ: the plan is heard there)
+    glosa_range: float = 400.0
+    # [m/s] mode glosa: the lowest speed GLOSA coasts at towards a red light (SUMO's default)
+    glosa_min_speed: float = 5.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.mode, AVMode):
@@ -310,6 +317,8 @@ class AVs:
         for name in ("d_follow", "green_margin", "end_margin", "late_tolerance"):
             _check_number(f"avs.{name}", getattr(self, name), positive=False)
         _check_number("avs.regain_accel", self.regain_accel, positive=False)
+        _check_number("avs.glosa_range", self.glosa_range)
+        _check_number("avs.glosa_min_speed", self.glosa_min_speed, positive=False)
         if not isinstance(self.price_regain, bool):
             _fail("avs.price_regain", self.price_regain, "true or false")
 

@@ -23,19 +23,22 @@ from __future__ import annotations
 import math
 import os
 import xml.etree.ElementTree as ET
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from avsignal.config import Demand, Driver, Geometry, Timing
+from avsignal.config import AVs, Demand, Driver, Geometry, Timing
 from avsignal.files import atomic_write
 
 LANES = (1, 2, 3, 4)
 AV = "av"
 HDV = "hdv"
 COLORS = {AV: "0,110,255", HDV: "255,200,0"}  # blue AVs, yellow HDVs (sumo-gui)
+# SUMO's emission model for both vTypes (HBEFA 4.2, petrol passenger car, Euro 4): named
+# here rather than left to SUMO's default, which has changed between SUMO versions
+EMISSION_CLASS = "HBEFA4/PC_petrol_Euro-4"
 SPEED_DECIMALS = 3  # [m/s] entry speeds are rounded to 1 mm/s so the file carries them exactly
 DEPART_DECIMALS = 3  # [s] depart times: exact for any step that is a multiple of 1 ms
 _ID_DIGITS = 4  # arrival index width: ids sort as strings up to 9999 arrivals per lane
@@ -144,7 +147,14 @@ def _attrs(**kw: str) -> str:
     return " ".join(f"{k}={quoteattr(v)}" for k, v in kw.items())
 
 
-def route_xml(arrivals: Iterable[Arrival], driver: Driver, geometry: Geometry) -> str:
+def glosa_params(avs: AVs) -> dict[str, str]:
+    """The AV vType's params that give every AV SUMO's GLOSA device (avs.mode glosa)."""
+    return {"has.glosa.device": "true", "device.glosa.range": _num(avs.glosa_range),
+            "device.glosa.min-speed": _num(avs.glosa_min_speed)}
+
+
+def route_xml(arrivals: Iterable[Arrival], driver: Driver, geometry: Geometry,
+              av_params: Mapping[str, str] | None = None) -> str:
     """The route file text (see :func:`write_routes`)."""
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
@@ -157,8 +167,16 @@ def route_xml(arrivals: Iterable[Arrival], driver: Driver, geometry: Geometry) -
             emergencyDecel=_num(driver.emergency_decel), minGap=_num(driver.min_gap),
             tau=_num(driver.tau), delta=_num(driver.delta), length=_num(driver.length),
             maxSpeed=_num(geometry.v_max), speedFactor="1", speedDev="0", color=COLORS[vtype],
+            emissionClass=EMISSION_CLASS,
         )
-        lines.append(f"    <vType {a}/>")
+        params = av_params if vtype == AV and av_params else {}
+        if not params:
+            lines.append(f"    <vType {a}/>")
+            continue
+        lines.append(f"    <vType {a}>")
+        for key, value in params.items():
+            lines.append(f"        <param {_attrs(key=key, value=value)}/>")
+        lines.append("    </vType>")
     for j in LANES:
         lines.append(f"    <route {_attrs(id=f'r{j}', edges=f'in{j} out{j}')}/>")
     for arr in arrivals:
@@ -173,12 +191,14 @@ def route_xml(arrivals: Iterable[Arrival], driver: Driver, geometry: Geometry) -
 
 
 def write_routes(
-    path: str | os.PathLike[str], arrivals: Iterable[Arrival], driver: Driver, geometry: Geometry
+    path: str | os.PathLike[str], arrivals: Iterable[Arrival], driver: Driver, geometry: Geometry,
+    av_params: Mapping[str, str] | None = None,
 ) -> None:
     """Write the SUMO route file for ``arrivals`` atomically; same inputs, same bytes.
 
     Two IDM vTypes ``hdv`` and ``av`` (parameters from ``driver``, no random speed factor),
     routes ``r{j}`` = ``in{j} out{j}`` and one vehicle per arrival, in the given order.
+    ``av_params``: SUMO ``<param>`` entries of the AV vType (devices such as GLOSA).
     """
     arrivals = tuple(arrivals)
     if any(a.lane not in LANES or a.vtype not in COLORS for a in arrivals):
@@ -187,7 +207,7 @@ def write_routes(
         raise ValueError("arrivals must be sorted by time (SUMO loads vehicles in depart order)")
     if any(abs(a.time - round(a.time, DEPART_DECIMALS)) > 1e-9 for a in arrivals):
         raise ValueError(f"depart times must be multiples of 1e-{DEPART_DECIMALS} s")
-    atomic_write(path, route_xml(arrivals, driver, geometry))
+    atomic_write(path, route_xml(arrivals, driver, geometry, av_params))
 
 
 def read_routes(path: str | os.PathLike[str], timing: Timing | None = None) -> tuple[Arrival, ...]:

@@ -22,7 +22,15 @@ from avsignal.config import AVMode, ConfigError, Pair, Scenario, whole_steps
 from avsignal.files import atomic_write
 from avsignal.fleet import AVReading, Fleet
 from avsignal.planner import Planner
-from avsignal.signal import Block, SignalMonitor, SignalSchedule, SumoProgram, block_states
+from avsignal.signal import (
+    Block,
+    Phase,
+    SignalMonitor,
+    SignalSchedule,
+    SumoProgram,
+    block_states,
+    state_string,
+)
 from avsignal.sumo import DEFAULT_SPEED_MODE, PLANNED_SPEED_MODE, Sumo, SumoRun
 
 ARMS = (1, 2, 3, 4)
@@ -163,7 +171,9 @@ class ControlLoop:
         self.arrivals = (self._scripted_arrivals if self._scripted_arrivals is not None
                          else demand_mod.generate(sc.demand, t, self.duration, rngs["demand"]))
         self.routes_path = self.work_dir / "routes.rou.xml"
-        demand_mod.write_routes(self.routes_path, self.arrivals, sc.driver, sc.geometry)
+        demand_mod.write_routes(
+            self.routes_path, self.arrivals, sc.driver, sc.geometry,
+            demand_mod.glosa_params(sc.avs) if sc.avs.mode is AVMode.GLOSA else None)
         self.tls_path = self.work_dir / "tls_states.xml"
         additional = self.work_dir / "tls_output.add.xml"
         atomic_write(
@@ -315,7 +325,10 @@ class ControlLoop:
             prev = self.schedule.previous
             block = self.schedule.commit(Pair(decision))
             phases = self.schedule.phases(block, prev)
-            sim.install_program(self.net.tl_id, phases)
+            # Past the committed horizon nothing is decided: the installed program shows
+            # red there (never reached, it is reinstalled each block), so that SUMO's GLOSA,
+            # which reads the program cyclically, never counts on a green not decided.
+            sim.install_program(self.net.tl_id, (*phases, Phase(t.block_steps, state_string())))
             self._light_plan = (obs.time, phases)
             if self.fleet is not None:
                 self._broadcast(block, obs.time)

@@ -44,6 +44,8 @@ VEHICLE_COLUMNS = [
     "hard_braking_steps", "emergency_braking_steps", "emergency_braking_events",
     # the AV planner (0 / False / NaN for HDVs and when AVs get no announcement)
     "plans", "fell_back", "planned_t_cross",
+    # SUMO's emissions device over the trip so far [g] (HBEFA, the vTypes' emission class)
+    "fuel", "co2",
 ]
 
 
@@ -65,13 +67,16 @@ def _tripinfo(path: Path | None) -> dict[str, dict[str, float]]:
     if path is None or not Path(path).exists():
         return {}
     out = {}
-    for trip in sumolib.xml.parse_fast(str(path), "tripinfo",
-                                       ["id", "depart", "departDelay", "arrival", "timeLoss"]):
+    for trip, em in sumolib.xml.parse_fast_nested(
+            str(path), "tripinfo", ["id", "depart", "departDelay", "arrival", "timeLoss"],
+            "emissions", ["CO2_abs", "fuel_abs"]):
         arrival = float(trip.arrival)
         out[trip.id] = {"depart": float(trip.depart),
                         "arrival": arrival if arrival >= 0 else math.nan,
                         "depart_delay": float(trip.departDelay),
-                        "time_loss": float(trip.timeLoss)}
+                        "time_loss": float(trip.timeLoss),
+                        # SUMO's emissions device sums mg over the trip
+                        "fuel": float(em.fuel_abs) * 1e-3, "co2": float(em.CO2_abs) * 1e-3}
     return out
 
 
@@ -102,6 +107,7 @@ def vehicles_frame(result: RunResult) -> pd.DataFrame:
             "plans": av.plans if av else 0,
             "fell_back": av.fell_back if av else False,
             "planned_t_cross": av.planned_t_cross if av else math.nan,
+            "fuel": trip.get("fuel", math.nan), "co2": trip.get("co2", math.nan),
         })
     return pd.DataFrame(rows, columns=VEHICLE_COLUMNS)
 
@@ -188,6 +194,8 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
         mine = vehicles[vehicles["vtype"] == vt]
         per_vtype[vt] = {
             "u2_integral": describe(done.loc[done["vtype"] == vt, "u2_integral"]),
+            "fuel_g": describe(done.loc[done["vtype"] == vt, "fuel"]),
+            "co2_g": describe(done.loc[done["vtype"] == vt, "co2"]),
             "hard_braking_vehicles": int((mine["hard_braking_steps"] > 0).sum()),
             "hard_braking_steps": int(mine["hard_braking_steps"].sum()),
             "emergency_braking_vehicles": int((mine["emergency_braking_steps"] > 0).sum()),
@@ -256,6 +264,8 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
             "hard_braking": "a step with deceleration above the driver's comfortable decel b",
             "emergency_braking": "braking at emergencyDecel; an event is a run of such steps, "
                                  "as SUMO's warnings and statistics count them",
+            "fuel_g, co2_g": "per vehicle that completed its trip, from SUMO's emissions "
+                             "device (HBEFA, class of the vTypes) [g]",
             "mode": "centre of the fullest Freedman-Diaconis bin of log10(x); zeros apart",
             "blocked_arrivals": "arrivals that waited for insertion while N_max vehicles "
                                 "were inside",

@@ -61,8 +61,11 @@ class SumoRun:
             "--duration-log.disable", "true",
         ]
         if self.tripinfo is not None:
+            # every vehicle carries SUMO's emissions device (HBEFA, the vType's emission
+            # class): tripinfo then holds its fuel and CO2 for the trip
             cmd += ["--tripinfo-output", str(self.tripinfo),
-                    "--tripinfo-output.write-unfinished", "true"]
+                    "--tripinfo-output.write-unfinished", "true",
+                    "--device.emissions.probability", "1"]
         if self.additional:
             cmd += ["--additional-files", ",".join(str(p) for p in self.additional)]
         if not self.gui:
