@@ -12,15 +12,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 import pandas as pd
-from scipy import stats
 
 from avsignal.config import load_toml, scenario
 from avsignal.controllers.qlearning import load_policy
-from avsignal.runs import run_config, simulate
+from avsignal.metrics import ci95_text
+from avsignal.runs import run_is_complete, simulate
 
 METRICS = {
     "waiting [s]": lambda s: s["mean_waiting_time"]["all"],
@@ -29,26 +28,6 @@ METRICS = {
     "throughput [veh/h]": lambda s: s["throughput_per_hour"],
     "blocked arrivals": lambda s: s["blocked_arrivals"],
 }
-
-
-def ci95(x: pd.Series) -> str:
-    n = len(x)
-    half = stats.t.ppf(0.975, n - 1) * x.std(ddof=1) / math.sqrt(n) if n > 1 else float("nan")
-    return f"{x.mean():.1f} +- {half:.1f}"
-
-
-def complete(out: Path, sc, controller: str, seed: int, duration: float,
-             policy: Path | None) -> bool:
-    """The run in ``out`` finished with this very configuration (and policy file)."""
-    try:
-        cfg = json.loads((out / "config.json").read_text())
-    except (OSError, json.JSONDecodeError):
-        return False
-    want = run_config(sc, controller, seed, duration, [], policy)
-    same_policy = (cfg.get("policy") or {}).get("sha256") == (want["policy"] or {}).get("sha256")
-    return (cfg["scenario"] == want["scenario"] and cfg["controller"] == controller
-            and cfg["seed"] == seed and cfg["duration"] == duration and same_policy
-            and (out / "summary.json").exists())
 
 
 def main() -> None:
@@ -74,14 +53,14 @@ def main() -> None:
         for seed in args.seeds:
             out = args.out / c / f"seed{seed}"
             policy = args.policy if c == "qlearning" else None
-            if not complete(out, sc, c, seed, args.duration, policy):
+            if not run_is_complete(out, sc, c, seed, args.duration, policy):
                 simulate(sc, c, seed, args.duration, out, overwrite=True, policy=policy)
             s = json.loads((out / "summary.json").read_text())
             rows.append({"controller": c, "seed": seed, **{k: f(s) for k, f in METRICS.items()}})
     df = pd.DataFrame(rows)
     args.out.mkdir(parents=True, exist_ok=True)
     df.to_csv(args.out / "evaluation.csv", index=False)
-    table = df.groupby("controller", sort=False)[list(METRICS)].agg(ci95)
+    table = df.groupby("controller", sort=False)[list(METRICS)].agg(ci95_text)
     print(f"{sc.name}, seeds {args.seeds}, {args.duration:.0f} s each (mean +- 95 % CI)")
     print(table.to_string())
 

@@ -169,6 +169,26 @@ def planner_summary(result: RunResult, vehicles: pd.DataFrame) -> dict | None:
     }
 
 
+def ci95(x) -> tuple[float, float]:
+    """Mean and half-width of its 95 % Student-t confidence interval (NaN for n < 2)."""
+    from scipy import stats
+
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return math.nan, math.nan
+    if x.size < 2:
+        return float(x.mean()), math.nan
+    half = stats.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size)
+    return float(x.mean()), float(half)
+
+
+def ci95_text(x, digits: int = 1) -> str:
+    """``mean +- half-width`` of :func:`ci95`."""
+    m, h = ci95(x)
+    return f"{m:.{digits}f} +- {h:.{digits}f}"
+
+
 def _nan_to_none(obj: Any) -> Any:
     if isinstance(obj, dict):
         return {k: _nan_to_none(v) for k, v in obj.items()}

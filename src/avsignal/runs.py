@@ -7,6 +7,7 @@ when the run has finished, so a failed or interrupted run overwrites nothing.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shutil
 import tempfile
@@ -46,6 +47,20 @@ def run_config(scenario: Scenario, controller: str, seed: int, duration: float,
         "versions": {"avsignal": avsignal.__version__, "sumo": sumo_version()},
         "sumo_command": sumo_command,
     }
+
+
+def run_is_complete(out: Path, scenario: Scenario, controller: str, seed: int,
+                    duration: float, policy: Path | None = None) -> bool:
+    """``out`` holds a finished run of this very configuration (and policy file), so a
+    pipeline may reuse it instead of running it again."""
+    try:
+        cfg = json.loads((Path(out) / "config.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return False
+    want = run_config(scenario, controller, seed, duration, [], policy)
+    return (all(cfg.get(k) == want[k] for k in ("scenario", "controller", "seed", "duration"))
+            and (cfg.get("policy") or {}).get("sha256") == (want["policy"] or {}).get("sha256")
+            and (Path(out) / "summary.json").exists())
 
 
 def _relative_command(command: list[str], staging: Path) -> list[str]:
