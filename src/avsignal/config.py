@@ -371,11 +371,18 @@ class QLearning:
 
 @dataclass(frozen=True)
 class Training:
-    """The training run: one infinite-horizon run from an empty intersection (the paper's,
-    ``episode_blocks`` = 0), or episodes that each start from an empty intersection."""
+    """The training run: episodes that each start from an empty intersection, or the
+    paper's one infinite-horizon run (``episode_blocks`` = 0).
+
+    Default: episodes of one simulated hour, the evaluation horizon. Measured on 50av
+    (40 h, seed 1): the infinite run took 36.7 min and its policy waited 203.5 +- 44.1 s on
+    the held-out seeds; 1 h episodes took 6.3 min and gave 159.7 +- 4.1 s (fixed: 154.2).
+    Oversaturated, SUMO's insertion backlog grows by ~340 vehicles an hour, so one endless
+    run drifts into states no evaluation hour reaches, and slows SUMO ~10x.
+    """
 
     blocks: int = 9600  # [blocks] budget: 9600 x 15 s = 40 simulated hours
-    episode_blocks: int = 0  # [blocks] episode length; 0: one run for the whole budget
+    episode_blocks: int = 240  # [blocks] episode length (1 h); 0: one run for the whole budget
     checkpoint_every: int = 240  # [blocks] checkpoint interval (240 = 1 simulated hour)
 
     def __post_init__(self) -> None:
