@@ -10,7 +10,8 @@ SEED ?= 1
 DURATION ?= 3600
 POLICY ?= runs/$(SCENARIO)/seed$(SEED)/policy.json
 
-.PHONY: venv test test-slow lint net simulate train replay bench bench-planner bench-loop clean
+.PHONY: venv test test-slow lint net simulate train replay paper paper-quick bench bench-planner \
+	bench-loop clean
 
 venv: $(STAMP)
 
@@ -46,6 +47,15 @@ train: $(STAMP)
 # Watch a policy in sumo-gui (needs a display; headless: xvfb-run make replay POLICY=...)
 replay: $(STAMP)
 	$(BIN)/avsignal replay --policy $(POLICY)
+
+# Train both scenarios, evaluate every controller on held-out seeds, write the report
+# (results/paper/REPORT.md and its figures); complete runs under results/paper/runs are reused.
+paper: $(STAMP)
+	$(BIN)/python experiments/paper.py --out results/paper
+
+# The same pipeline with tiny budgets (a few minutes; tests/test_paper.py runs it too)
+paper-quick: $(STAMP)
+	$(BIN)/python experiments/paper.py --quick --out results/paper-quick
 
 bench: bench-planner bench-loop
 

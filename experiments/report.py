@@ -1,0 +1,494 @@
+"""REPORT.md and its figures from the run directories the paper pipeline wrote.
+
+Every number in the report is read from a run directory (summary.json, vehicles.csv,
+blocks.csv, training.csv); nothing here runs SUMO. Units: waiting time and delay [s],
+queue [veh] (sum of the four CZ counts), throughput [veh/h], u2_integral [m^2/s^3],
+fuel and CO2 [g per vehicle].
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from avsignal.files import atomic_write
+from avsignal.metrics import ci95, describe
+
+# The paper's Table I (integral of u^2 per vehicle).
+PAPER_TABLE_I = {
+    ("50% AVs", "AVs"): (7.5483, 0.9414, 6.6331e-05, 13.4863),
+    ("50% AVs", "HDVs"): (1.3509e04, 211.6577, 2.8527, 2.5678e04),
+    ("100% HDVs", "HDVs"): (1.6233e03, 85.5469, 1.1249, 4.4520e03),
+}
+ALPHA = 0.05  # significance level of every test in the report
+FAR_LESS = 0.5  # "far less": at most this fraction of the other mean
+FLAT = 0.05  # a curve is flat when its last two deciles differ by less than this fraction
+
+METRICS = {  # report column -> (function of summary.json, decimals)
+    "waiting [s]": (lambda s: s["mean_waiting_time"]["all"], 1),
+    "queue [veh]": (lambda s: s["mean_queue"]["all"], 1),
+    "throughput [veh/h]": (lambda s: s["throughput_per_hour"], 0),
+    "blocked arrivals": (lambda s: s["blocked_arrivals"], 0),
+    "AV u2": (lambda s: (s["vtypes"]["av"]["u2_integral"] or {}).get("mean"), 2),
+    "HDV u2": (lambda s: (s["vtypes"]["hdv"]["u2_integral"] or {}).get("mean"), 2),
+    "AV fuel [g]": (lambda s: (s["vtypes"]["av"]["fuel_g"] or {}).get("mean"), 1),
+    "HDV fuel [g]": (lambda s: (s["vtypes"]["hdv"]["fuel_g"] or {}).get("mean"), 1),
+    "AV CO2 [g]": (lambda s: (s["vtypes"]["av"]["co2_g"] or {}).get("mean"), 0),
+    "HDV CO2 [g]": (lambda s: (s["vtypes"]["hdv"]["co2_g"] or {}).get("mean"), 0),
+}
+
+
+def _num(x: float | None) -> float:
+    return math.nan if x is None else float(x)
+
+
+def _fmt(x: float, digits: int) -> str:
+    if x is None or not math.isfinite(x):
+        return "-"
+    if abs(x) >= 1e5 or (0 < abs(x) < 1e-3):
+        return f"{x:.3g}"
+    return f"{x:.{digits}f}"
+
+
+def _cell(values, digits: int) -> str:
+    m, h = ci95(values)
+    if not math.isfinite(m):
+        return "-"
+    return _fmt(m, digits) + ("" if not math.isfinite(h) else f" ± {_fmt(h, digits)}")
+
+
+def _md_table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+# --- reading the runs ---------------------------------------------------------------------
+def load_runs(out: Path, proto, studies) -> pd.DataFrame:
+    """One row per evaluation run: study, controller, seed and every METRICS column."""
+    rows = []
+    for s in studies:
+        for c in s.controllers:
+            for seed in proto.eval_seeds:
+                d = out / "runs" / "eval" / s.name / c / f"seed{seed}"
+                summ = json.loads((d / "summary.json").read_text())
+                row = {"study": s.name, "controller": c, "seed": seed, "dir": str(d),
+                       "wall [s]": summ["wall_seconds"],
+                       "n_max share": _n_max_share(d, summ)}
+                row.update({k: _num(f(summ)) for k, (f, _) in METRICS.items()})
+                rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _n_max_share(d: Path, summ: dict) -> float:
+    """Share of blocks that started with N_max vehicles inside (the cap binding)."""
+    blocks = pd.read_csv(d / "blocks.csv")
+    n_max = json.loads((d / "config.json").read_text())["scenario"]["demand"]["n_max"]
+    return float((blocks["in_system"] >= n_max).mean())
+
+
+def vehicles(runs: pd.DataFrame, study: str, controller: str) -> pd.DataFrame:
+    """The vehicles of every seed of one (study, controller), pooled, with their seed."""
+    parts = []
+    for _, r in runs[(runs["study"] == study) & (runs["controller"] == controller)].iterrows():
+        v = pd.read_csv(Path(r["dir"]) / "vehicles.csv")
+        v["seed"] = r["seed"]
+        parts.append(v)
+    return pd.concat(parts, ignore_index=True)
+
+
+# --- statistics ---------------------------------------------------------------------------
+def table_i(runs: pd.DataFrame, base: tuple[str, str]) -> tuple[str, dict]:
+    """Table I from the qlearning runs of the two scenarios ``base`` (50 % AVs, 100 % HDVs)."""
+    av_study, hdv_study = base
+    sel = {("50% AVs", "AVs"): (av_study, "av"), ("50% AVs", "HDVs"): (av_study, "hdv"),
+           ("100% HDVs", "HDVs"): (hdv_study, "hdv")}
+    rows, stats_out = [], {}
+    for key, (study, vt) in sel.items():
+        v = vehicles(runs, study, "qlearning")
+        x = v.loc[(v["vtype"] == vt) & v["arrival"].notna(), "u2_integral"]
+        d = describe(x)
+        stats_out[key] = d
+        paper = PAPER_TABLE_I[key]
+        ours = [d["mean"], d["median"], d["mode"], d["std"]]
+        rows.append([key[0], key[1], d["count"]]
+                    + [f"{_fmt(o, 3)} ({p:.5g})" for o, p in zip(ours, paper)]
+                    + [_fmt(d["min"], 3)])
+    header = ["scenario", "vehicles", "n", "mean (paper)", "median (paper)", "mode (paper)",
+              "std (paper)", "min"]
+    return _md_table(header, rows), stats_out
+
+
+def waiting_test(runs: pd.DataFrame, a: str, b: str, controller: str = "qlearning") -> dict:
+    """Mean waiting time, scenario a against b: paired t-test over seeds (the same seed gives
+    the same arrival times and speeds in both; only the vehicle types differ) and, as a
+    secondary check, Mann-Whitney U over the pooled vehicles."""
+    ra = runs[(runs["study"] == a) & (runs["controller"] == controller)].sort_values("seed")
+    rb = runs[(runs["study"] == b) & (runs["controller"] == controller)].sort_values("seed")
+    x, y = ra["waiting [s]"].to_numpy(), rb["waiting [s]"].to_numpy()
+    paired = stats.ttest_rel(x, y) if len(x) > 1 else None
+    va, vb = vehicles(runs, a, controller), vehicles(runs, b, controller)
+    wa = va["waiting_time"].dropna()
+    wb = vb["waiting_time"].dropna()
+    mw = stats.mannwhitneyu(wa, wb, alternative="two-sided")
+    return {"a": a, "b": b, "controller": controller, "mean_a": float(x.mean()),
+            "mean_b": float(y.mean()), "diff": float((x - y).mean()),
+            "p_paired": float(paired.pvalue) if paired is not None else math.nan,
+            "n_seeds": len(x), "p_mannwhitney": float(mw.pvalue),
+            "n_vehicles": (len(wa), len(wb))}
+
+
+def u2_less(x: pd.Series, y: pd.Series) -> dict:
+    """Is x's u2_integral smaller than y's? Means, ratio, one-sided Mann-Whitney U."""
+    x, y = x.dropna(), y.dropna()
+    if len(x) == 0 or len(y) == 0:
+        return {"mean_x": math.nan, "mean_y": math.nan, "ratio": math.nan, "p": math.nan}
+    p = float(stats.mannwhitneyu(x, y, alternative="less").pvalue)
+    return {"mean_x": float(x.mean()), "mean_y": float(y.mean()),
+            "ratio": float(x.mean() / y.mean()) if y.mean() else math.nan, "p": p,
+            "median_x": float(x.median()), "median_y": float(y.median())}
+
+
+def curve(log: pd.DataFrame, column: str) -> dict:
+    """A learning curve's decile means: first, ninth, last; flat if the last two agree."""
+    n = max(1, len(log) // 10)
+    part = [float(log[column].iloc[i * n:(i + 1) * n].mean()) for i in range(10)]
+    first, ninth, last = part[0], part[8], part[9]
+    rel = abs(last - ninth) / abs(last) if last else math.inf
+    return {"first": first, "ninth": ninth, "last": last, "rel_change": rel,
+            "flat": bool(rel < FLAT)}
+
+
+# --- figures ------------------------------------------------------------------------------
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def learning_figures(logs: dict[str, pd.DataFrame], out: Path, suffix: str = "",
+                     window: int = 240) -> list[str]:
+    """Fig. 2 (waiting per lane; average cumulative reward) and Fig. 3 (queue per lane),
+    files named ``fig*{suffix}.png``."""
+    plt = _plt()
+    names = []
+    for fname, prefix, ylabel in (
+            (f"fig2_waiting{suffix}.png", "waiting_", "average waiting time [s]"),
+            (f"fig3_queues{suffix}.png", "queue_", "average queue length [veh]")):
+        fig, axes = plt.subplots(1, len(logs), figsize=(5.2 * len(logs), 3.4), dpi=110,
+                                 sharey=True, squeeze=False)
+        for ax, (name, log) in zip(axes[0], logs.items()):
+            hours = (log["block"] + 1) * 15.0 / 3600.0
+            roll = dict(window=min(window, len(log)), min_periods=1)
+            for j in (1, 2, 3, 4):
+                ax.plot(hours, log[f"{prefix}{j}"].rolling(**roll).mean(), lw=1,
+                        label=f"lane {j}")
+            ax.set(title=name, xlabel="training [simulated h]")
+            ax.grid(alpha=0.3)
+        axes[0][0].set_ylabel(ylabel)
+        axes[0][0].legend(ncol=2, fontsize=8)
+        fig.suptitle(f"{ylabel} over training (running mean of {window} blocks)", fontsize=10)
+        fig.tight_layout()
+        fig.savefig(out / fname)
+        plt.close(fig)
+        names.append(fname)
+    fig, ax = plt.subplots(figsize=(7, 3.4), dpi=110)
+    for name, log in logs.items():
+        hours = (log["block"] + 1) * 15.0 / 3600.0
+        ax.plot(hours, log["average_cumulative_reward"], lw=1, label=name)
+    ax.set(xlabel="training [simulated h]", ylabel="average cumulative reward [veh / block]",
+           title="average cumulative reward over training")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / f"fig2_reward{suffix}.png")
+    plt.close(fig)
+    return names + [f"fig2_reward{suffix}.png"]
+
+
+def controller_figure(runs: pd.DataFrame, studies: list[str], out: Path) -> str:
+    """Waiting time and u2 per controller and scenario, means with 95 % CIs."""
+    plt = _plt()
+    cols = ["waiting [s]", "AV u2", "HDV u2", "HDV fuel [g]"]
+    fig, axes = plt.subplots(1, len(cols), figsize=(4.0 * len(cols), 3.4), dpi=110)
+    controllers = list(dict.fromkeys(runs["controller"]))
+    width = 0.8 / len(studies)
+    for ax, col in zip(axes, cols):
+        for i, st in enumerate(studies):
+            means, halves = [], []
+            for c in controllers:
+                m, h = ci95(runs.loc[(runs["study"] == st) & (runs["controller"] == c), col])
+                means.append(m)
+                halves.append(0.0 if not math.isfinite(h) else h)
+            x = np.arange(len(controllers)) + (i - (len(studies) - 1) / 2) * width
+            ax.bar(x, means, width, yerr=halves, capsize=2, label=st)
+        ax.set_xticks(np.arange(len(controllers)), controllers, rotation=30, fontsize=8)
+        ax.set_title(col, fontsize=10)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "controllers.png")
+    plt.close(fig)
+    return "controllers.png"
+
+
+# --- the report ---------------------------------------------------------------------------
+def results_table(runs: pd.DataFrame, studies: list[str], columns: list[str]) -> str:
+    rows = []
+    for st in studies:
+        for c in dict.fromkeys(runs.loc[runs["study"] == st, "controller"]):
+            r = runs[(runs["study"] == st) & (runs["controller"] == c)]
+            rows.append([st, c] + [_cell(r[k], METRICS[k][1]) for k in columns])
+    return _md_table(["scenario", "controller"] + columns, rows)
+
+
+def _verdict(ok: bool | None) -> str:
+    return {True: "**reproduced**", False: "**not reproduced**", None: "undecided"}[ok]
+
+
+def claims(runs, logs, base: tuple[str, str], label: str) -> tuple[list[list[str]], dict]:
+    """Each claim of the paper with its verdict, for the scenario pair ``base``."""
+    av, hdv = base
+    out = []
+    conv = {n: {k: curve(logs[n], k) for k in ("mean_waiting", "reward")} for n in base}
+    ok = all(conv[n]["mean_waiting"]["flat"] for n in base)
+    q = {n: _q(runs, n) for n in base}
+    better = {n: q[n]["qlearning"] < q[n]["fixed"] for n in base}
+    text = "; ".join(
+        f"{n}: waiting {conv[n]['mean_waiting']['ninth']:.1f} → "
+        f"{conv[n]['mean_waiting']['last']:.1f} s over the last two deciles "
+        f"(first {conv[n]['mean_waiting']['first']:.1f}); greedy policy "
+        f"{q[n]['qlearning']:.1f} s vs fixed {q[n]['fixed']:.1f} s" for n in base)
+    note = "" if not ok or all(better.values()) else \
+        " (the curve is flat, but the greedy policy does not beat fixed)"
+    out.append(["Q-learning converges in both scenarios", label, _verdict(ok) + note,
+                text + " (Fig. 2, Table 2)"])
+    qc = {n: curve(logs[n].assign(queue=logs[n][[f"queue_{j}" for j in (1, 2, 3, 4)]]
+                                  .sum(axis=1)), "queue") for n in base}
+    share = {n: float(runs.loc[(runs["study"] == n) & (runs["controller"] == "qlearning"),
+                               "n_max share"].mean()) for n in base}
+    out.append(["queues stabilise", label, _verdict(all(qc[n]["flat"] for n in base)),
+                "; ".join(f"{n}: queue {qc[n]['ninth']:.1f} → {qc[n]['last']:.1f} veh over the "
+                          f"last two deciles; N_max binding at {100 * share[n]:.0f} % of "
+                          "evaluation blocks" for n in base) + " (Fig. 3)"])
+    t = waiting_test(runs, av, hdv)
+    out.append(["no significant waiting-time difference between the scenarios", label,
+                _verdict(t["p_paired"] > ALPHA if math.isfinite(t["p_paired"]) else None),
+                f"{av} {t['mean_a']:.1f} s vs {hdv} {t['mean_b']:.1f} s; paired t-test over "
+                f"{t['n_seeds']} seeds p = {t['p_paired']:.3g}; Mann-Whitney over "
+                f"{t['n_vehicles'][0]} + {t['n_vehicles'][1]} vehicles p = "
+                f"{t['p_mannwhitney']:.3g}"])
+    v_av = vehicles(runs, av, "qlearning")
+    v_hdv = vehicles(runs, hdv, "qlearning")
+    done_av = v_av[v_av["arrival"].notna()]
+    done_hdv = v_hdv[v_hdv["arrival"].notna()]
+    a = u2_less(done_av.loc[done_av["vtype"] == "av", "u2_integral"],
+                done_av.loc[done_av["vtype"] == "hdv", "u2_integral"])
+    ok = a["ratio"] <= FAR_LESS and a["p"] < ALPHA if math.isfinite(a["ratio"]) else None
+    out.append(["AVs spend far less integral of u² than HDVs", label, _verdict(ok),
+                f"{av}: AV mean {a['mean_x']:.2f} vs HDV {a['mean_y']:.2f} (ratio "
+                f"{a['ratio']:.2f}; 'far less' = at most {FAR_LESS}); one-sided Mann-Whitney "
+                f"p = {a['p']:.3g} (Table I)"])
+    b = u2_less(done_av.loc[done_av["vtype"] == "hdv", "u2_integral"],
+                done_hdv.loc[done_hdv["vtype"] == "hdv", "u2_integral"])
+    ok = b["mean_x"] < b["mean_y"] and b["p"] < ALPHA if math.isfinite(b["p"]) else None
+    out.append(["HDVs spend less beside AVs than alone", label, _verdict(ok),
+                f"HDV mean {b['mean_x']:.2f} in {av} vs {b['mean_y']:.2f} in {hdv}; one-sided "
+                f"Mann-Whitney p = {b['p']:.3g} (Table I; the paper's own Table I has the "
+                "opposite: 1.35e4 beside AVs, 1.62e3 alone)"])
+    return out, {"convergence": conv, "queue": qc, "waiting_test": t, "av_vs_hdv": a,
+                 "hdv_beside_avs": b, "n_max_share": share}
+
+
+def _q(runs, study: str) -> dict[str, float]:
+    r = runs[runs["study"] == study]
+    return {c: float(r.loc[r["controller"] == c, "waiting [s]"].mean())
+            for c in dict.fromkeys(r["controller"])}
+
+
+def write_report(out: Path, proto, studies, scenarios, pipeline_wall: float | None) -> None:
+    out = Path(out)
+    runs = load_runs(out, proto, studies)
+    atomic_write(out / "results.csv", runs.drop(columns=["dir"]).to_csv(
+        index=False, float_format="%.6g"))
+    trained = [s.name for s in studies if s.train]
+    logs = {n: pd.read_csv(out / "runs" / "train" / n / "training.csv") for n in trained}
+    tsum = {n: json.loads((out / "runs" / "train" / n / "summary.json").read_text())
+            for n in trained}
+    figs = learning_figures({n: logs[n] for n in ("50av", "hdv")}, out)
+    controller_figure(runs[runs["study"].isin(["50av", "hdv", "50av-tau1.5", "hdv-tau1.5"])],
+                      ["50av", "hdv", "50av-tau1.5", "hdv-tau1.5"], out)
+    learning_figures_tau = learning_figures(
+        {n: logs[n] for n in ("50av-tau1.5", "hdv-tau1.5")}, out, "_tau1.5")
+    t1, t1_stats = table_i(runs, ("50av", "hdv"))
+    t1_tau, _ = table_i(runs, ("50av-tau1.5", "hdv-tau1.5"))
+    claims5, c5 = claims(runs, logs, ("50av", "hdv"), "τ = 5 s")
+    claims15, c15 = claims(runs, logs, ("50av-tau1.5", "hdv-tau1.5"), "τ = 1.5 s")
+    sc = scenarios["50av"]
+    main_cols = ["waiting [s]", "queue [veh]", "throughput [veh/h]", "blocked arrivals",
+                 "AV u2", "HDV u2", "AV fuel [g]", "HDV fuel [g]", "AV CO2 [g]", "HDV CO2 [g]"]
+    glosa_cols = ["waiting [s]", "throughput [veh/h]", "AV u2", "HDV u2", "AV fuel [g]",
+                  "HDV fuel [g]", "AV CO2 [g]"]
+    glosa_runs = runs[runs["study"].isin(["50av", "50av-glosa"])
+                      & (runs["controller"] == "qlearning")]
+    train_rows = []
+    for n in trained:
+        t = tsum[n]
+        train_rows.append([n, f"{t['training']['simulated_hours']:.1f}",
+                           t["training"]["episodes"], t["training"]["episode_blocks"] or "∞",
+                           f"{t['wall_seconds_this_session'] / 60:.1f}", t["states_visited"],
+                           f"{_fmt(_num(t['first_10pct']['mean_waiting']), 1)} → "
+                           f"{_fmt(_num(t['last_10pct']['mean_waiting']), 1)}",
+                           f"{t['first_10pct']['reward']:+.3f} → {t['last_10pct']['reward']:+.3f}"])
+    eval_wall = runs["wall [s]"].sum()
+    wall_line = (f"`make paper` wall time: **{pipeline_wall / 60:.1f} min** on this machine "
+                 f"({proto_line(proto)})." if pipeline_wall is not None else
+                 "(report rebuilt from existing runs; pipeline wall time not measured)")
+    tau15 = scenarios["50av-tau1.5"]
+    md = f"""# avsignal: the paper's results, regenerated
+
+Generated by `make paper` (`experiments/paper.py`, report built by `experiments/report.py`)
+from the run directories under `runs/` (not committed: `make paper` rebuilds them). Every
+number below is a mean over the evaluation seeds with its 95 % Student-t confidence
+interval (± half-width), unless the text says otherwise. {wall_line}
+Evaluation runs: {len(runs)}, {eval_wall / 60:.1f} CPU-min in all.
+
+Protocol: the Q-learning agent trains on seed {proto.train_seed} (its episodes draw their own
+seeds from it, recorded in `policy.json`); every controller is evaluated on seeds
+{list(proto.eval_seeds)}, which training never saw, for {proto.duration:.0f} s from an empty
+intersection each. The 50av and hdv runs of one seed share arrival times and entry speeds;
+only the vehicle types differ. Scenario files: `experiments/paper/*.toml`; everything else is
+the package default (README "Choices"). Paper values: τ = {sc.driver.tau} s,
+N_max = {sc.demand.n_max}, d_a = {sc.timing.delay_blocks}, T_RL = {sc.timing.block} s,
+450 veh/h per lane.
+
+## Claims of the paper
+
+| claim | τ | verdict | decided by |
+|---|---|---|---|
+""" + "\n".join("| " + " | ".join(r) + " |" for r in claims5 + claims15) + f"""
+
+## Table I: integral of u² per vehicle (Q-learning policy, completed trips, pooled seeds)
+
+τ = 5 s (the paper's setting). Our value first, the paper's in brackets; "mode" is the
+centre of the fullest Freedman-Diaconis bin of log10(u²) (the paper's MATLAB `mode` returns
+the minimum of an all-distinct sample, so `min` is given beside it).
+
+{t1}
+
+τ = 1.5 s (sensitivity):
+
+{t1_tau}
+
+## Training (Fig. 2, Fig. 3)
+
+{_md_table(TRAIN_HEADER, train_rows)}
+
+![Fig. 2: average waiting time per lane over training](fig2_waiting.png)
+
+![Fig. 2: average cumulative reward over training](fig2_reward.png)
+
+![Fig. 3: average queue length per lane over training](fig3_queues.png)
+
+τ = 1.5 s: [waiting]({learning_figures_tau[0]}), [queues]({learning_figures_tau[1]}),
+[reward]({learning_figures_tau[2]}).
+
+## All controllers, both scenarios (Table 2)
+
+waiting = mean waiting time (Eq. 2, vehicles still inside counted with their wait so far);
+queue = mean CZ vehicles (four lanes) at block starts; blocked = arrivals that waited for
+insertion while N_max vehicles were inside; u2, fuel, CO2 per vehicle that completed its
+trip; fuel and CO2 from SUMO's emissions device (HBEFA 4, `HBEFA4/PC_petrol_Euro-4`).
+
+{results_table(runs, ["50av", "hdv"], main_cols)}
+
+![controllers](controllers.png)
+
+## GLOSA against the paper's planner (50av, the same Q-learning policy and seeds)
+
+SUMO's GLOSA device reads the program the controller installs every block (the committed
+plan of blocks k .. k + d_a with real switch times, red beyond), with range
+{sc.avs.glosa_range:.0f} m (the CZ) and minimum speed {sc.avs.glosa_min_speed} m/s.
+
+{results_table(glosa_runs, ["50av", "50av-glosa"], glosa_cols)}
+
+## Sensitivity: τ = 1.5 s
+
+At τ = 5 s the junction is oversaturated (N_max binds at {100 * c5['n_max_share']['50av']:.0f} %
+of the 50av blocks under Q-learning); at τ = {tau15.driver.tau} s it is not
+({100 * c15['n_max_share']['50av-tau1.5']:.0f} %), so queues are set by the controller.
+
+{results_table(runs, ["50av-tau1.5", "hdv-tau1.5"], main_cols)}
+
+## Deviations from the paper and choices where it is silent
+
+{DEVIATIONS}
+"""
+    atomic_write(out / "REPORT.md", md)
+    atomic_write(out / "claims.json", json.dumps(
+        {"tau5": c5, "tau1.5": c15}, indent=2, default=_json_default) + "\n")
+    _ = figs, t1_stats
+
+
+TRAIN_HEADER = ["scenario", "simulated h", "episodes", "episode [blocks]", "wall [min]",
+                "states visited", "waiting first → last 10 % [s]", "reward first → last 10 %"]
+
+
+def proto_line(proto) -> str:
+    budget = "each scenario's training budget" if proto.train_blocks is None else \
+        f"{proto.train_blocks} training blocks"
+    return f"{budget}, {len(proto.eval_seeds)} evaluation seeds of {proto.duration:.0f} s"
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.bool_):
+        return bool(o)
+    raise TypeError(type(o))
+
+
+DEVIATIONS = """\
+- **Simulator.** SUMO 1.28 (microscopic, 0.1 s Euler steps) instead of the authors' MATLAB
+  simulator. HDVs use SUMO's IDM (s0 = 2 m, T = τ, δ = 4), which has no ε-regularised gap
+  (the paper's s² + ε², ε = 1.6 m) and brakes for lights with its own junction model
+  rather than treating red as a standing vehicle; SUMO's safe-speed and insertion checks
+  apply to every vehicle. u_max / u_min (not given) are SUMO's passenger defaults
+  2.6 / 4.5 m/s² (with 1.0 / 1.5 the IDM braked at emergencyDecel at amber onsets).
+- **u² integral.** Σ a² T_S over SUMO's accelerations of the vehicle's whole trip
+  (CZ, box and exit zone). The paper's HDV values (mean 1.35e4) suggest unbounded
+  accelerations from its regularised IDM; SUMO bounds them, so our HDV values are far
+  smaller and the AV/HDV contrast is weaker.
+- **Step T_S = 0.1 s; amber** at the start of a block whose pair changes (T_alert = 3 s).
+- **N_max.** SUMO's `--max-num-vehicles 100`: arrivals wait in SUMO's insertion queue and
+  enter in order when a place frees; their wait is reported apart (depart delay) and the
+  waiting time of Eq. 2 starts at insertion. "blocked arrivals" counts them.
+- **Entry.** Speed uniform in [9, 11] m/s; the entry acceleration (uniform [0, 0.5] m/s²)
+  is not imposed: SUMO's IDM sets it from the first step.
+- **Q-learning.** α = 0.1, γ = 0.9, ε from 1 to 0.05 over 1000 blocks, counts binned at
+  edges (0, 3, 8, 15, 25, 40); training in episodes of 240 blocks (1 simulated hour, the
+  evaluation horizon) from an empty intersection instead of the paper's single
+  infinite-horizon run: under oversaturation SUMO's insertion backlog grows by ~340
+  vehicles an hour, so an infinite run drifts into a state no evaluation hour reaches and
+  slows SUMO ~10x (the infinite run is `training.episode_blocks = 0`).
+- **Planner.** P1/P2 as quadratic programs in CasADi (daqp), hard constraints with a
+  closed-form fallback instead of the paper's penalty weights K; a planned AV's speed is
+  commanded in SUMO speed mode 7; plans start 0.5 s after the green and end 3 s before the
+  block's end; past the line the AV regains v_max through SUMO's IDM (the paper's
+  instantaneous jump to v_max is not physical in SUMO). An AV that closes within
+  d_follow = 5 m, or whose plan expires behind slower traffic, follows IDM.
+- **Mode** of a continuous sample: centre of the fullest Freedman-Diaconis bin of
+  log10(x), `min` beside it.
+- **Baselines** (not in the paper): fixed alternation every block, max-pressure on the CZ
+  counts with the same delay d_a, SUMO's actuated program (no delay, no announcement).
+- **Fuel / CO2** (not in the paper): SUMO's emissions device, HBEFA 4 petrol Euro 4, for
+  every vehicle over its trip.
+"""

@@ -1,0 +1,77 @@
+"""`make paper-quick`: the paper pipeline end to end with tiny budgets, on the real SUMO."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "experiments" / "paper.py"
+VERDICT = re.compile(r"\*\*(reproduced|not reproduced)\*\*|undecided")
+
+
+def paper(out, *extra):
+    return subprocess.run([sys.executable, str(SCRIPT), "--quick", "--out", str(out), *extra],
+                          capture_output=True, text=True, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper")
+    proc = paper(out)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return out
+
+
+def test_report_has_every_section_figure_and_claim(quick):
+    md = (quick / "REPORT.md").read_text()
+    for heading in ("## Claims of the paper", "## Table I", "## Training (Fig. 2, Fig. 3)",
+                    "## All controllers, both scenarios", "## GLOSA against the paper's planner",
+                    "## Sensitivity: τ = 1.5 s", "## Deviations from the paper"):
+        assert heading in md, heading
+    claim_rows = [ln for ln in md.splitlines() if ln.startswith("| ") and " τ = " in ln]
+    assert len(claim_rows) == 10  # five claims at tau = 5 s and at 1.5 s
+    assert all(VERDICT.search(r) for r in claim_rows)
+    for png in re.findall(r"\]\(([\w.\-]+\.png)\)", md) + ["controllers.png"]:
+        data = (quick / png).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, png
+
+
+def test_table_i_is_computed_from_the_evaluation_runs(quick):
+    v = pd.concat(pd.read_csv(p) for p in sorted(
+        (quick / "runs/eval/50av/qlearning").glob("seed*/vehicles.csv")))
+    av = v.loc[(v["vtype"] == "av") & v["arrival"].notna(), "u2_integral"]
+    row = next(ln for ln in (quick / "REPORT.md").read_text().splitlines()
+               if ln.startswith("| 50% AVs | AVs |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert int(cells[2]) == len(av)
+    assert float(cells[3].split()[0]) == pytest.approx(av.mean(), abs=1e-3)
+    assert cells[3].endswith("(7.5483)")  # the paper's value beside ours
+
+
+def test_results_cover_every_controller_scenario_and_seed(quick):
+    r = pd.read_csv(quick / "results.csv")
+    grid = r.groupby(["study", "controller"]).size()
+    for study in ("50av", "hdv", "50av-tau1.5", "hdv-tau1.5"):
+        for c in ("qlearning", "fixed", "maxpressure", "actuated"):
+            assert grid[(study, c)] == 2  # the quick protocol's two held-out seeds
+    assert grid[("50av-glosa", "qlearning")] == 2
+    assert (r.loc[r["study"] == "hdv", "AV u2"].isna()).all()
+    assert (r["HDV fuel [g]"].dropna() > 0).all()
+
+
+def test_a_second_run_reuses_every_complete_run(quick):
+    stamps = {p: p.stat().st_mtime_ns for p in (quick / "runs").rglob("summary.json")}
+    proc = paper(quick)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert stamps == {p: p.stat().st_mtime_ns for p in (quick / "runs").rglob("summary.json")}
+
+
+def test_bad_jobs_is_a_one_line_error(tmp_path):
+    proc = paper(tmp_path / "x", "--jobs", "0")
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == ["error: --jobs=0: must be an integer >= 1"]
+    assert not (tmp_path / "x").exists()
