@@ -40,6 +40,10 @@ def test_named_scenarios_carry_the_papers_parameters():
     ({"driver": {"tau": 0}}, "driver.tau=0.0: must be a finite number > 0"),
     ({"base": "cars"}, "scenario='cars': must be one of 50av, hdv"),
     ({"reward": {"weights": [1, 1, 1]}}, "reward.weights=[1, 1, 1]: must be a list of 4"),
+    ({"demand": {"lane_factors": [1, -1, 1, 1]}},
+     "demand.lane_factors=[1.0, -1.0, 1.0, 1.0]: must be 4 finite numbers >= 0"),
+    ({"avs": {"mode": "glossa"}}, "avs.mode='glossa': must be one of planner, idm, glosa"),
+    ({"avs": {"glosa_range": 0}}, "avs.glosa_range=0.0: must be a finite number > 0"),
 ])
 def test_bad_values_name_field_value_and_allowed(data, message):
     with pytest.raises(ConfigError) as exc:

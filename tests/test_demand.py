@@ -83,6 +83,16 @@ def test_rate_zero_gives_nothing():
     assert arrivals(1, dataclasses.replace(Demand(), rate=0.0), LONG) == ()
 
 
+def test_lane_factors_scale_each_lanes_rate_and_leave_the_others_alone():
+    base = arrivals(4, duration=LONG)
+    skewed = arrivals(4, dataclasses.replace(Demand(), lane_factors=(1.0, 0.0, 1.0, 0.5)), LONG)
+    count = {j: sum(a.lane == j for a in skewed) for j in (1, 2, 3, 4)}
+    assert count[2] == 0
+    assert [a for a in skewed if a.lane in (1, 3)] == [a for a in base if a.lane in (1, 3)]
+    expected = 450.0 * 0.5 * HOURS  # Poisson: sd = sqrt(900) = 30
+    assert abs(count[4] - expected) < 4 * math.sqrt(expected)
+
+
 def test_sorted_ids_steps_and_horizon():
     arr = arrivals(2, duration=300.0)
     assert [(a.step, a.lane) for a in arr] == sorted((a.step, a.lane) for a in arr)

@@ -127,10 +127,17 @@ class Demand:
     entry_speed_min: float = 9.0  # [m/s] entry speed is uniform in [min, max]
     entry_speed_max: float = 11.0  # [m/s]
     n_max: int = 100  # [veh] N_max: arrivals are held while this many are inside
+    # [-] lane j's rate is rate * lane_factors[j - 1] (the paper's: 1 on every lane)
+    lane_factors: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.rate) and self.rate >= 0):
             _fail("demand.rate", self.rate, "a finite number >= 0 [veh/h]")
+        f = tuple(float(x) for x in self.lane_factors)
+        if len(f) != 4 or not all(math.isfinite(x) and x >= 0 for x in f):
+            _fail("demand.lane_factors", list(self.lane_factors),
+                  "4 finite numbers >= 0, one per lane")
+        object.__setattr__(self, "lane_factors", f)
         if not (0.0 <= self.av_share <= 1.0):
             _fail("demand.av_share", self.av_share, "in [0, 1]")
         if not (0.0 <= self.entry_speed_min <= self.entry_speed_max):

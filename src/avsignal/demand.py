@@ -115,7 +115,8 @@ def generate(
     n_steps = math.ceil(duration / dt - 1e-9)  # steps 0..n_steps-1 start before duration
     out: list[Arrival] = []
     for lane, (t_rng, type_rng, speed_rng) in streams(rng).items():
-        steps = to_steps(arrival_times(demand.rate, n_steps * dt, t_rng), dt)
+        rate = demand.rate * demand.lane_factors[lane - 1]
+        steps = to_steps(arrival_times(rate, n_steps * dt, t_rng), dt)
         steps = steps[steps < n_steps]
         n = len(steps)
         is_av = type_rng.random(n) < demand.av_share
