@@ -61,6 +61,7 @@ STUDIES = (
     Study("50av-glosa", False, "50av", ("qlearning",)),
     Study("50av-tau1.5", True, "50av-tau1.5"),
     Study("hdv-tau1.5", True, "hdv-tau1.5"),
+    Study("50av-asym", True, "50av-asym"),
 )
 
 

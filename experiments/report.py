@@ -40,6 +40,11 @@ METRICS = {  # report column -> (function of summary.json, decimals)
     "HDV fuel [g]": (lambda s: (s["vtypes"]["hdv"]["fuel_g"] or {}).get("mean"), 1),
     "AV CO2 [g]": (lambda s: (s["vtypes"]["av"]["co2_g"] or {}).get("mean"), 0),
     "HDV CO2 [g]": (lambda s: (s["vtypes"]["hdv"]["co2_g"] or {}).get("mean"), 0),
+    "AVs planned": (lambda s: (s["planner"] or {}).get("avs_planned"), 0),
+    "AVs kept plan [%]": (lambda s: None if not (s["planner"] or {}).get("avs_planned") else
+                          100.0 * (1 - s["planner"]["avs_fell_back"]
+                                   / s["planner"]["avs_planned"]), 1),
+    "plans expired": (lambda s: (s["planner"] or {}).get("plans_expired"), 0),
 }
 
 
@@ -76,6 +81,9 @@ def load_runs(out: Path, proto, studies) -> pd.DataFrame:
         for c in s.controllers:
             for seed in proto.eval_seeds:
                 d = out / "runs" / "eval" / s.name / c / f"seed{seed}"
+                if not (d / "summary.json").exists():
+                    raise SystemExit(f"{d}: no finished run (run the pipeline without "
+                                     "--report-only first)")
                 summ = json.loads((d / "summary.json").read_text())
                 row = {"study": s.name, "controller": c, "seed": seed, "dir": str(d),
                        "wall [s]": summ["wall_seconds"],
@@ -119,6 +127,14 @@ def table_i(runs: pd.DataFrame, base: tuple[str, str]) -> tuple[str, dict]:
         rows.append([key[0], key[1], d["count"]]
                     + [f"{_fmt(o, 3)} ({p:.5g})" for o, p in zip(ours, paper)]
                     + [_fmt(d["min"], 3)])
+        if key == ("50% AVs", "AVs"):
+            kept = v.loc[(v["vtype"] == "av") & v["arrival"].notna() & (v["plans"] > 0)
+                         & ~v["fell_back"].astype(bool), "u2_integral"]
+            k = describe(kept)
+            stats_out["kept"] = k
+            rows.append(["50% AVs", "AVs that kept their plan (not in the paper)", k["count"]]
+                        + [_fmt(x, 3) for x in (k["mean"], k["median"], k["mode"], k["std"])]
+                        + [_fmt(k["min"], 3)])
     header = ["scenario", "vehicles", "n", "mean (paper)", "median (paper)", "mode (paper)",
               "std (paper)", "min"]
     return _md_table(header, rows), stats_out
@@ -141,6 +157,26 @@ def waiting_test(runs: pd.DataFrame, a: str, b: str, controller: str = "qlearnin
             "p_paired": float(paired.pvalue) if paired is not None else math.nan,
             "n_seeds": len(x), "p_mannwhitney": float(mw.pvalue),
             "n_vehicles": (len(wa), len(wb))}
+
+
+def versus(runs: pd.DataFrame, study: str, a: str, b: str, col: str = "waiting [s]") -> dict:
+    """Controller a against b on one study: mean difference over the seeds and the paired
+    t-test's p (the seeds give both the same demand)."""
+    ra = runs[(runs["study"] == study) & (runs["controller"] == a)].sort_values("seed")
+    rb = runs[(runs["study"] == study) & (runs["controller"] == b)].sort_values("seed")
+    x, y = ra[col].to_numpy(), rb[col].to_numpy()
+    p = float(stats.ttest_rel(x, y).pvalue) if len(x) > 1 else math.nan
+    return {"a": float(x.mean()), "b": float(y.mean()), "diff": float((x - y).mean()), "p": p}
+
+
+def _versus_line(runs, study: str) -> str:
+    parts = []
+    for b in ("fixed", "maxpressure", "actuated"):
+        v = versus(runs, study, "qlearning", b)
+        parts.append(f"{b} {v['b']:.1f} s (difference {v['diff']:+.1f} s, paired p = "
+                     f"{v['p']:.3g})")
+    return (f"{study}: qlearning {versus(runs, study, 'qlearning', 'fixed')['a']:.1f} s against "
+            + "; ".join(parts))
 
 
 def u2_less(x: pd.Series, y: pd.Series) -> dict:
@@ -420,6 +456,17 @@ plan of blocks k .. k + d_a with real switch times, red beyond), with range
 
 {results_table(glosa_runs, ["50av", "50av-glosa"], glosa_cols)}
 
+## The planner in the loop (Q-learning runs)
+
+Why AVs and HDVs spend about the same u² here: an AV keeps its plan only while nothing
+slower is ahead; SUMO's safe speed holds most planned AVs behind slower vehicles until
+their green window has passed (the plan *expires*) or closer than d_follow (they *fall
+back*); from then on they drive SUMO's IDM like the HDVs.
+
+{results_table(runs[runs["controller"] == "qlearning"],
+               ["50av", "50av-tau1.5", "50av-asym"],
+               ["AVs planned", "AVs kept plan [%]", "plans expired", "AV u2", "HDV u2"])}
+
 ## Sensitivity: τ = 1.5 s
 
 At τ = 5 s the junction is oversaturated (N_max binds at {100 * c5['n_max_share']['50av']:.0f} %
@@ -427,6 +474,20 @@ of the 50av blocks under Q-learning); at τ = {tau15.driver.tau} s it is not
 ({100 * c15['n_max_share']['50av-tau1.5']:.0f} %), so queues are set by the controller.
 
 {results_table(runs, ["50av-tau1.5", "hdv-tau1.5"], main_cols)}
+
+## Q-learning against the baselines, and asymmetric demand (beyond the paper)
+
+Mean waiting time of the greedy policy against each baseline on the same seeds:
+
+""" + "\n".join(f"- {_versus_line(runs, st)}" for st in
+                ("50av", "hdv", "50av-tau1.5", "hdv-tau1.5", "50av-asym")) + f"""
+
+With symmetric demand, plain alternation (fixed, one block per pair) is hard to beat with
+a 2-block delay: every reactive policy we ran, max-pressure included, waits longer. With
+asymmetric demand (`50av-asym`: lanes 1 and 3 at 450 veh/h, lanes 2 and 4 at 135 veh/h,
+τ = 5 s) alternation wastes green, and the same agent with the same budget learns it:
+
+{results_table(runs, ["50av-asym"], main_cols)}
 
 ## Deviations from the paper and choices where it is silent
 

@@ -30,7 +30,8 @@ def test_report_has_every_section_figure_and_claim(quick):
     md = (quick / "REPORT.md").read_text()
     for heading in ("## Claims of the paper", "## Table I", "## Training (Fig. 2, Fig. 3)",
                     "## All controllers, both scenarios", "## GLOSA against the paper's planner",
-                    "## Sensitivity: τ = 1.5 s", "## Deviations from the paper"):
+                    "## Sensitivity: τ = 1.5 s", "## Q-learning against the baselines",
+                    "## Deviations from the paper"):
         assert heading in md, heading
     claim_rows = [ln for ln in md.splitlines() if ln.startswith("| ") and " τ = " in ln]
     assert len(claim_rows) == 10  # five claims at tau = 5 s and at 1.5 s
@@ -55,7 +56,7 @@ def test_table_i_is_computed_from_the_evaluation_runs(quick):
 def test_results_cover_every_controller_scenario_and_seed(quick):
     r = pd.read_csv(quick / "results.csv")
     grid = r.groupby(["study", "controller"]).size()
-    for study in ("50av", "hdv", "50av-tau1.5", "hdv-tau1.5"):
+    for study in ("50av", "hdv", "50av-tau1.5", "hdv-tau1.5", "50av-asym"):
         for c in ("qlearning", "fixed", "maxpressure", "actuated"):
             assert grid[(study, c)] == 2  # the quick protocol's two held-out seeds
     assert grid[("50av-glosa", "qlearning")] == 2

@@ -2,11 +2,13 @@
 
 import json
 import re
+from dataclasses import replace
 
 import pytest
 
 from avsignal.config import scenario
 from avsignal.runs import simulate
+from avsignal.training import train
 
 pytestmark = pytest.mark.slow
 
@@ -25,3 +27,21 @@ def test_a_full_hour_is_reproducible_and_safe(tmp_path, name):
     assert s["collisions"] == 0 and s["conflicting_green_steps"] == 0
     assert s["amber_violations"] == 0 and s["plan_mismatch_steps"] == 0
     assert s["entered_on_red"] == {"av": 0, "hdv": 0}
+
+
+def test_the_default_budget_learns_to_beat_alternation_on_asymmetric_demand(tmp_path):
+    """The agent learns when alternation is not already the answer: lanes 1 and 3 at the
+    full rate, lanes 2 and 4 at 30 %; ~6 min (40 simulated hours of 1 h episodes)."""
+    sc = replace(scenario("50av"), name="50av-asym",
+                 demand=replace(scenario("50av").demand, lane_factors=(1.0, 0.3, 1.0, 0.3)))
+    train(sc, 1, tmp_path / "train", progress=False)
+    policy = tmp_path / "train" / "policy.json"
+    waiting = {}
+    for c in ("qlearning", "fixed"):
+        waiting[c] = []
+        for seed in (1001, 1002, 1003):
+            out = tmp_path / c / str(seed)
+            simulate(sc, c, seed, 3600.0, out, policy=policy if c == "qlearning" else None)
+            waiting[c].append(json.loads((out / "summary.json").read_text())
+                              ["mean_waiting_time"]["all"])
+    assert max(waiting["qlearning"]) < 0.8 * min(waiting["fixed"]), waiting
