@@ -53,7 +53,7 @@ replay: $(STAMP)
 paper: $(STAMP)
 	$(BIN)/python experiments/paper.py --out results/paper
 
-# The same pipeline with tiny budgets (a few minutes; tests/test_paper.py runs it too)
+# The same pipeline with tiny budgets (seconds; tests/test_paper.py runs it in make test)
 paper-quick: $(STAMP)
 	$(BIN)/python experiments/paper.py --quick --out results/paper-quick
 

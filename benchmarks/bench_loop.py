@@ -24,9 +24,10 @@ from avsignal.sumo import SumoRun
 
 
 def sumo_alone(sc, seed: int, duration: float, routes: Path, work: Path) -> float:
-    """Wall seconds of `sumo` alone for ``duration`` on ``routes``."""
+    """Wall seconds of `sumo` alone for ``duration`` on ``routes``, with the loop's tripinfo
+    output and the emissions device it brings, so the two do the same SUMO work."""
     run = SumoRun(net=net_for(sc.geometry, work), routes=routes, step=sc.timing.step,
-                  seed=seed, n_max=sc.demand.n_max,
+                  seed=seed, n_max=sc.demand.n_max, tripinfo=work / "alone-tripinfo.xml",
                   extra=("--end", repr(duration)))
     t0 = time.perf_counter()
     subprocess.run(run.command(), check=True, capture_output=True)

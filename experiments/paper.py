@@ -20,7 +20,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from avsignal.config import Scenario, load_toml
+from avsignal.config import ConfigError, Scenario, load_toml
 from avsignal.controllers.qlearning import load_policy
 from avsignal.runs import run_is_complete, simulate
 from avsignal.training import train
@@ -82,23 +82,27 @@ def training_is_complete(out: Path, sc: Scenario, seed: int) -> bool:
         return False
     return (policy.scenario == sc and policy.training.get("seed") == seed
             and policy.training.get("blocks") == sc.training.blocks
-            and (out / "training.csv").exists())
+            and (out / "training.csv").exists() and (out / "summary.json").exists())
 
 
 # --- the jobs (run in worker processes; each writes only its own directory) ---------------
-def train_job(study: str, proto: Protocol, out: Path) -> str:
+def train_job(study: str, proto: Protocol, out: Path) -> bool:
+    """Train unless a complete training is there; True if it ran."""
     sc = scenario_for(study, proto)
-    if not training_is_complete(out, sc, proto.train_seed):
-        train(sc, proto.train_seed, out, overwrite=True, progress=False)
-    return study
+    if training_is_complete(out, sc, proto.train_seed):
+        return False
+    train(sc, proto.train_seed, out, overwrite=True, progress=False)
+    return True
 
 
 def eval_job(study: str, proto: Protocol, controller: str, seed: int, out: Path,
-             policy: Path | None) -> str:
+             policy: Path | None) -> bool:
+    """Run unless a complete run is there; True if it ran."""
     sc = scenario_for(study, proto)
-    if not run_is_complete(out, sc, controller, seed, proto.duration, policy):
-        simulate(sc, controller, seed, proto.duration, out, overwrite=True, policy=policy)
-    return str(out)
+    if run_is_complete(out, sc, controller, seed, proto.duration, policy):
+        return False
+    simulate(sc, controller, seed, proto.duration, out, overwrite=True, policy=policy)
+    return True
 
 
 def train_dir(out: Path, study: str) -> Path:
@@ -109,15 +113,25 @@ def eval_dir(out: Path, study: str, controller: str, seed: int) -> Path:
     return out / "runs" / "eval" / study / controller / f"seed{seed}"
 
 
-def run_all(proto: Protocol, out: Path, jobs: int, log: Callable[[str], None]) -> None:
-    """Every training and evaluation, trainings first, on ``jobs`` worker processes."""
+class PipelineError(Exception):
+    """A study the pipeline cannot run as configured (a one-line message)."""
+
+
+def run_all(proto: Protocol, out: Path, jobs: int, log: Callable[[str], None]) -> dict:
+    """Every training and evaluation, trainings first, on ``jobs`` worker processes.
+
+    Returns how many jobs ran and how many were reused. On the first failure the queued
+    jobs are cancelled and the error is raised."""
     trained = {s.name for s in STUDIES if s.train}
     for s in STUDIES:
         if s.policy_from not in trained:
-            raise SystemExit(f"study {s.name}: its policy scenario {s.policy_from} is not trained")
+            raise PipelineError(f"study {s.name}: its policy scenario {s.policy_from} is not "
+                                "trained")
     if set(proto.eval_seeds) & {proto.train_seed}:
-        raise SystemExit(f"evaluation seeds {proto.eval_seeds} include the training seed")
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        raise PipelineError(f"evaluation seeds {proto.eval_seeds} include the training seed")
+    counts = {"ran": 0, "reused": 0}
+    pool = ProcessPoolExecutor(max_workers=jobs)
+    try:
         pending: dict[Future, str] = {}
         for s in STUDIES:
             if s.train:
@@ -134,21 +148,27 @@ def run_all(proto: Protocol, out: Path, jobs: int, log: Callable[[str], None]) -
         while pending:
             done = wait(list(pending), return_when=FIRST_COMPLETED).done.pop()
             what = pending.pop(done)
-            done.result()  # a failed job stops the pipeline with its error
-            log(f"done: {what}")
+            ran = done.result()  # a failed job stops the pipeline with its error
+            counts["ran" if ran else "reused"] += 1
+            log(f"{'done' if ran else 'reused'}: {what}")
             if what.startswith("train "):
                 name = what.split()[1]
                 policy = train_dir(out, name) / "policy.json"
                 trained_on = set(load_policy(policy).training.get("episode_seeds", []))
                 if trained_on & set(proto.eval_seeds):
-                    raise SystemExit(f"{policy}: trained on evaluation seeds "
-                                     f"{sorted(trained_on & set(proto.eval_seeds))}")
+                    raise PipelineError(f"{policy}: trained on evaluation seeds "
+                                        f"{sorted(trained_on & set(proto.eval_seeds))}")
                 for s in STUDIES:
                     if s.policy_from == name and "qlearning" in s.controllers:
                         for seed in proto.eval_seeds:
                             f = pool.submit(eval_job, s.name, proto, "qlearning", seed,
                                             eval_dir(out, s.name, "qlearning", seed), policy)
                             pending[f] = f"eval {s.name} qlearning seed{seed}"
+    except BaseException:
+        pool.shutdown(wait=True, cancel_futures=True)  # the running jobs finish their files
+        raise
+    pool.shutdown(wait=True)
+    return counts
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -164,13 +184,19 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     proto = QUICK if args.quick else FULL
     wall0 = time.perf_counter()
-    if not args.report_only:
-        run_all(proto, args.out, args.jobs, lambda m: print(m, flush=True))
-    from report import write_report
+    from report import ReportError, write_report
 
-    write_report(args.out, proto, STUDIES, {s.name: scenario_for(s.name, proto)
-                                            for s in STUDIES},
-                 pipeline_wall=time.perf_counter() - wall0 if not args.report_only else None)
+    try:
+        counts = None
+        if not args.report_only:
+            counts = run_all(proto, args.out, args.jobs, lambda m: print(m, flush=True))
+        pipeline = None if counts is None else {
+            **counts, "wall_seconds": time.perf_counter() - wall0, "jobs": args.jobs}
+        write_report(args.out, proto, STUDIES,
+                     {s.name: scenario_for(s.name, proto) for s in STUDIES}, pipeline)
+    except (ConfigError, PipelineError, ReportError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     print(f"wrote {args.out / 'REPORT.md'} ({time.perf_counter() - wall0:.0f} s)")
     return 0
 

@@ -28,6 +28,8 @@ PAPER_TABLE_I = {
 ALPHA = 0.05  # significance level of every test in the report
 FAR_LESS = 0.5  # "far less": at most this fraction of the other mean
 FLAT = 0.05  # a curve is flat when its last two deciles differ by less than this fraction
+EQUIVALENCE = 0.10  # waiting times are "not different" within +-10 % of their mean
+CAPPED = 0.5  # N_max binds at more than this share of blocks: queues are held by the cap
 
 METRICS = {  # report column -> (function of summary.json, decimals)
     "waiting [s]": (lambda s: s["mean_waiting_time"]["all"], 1),
@@ -73,6 +75,10 @@ def _md_table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
+class ReportError(Exception):
+    """The runs the report needs are not there (a one-line message)."""
+
+
 # --- reading the runs ---------------------------------------------------------------------
 def load_runs(out: Path, proto, studies) -> pd.DataFrame:
     """One row per evaluation run: study, controller, seed and every METRICS column."""
@@ -82,8 +88,8 @@ def load_runs(out: Path, proto, studies) -> pd.DataFrame:
             for seed in proto.eval_seeds:
                 d = out / "runs" / "eval" / s.name / c / f"seed{seed}"
                 if not (d / "summary.json").exists():
-                    raise SystemExit(f"{d}: no finished run (run the pipeline without "
-                                     "--report-only first)")
+                    raise ReportError(f"{d}: no finished run (run the pipeline without "
+                                      "--report-only first)")
                 summ = json.loads((d / "summary.json").read_text())
                 row = {"study": s.name, "controller": c, "seed": seed, "dir": str(d),
                        "wall [s]": summ["wall_seconds"],
@@ -148,12 +154,13 @@ def waiting_test(runs: pd.DataFrame, a: str, b: str, controller: str = "qlearnin
     rb = runs[(runs["study"] == b) & (runs["controller"] == controller)].sort_values("seed")
     x, y = ra["waiting [s]"].to_numpy(), rb["waiting [s]"].to_numpy()
     paired = stats.ttest_rel(x, y) if len(x) > 1 else None
+    _, half = ci95(x - y)
     va, vb = vehicles(runs, a, controller), vehicles(runs, b, controller)
     wa = va["waiting_time"].dropna()
     wb = vb["waiting_time"].dropna()
     mw = stats.mannwhitneyu(wa, wb, alternative="two-sided")
     return {"a": a, "b": b, "controller": controller, "mean_a": float(x.mean()),
-            "mean_b": float(y.mean()), "diff": float((x - y).mean()),
+            "mean_b": float(y.mean()), "diff": float((x - y).mean()), "diff_ci95": half,
             "p_paired": float(paired.pvalue) if paired is not None else math.nan,
             "n_seeds": len(x), "p_mannwhitney": float(mw.pvalue),
             "n_vehicles": (len(wa), len(wb))}
@@ -179,6 +186,24 @@ def _versus_line(runs, study: str) -> str:
             + "; ".join(parts))
 
 
+def _beats_fixed(runs, study: str) -> str:
+    names = []
+    for c in dict.fromkeys(runs.loc[runs["study"] == study, "controller"]):
+        if c == "fixed":
+            continue
+        v = versus(runs, study, c, "fixed")
+        if v["diff"] < 0 and v["p"] < ALPHA:
+            pct = 100 * v["diff"] / v["b"]
+            names.append(f"{c} ({v['a']:.1f} s vs {v['b']:.1f} s, {pct:+.0f} %)")
+    return ", ".join(names) if names else "none"
+
+
+def _ratio(runs, study: str) -> str:
+    r = runs[(runs["study"] == study) & (runs["controller"] == "qlearning")]
+    ratio = r["AV u2"].mean() / r["HDV u2"].mean()
+    return f"{ratio:.2f} times" if math.isfinite(ratio) else "(no data)"
+
+
 def u2_less(x: pd.Series, y: pd.Series) -> dict:
     """Is x's u2_integral smaller than y's? Means, ratio, one-sided Mann-Whitney U."""
     x, y = x.dropna(), y.dropna()
@@ -191,13 +216,25 @@ def u2_less(x: pd.Series, y: pd.Series) -> dict:
 
 
 def curve(log: pd.DataFrame, column: str) -> dict:
-    """A learning curve's decile means: first, ninth, last; flat if the last two agree."""
+    """A learning curve's decile means: first, ninth, last; flat if the last two agree
+    within FLAT (None when a decile has no value, e.g. no vehicle left the box in it)."""
     n = max(1, len(log) // 10)
     part = [float(log[column].iloc[i * n:(i + 1) * n].mean()) for i in range(10)]
     first, ninth, last = part[0], part[8], part[9]
-    rel = abs(last - ninth) / abs(last) if last else math.inf
+    if not (math.isfinite(ninth) and math.isfinite(last)) or last == 0:
+        return {"first": first, "ninth": ninth, "last": last, "rel_change": math.nan,
+                "flat": None}
+    rel = abs(last - ninth) / abs(last)
     return {"first": first, "ninth": ninth, "last": last, "rel_change": rel,
             "flat": bool(rel < FLAT)}
+
+
+def _all(flags) -> bool | None:
+    """True if all are True, False if any is False, else None (undecided)."""
+    flags = list(flags)
+    if any(f is False for f in flags):
+        return False
+    return None if any(f is None for f in flags) else True
 
 
 # --- figures ------------------------------------------------------------------------------
@@ -211,7 +248,7 @@ def _plt():
 
 
 def learning_figures(logs: dict[str, pd.DataFrame], out: Path, suffix: str = "",
-                     window: int = 240) -> list[str]:
+                     window: int = 240, block_s: float = 15.0) -> list[str]:
     """Fig. 2 (waiting per lane; average cumulative reward) and Fig. 3 (queue per lane),
     files named ``fig*{suffix}.png``."""
     plt = _plt()
@@ -222,7 +259,7 @@ def learning_figures(logs: dict[str, pd.DataFrame], out: Path, suffix: str = "",
         fig, axes = plt.subplots(1, len(logs), figsize=(5.2 * len(logs), 3.4), dpi=110,
                                  sharey=True, squeeze=False)
         for ax, (name, log) in zip(axes[0], logs.items()):
-            hours = (log["block"] + 1) * 15.0 / 3600.0
+            hours = (log["block"] + 1) * block_s / 3600.0
             roll = dict(window=min(window, len(log)), min_periods=1)
             for j in (1, 2, 3, 4):
                 ax.plot(hours, log[f"{prefix}{j}"].rolling(**roll).mean(), lw=1,
@@ -238,7 +275,7 @@ def learning_figures(logs: dict[str, pd.DataFrame], out: Path, suffix: str = "",
         names.append(fname)
     fig, ax = plt.subplots(figsize=(7, 3.4), dpi=110)
     for name, log in logs.items():
-        hours = (log["block"] + 1) * 15.0 / 3600.0
+        hours = (log["block"] + 1) * block_s / 3600.0
         ax.plot(hours, log["average_cumulative_reward"], lw=1, label=name)
     ax.set(xlabel="training [simulated h]", ylabel="average cumulative reward [veh / block]",
            title="average cumulative reward over training")
@@ -295,7 +332,7 @@ def claims(runs, logs, base: tuple[str, str], label: str) -> tuple[list[list[str
     av, hdv = base
     out = []
     conv = {n: {k: curve(logs[n], k) for k in ("mean_waiting", "reward")} for n in base}
-    ok = all(conv[n]["mean_waiting"]["flat"] for n in base)
+    ok = _all(conv[n]["mean_waiting"]["flat"] for n in base)
     q = {n: _q(runs, n) for n in base}
     better = {n: q[n]["qlearning"] < q[n]["fixed"] for n in base}
     text = "; ".join(
@@ -304,24 +341,42 @@ def claims(runs, logs, base: tuple[str, str], label: str) -> tuple[list[list[str
         f"(first {conv[n]['mean_waiting']['first']:.1f}); greedy policy "
         f"{q[n]['qlearning']:.1f} s vs fixed {q[n]['fixed']:.1f} s" for n in base)
     note = "" if not ok or all(better.values()) else \
-        " (the curve is flat, but the greedy policy does not beat fixed)"
+        " (the curve is flat, but the greedy policy does not beat fixed time)"
     out.append(["Q-learning converges in both scenarios", label, _verdict(ok) + note,
                 text + " (Fig. 2, Table 2)"])
     qc = {n: curve(logs[n].assign(queue=logs[n][[f"queue_{j}" for j in (1, 2, 3, 4)]]
                                   .sum(axis=1)), "queue") for n in base}
     share = {n: float(runs.loc[(runs["study"] == n) & (runs["controller"] == "qlearning"),
                                "n_max share"].mean()) for n in base}
-    out.append(["queues stabilise", label, _verdict(all(qc[n]["flat"] for n in base)),
+    ok = _all(qc[n]["flat"] for n in base)
+    capped = [n for n in base if share[n] > CAPPED]
+    note = "" if not ok or not capped else \
+        f" (but held by the N_max cap, not by the controller, in {', '.join(capped)})"
+    out.append(["queues stabilise", label, _verdict(ok) + note,
                 "; ".join(f"{n}: queue {qc[n]['ninth']:.1f} → {qc[n]['last']:.1f} veh over the "
                           f"last two deciles; N_max binding at {100 * share[n]:.0f} % of "
                           "evaluation blocks" for n in base) + " (Fig. 3)"])
     t = waiting_test(runs, av, hdv)
+    # "no significant difference" is claimed only if the paired test finds none AND the
+    # 95 % CI of the paired difference lies inside +-EQUIVALENCE of the mean waiting time
+    margin = EQUIVALENCE * 0.5 * (t["mean_a"] + t["mean_b"])
+    lo, hi = t["diff"] - t["diff_ci95"], t["diff"] + t["diff_ci95"]
+    if not math.isfinite(t["p_paired"]) or not math.isfinite(t["diff_ci95"]):
+        ok, note = None, ""
+    elif t["p_paired"] <= ALPHA:
+        ok, note = False, ""
+    elif -margin <= lo and hi <= margin:
+        ok, note = True, ""
+    else:
+        ok, note = None, " (no significant difference, but too few seeds to show equivalence)"
     out.append(["no significant waiting-time difference between the scenarios", label,
-                _verdict(t["p_paired"] > ALPHA if math.isfinite(t["p_paired"]) else None),
-                f"{av} {t['mean_a']:.1f} s vs {hdv} {t['mean_b']:.1f} s; paired t-test over "
+                _verdict(ok) + note,
+                f"{av} {t['mean_a']:.1f} s vs {hdv} {t['mean_b']:.1f} s; paired difference "
+                f"{t['diff']:+.1f} s, 95 % CI [{lo:+.1f}, {hi:+.1f}] against an equivalence "
+                f"margin of ±{margin:.1f} s ({100 * EQUIVALENCE:.0f} %); paired t-test over "
                 f"{t['n_seeds']} seeds p = {t['p_paired']:.3g}; Mann-Whitney over "
                 f"{t['n_vehicles'][0]} + {t['n_vehicles'][1]} vehicles p = "
-                f"{t['p_mannwhitney']:.3g}"])
+                f"{t['p_mannwhitney']:.3g} (vehicles of one run are not independent)"])
     v_av = vehicles(runs, av, "qlearning")
     v_hdv = vehicles(runs, hdv, "qlearning")
     done_av = v_av[v_av["arrival"].notna()]
@@ -336,10 +391,11 @@ def claims(runs, logs, base: tuple[str, str], label: str) -> tuple[list[list[str
     b = u2_less(done_av.loc[done_av["vtype"] == "hdv", "u2_integral"],
                 done_hdv.loc[done_hdv["vtype"] == "hdv", "u2_integral"])
     ok = b["mean_x"] < b["mean_y"] and b["p"] < ALPHA if math.isfinite(b["p"]) else None
-    out.append(["HDVs spend less beside AVs than alone", label, _verdict(ok),
+    out.append(["HDVs spend less beside AVs than alone (the paper's text, Section IV; its "
+                "own Table I shows the opposite: mean 1.35e4 beside AVs, 1.62e3 alone)",
+                label, _verdict(ok),
                 f"HDV mean {b['mean_x']:.2f} in {av} vs {b['mean_y']:.2f} in {hdv}; one-sided "
-                f"Mann-Whitney p = {b['p']:.3g} (Table I; the paper's own Table I has the "
-                "opposite: 1.35e4 beside AVs, 1.62e3 alone)"])
+                f"Mann-Whitney p = {b['p']:.3g} (Table I)"])
     return out, {"convergence": conv, "queue": qc, "waiting_test": t, "av_vs_hdv": a,
                  "hdv_beside_avs": b, "n_max_share": share}
 
@@ -350,7 +406,9 @@ def _q(runs, study: str) -> dict[str, float]:
             for c in dict.fromkeys(r["controller"])}
 
 
-def write_report(out: Path, proto, studies, scenarios, pipeline_wall: float | None) -> None:
+def write_report(out: Path, proto, studies, scenarios, pipeline: dict | None) -> None:
+    """REPORT.md, results.csv, claims.json and the figures under ``out``; ``pipeline``: what
+    the pipeline just did (jobs run and reused, wall seconds), None for --report-only."""
     out = Path(out)
     runs = load_runs(out, proto, studies)
     atomic_write(out / "results.csv", runs.drop(columns=["dir"]).to_csv(
@@ -359,11 +417,12 @@ def write_report(out: Path, proto, studies, scenarios, pipeline_wall: float | No
     logs = {n: pd.read_csv(out / "runs" / "train" / n / "training.csv") for n in trained}
     tsum = {n: json.loads((out / "runs" / "train" / n / "summary.json").read_text())
             for n in trained}
-    figs = learning_figures({n: logs[n] for n in ("50av", "hdv")}, out)
+    block_s = scenarios["50av"].timing.block
+    figs = learning_figures({n: logs[n] for n in ("50av", "hdv")}, out, block_s=block_s)
     controller_figure(runs[runs["study"].isin(["50av", "hdv", "50av-tau1.5", "hdv-tau1.5"])],
                       ["50av", "hdv", "50av-tau1.5", "hdv-tau1.5"], out)
     learning_figures_tau = learning_figures(
-        {n: logs[n] for n in ("50av-tau1.5", "hdv-tau1.5")}, out, "_tau1.5")
+        {n: logs[n] for n in ("50av-tau1.5", "hdv-tau1.5")}, out, "_tau1.5", block_s=block_s)
     t1, t1_stats = table_i(runs, ("50av", "hdv"))
     t1_tau, _ = table_i(runs, ("50av-tau1.5", "hdv-tau1.5"))
     claims5, c5 = claims(runs, logs, ("50av", "hdv"), "τ = 5 s")
@@ -385,9 +444,13 @@ def write_report(out: Path, proto, studies, scenarios, pipeline_wall: float | No
                            f"{_fmt(_num(t['last_10pct']['mean_waiting']), 1)}",
                            f"{t['first_10pct']['reward']:+.3f} → {t['last_10pct']['reward']:+.3f}"])
     eval_wall = runs["wall [s]"].sum()
-    wall_line = (f"`make paper` wall time: **{pipeline_wall / 60:.1f} min** on this machine "
-                 f"({proto_line(proto)})." if pipeline_wall is not None else
-                 "(report rebuilt from existing runs; pipeline wall time not measured)")
+    if pipeline is None:
+        wall_line = "(Report rebuilt from existing runs: no pipeline wall time measured.)"
+    else:
+        wall_line = (f"This pipeline ran {pipeline['ran']} jobs and reused "
+                     f"{pipeline['reused']} complete ones in **{pipeline['wall_seconds'] / 60:.1f}"
+                     f" min** of wall time on {pipeline['jobs']} worker processes "
+                     f"({proto_line(proto)}).")
     tau15 = scenarios["50av-tau1.5"]
     md = f"""# avsignal: the paper's results, regenerated
 
@@ -395,7 +458,7 @@ Generated by `make paper` (`experiments/paper.py`, report built by `experiments/
 from the run directories under `runs/` (not committed: `make paper` rebuilds them). Every
 number below is a mean over the evaluation seeds with its 95 % Student-t confidence
 interval (± half-width), unless the text says otherwise. {wall_line}
-Evaluation runs: {len(runs)}, {eval_wall / 60:.1f} CPU-min in all.
+Evaluation runs: {len(runs)}, {eval_wall / 60:.1f} min of run wall time in all.
 
 Protocol: the Q-learning agent trains on seed {proto.train_seed} (its episodes draw their own
 seeds from it, recorded in `policy.json`); every controller is evaluated on seeds
@@ -443,6 +506,9 @@ waiting = mean waiting time (Eq. 2, vehicles still inside counted with their wai
 queue = mean CZ vehicles (four lanes) at block starts; blocked = arrivals that waited for
 insertion while N_max vehicles were inside; u2, fuel, CO2 per vehicle that completed its
 trip; fuel and CO2 from SUMO's emissions device (HBEFA 4, `HBEFA4/PC_petrol_Euro-4`).
+Per completed trip, so arrivals still in SUMO's insertion queue at the end (under N_max)
+and vehicles still inside are not in these means, and the set of completed trips differs
+by controller.
 
 {results_table(runs, ["50av", "hdv"], main_cols)}
 
@@ -458,10 +524,11 @@ plan of blocks k .. k + d_a with real switch times, red beyond), with range
 
 ## The planner in the loop (Q-learning runs)
 
-Why AVs and HDVs spend about the same u² here: an AV keeps its plan only while nothing
-slower is ahead; SUMO's safe speed holds most planned AVs behind slower vehicles until
-their green window has passed (the plan *expires*) or closer than d_follow (they *fall
-back*); from then on they drive SUMO's IDM like the HDVs.
+In 50av the AVs spend {_ratio(runs, "50av")} the HDVs' mean u². An AV keeps its plan
+only while nothing slower is ahead: SUMO's safe speed holds a planned AV behind a slower
+vehicle until its green window has passed (the plan *expires*) or it closes within
+d_follow (it *falls back*); from then on it drives SUMO's IDM like an HDV. The share of
+planning AVs that kept their plan to the line:
 
 {results_table(runs[runs["controller"] == "qlearning"],
                ["50av", "50av-tau1.5", "50av-asym"],
@@ -469,9 +536,9 @@ back*); from then on they drive SUMO's IDM like the HDVs.
 
 ## Sensitivity: τ = 1.5 s
 
-At τ = 5 s the junction is oversaturated (N_max binds at {100 * c5['n_max_share']['50av']:.0f} %
-of the 50av blocks under Q-learning); at τ = {tau15.driver.tau} s it is not
-({100 * c15['n_max_share']['50av-tau1.5']:.0f} %), so queues are set by the controller.
+Under Q-learning N_max binds at {100 * c5['n_max_share']['50av']:.0f} % of the 50av blocks at
+τ = 5 s and at {100 * c15['n_max_share']['50av-tau1.5']:.0f} % at τ = {tau15.driver.tau} s; where
+it binds, queues are held by the cap rather than by the controller.
 
 {results_table(runs, ["50av-tau1.5", "hdv-tau1.5"], main_cols)}
 
@@ -482,10 +549,12 @@ Mean waiting time of the greedy policy against each baseline on the same seeds:
 """ + "\n".join(f"- {_versus_line(runs, st)}" for st in
                 ("50av", "hdv", "50av-tau1.5", "hdv-tau1.5", "50av-asym")) + f"""
 
-With symmetric demand, plain alternation (fixed, one block per pair) is hard to beat with
-a 2-block delay: every reactive policy we ran, max-pressure included, waits longer. With
-asymmetric demand (`50av-asym`: lanes 1 and 3 at 450 veh/h, lanes 2 and 4 at 135 veh/h,
-τ = 5 s) alternation wastes green, and the same agent with the same budget learns it:
+Controllers that wait less than fixed-time alternation (paired t-test, p < {ALPHA}):
+""" + "\n".join(f"- {st}: {_beats_fixed(runs, st)}" for st in
+                ("50av", "hdv", "50av-tau1.5", "hdv-tau1.5", "50av-asym")) + f"""
+
+`50av-asym` has lanes 1 and 3 at 450 veh/h and lanes 2 and 4 at 135 veh/h (τ = 5 s), where
+alternating every block wastes green; the agent is the same, with the same budget:
 
 {results_table(runs, ["50av-asym"], main_cols)}
 
@@ -540,12 +609,13 @@ DEVIATIONS = """\
   infinite-horizon run: under oversaturation SUMO's insertion backlog grows by ~340
   vehicles an hour, so an infinite run drifts into a state no evaluation hour reaches and
   slows SUMO ~10x (the infinite run is `training.episode_blocks = 0`).
-- **Planner.** P1/P2 as quadratic programs in CasADi (daqp), hard constraints with a
-  closed-form fallback instead of the paper's penalty weights K; a planned AV's speed is
-  commanded in SUMO speed mode 7; plans start 0.5 s after the green and end 3 s before the
-  block's end; past the line the AV regains v_max through SUMO's IDM (the paper's
-  instantaneous jump to v_max is not physical in SUMO). An AV that closes within
-  d_follow = 5 m, or whose plan expires behind slower traffic, follows IDM.
+- **Planner.** P1/P2 as quadratic programs in CasADi (daqp), solved with hard constraints
+  where feasible and penalty-relaxed (exact L1 penalties, weights K) only where not;
+  t_cross = clip(D / v0, window), the optimum of the paper's free t_cross in closed form;
+  a planned AV's speed is commanded in SUMO speed mode 7; plans start 0.5 s after the
+  green and end 3 s before the block's end; past the line the AV regains v_max through
+  SUMO's IDM (the paper's instantaneous jump to v_max is not physical in SUMO). An AV that
+  closes within d_follow = 5 m, or whose plan expires behind slower traffic, follows IDM.
 - **Mode** of a continuous sample: centre of the fullest Freedman-Diaconis bin of
   log10(x), `min` beside it.
 - **Baselines** (not in the paper): fixed alternation every block, max-pressure on the CZ

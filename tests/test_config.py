@@ -4,6 +4,7 @@ import pytest
 
 from avsignal.config import (
     ConfigError,
+    Demand,
     Pair,
     Scenario,
     Timing,
@@ -50,6 +51,11 @@ def test_bad_values_name_field_value_and_allowed(data, message):
         scenario_from_dict(data)
     assert str(exc.value).startswith(message)
     assert "\n" not in str(exc.value)
+
+
+def test_a_dataclass_built_in_python_gives_the_same_one_line_error():
+    with pytest.raises(ConfigError, match=r"^demand.lane_factors=5: must be 4 finite numbers"):
+        Demand(lane_factors=5)
 
 
 def test_toml_maps_onto_the_dataclasses(tmp_path):

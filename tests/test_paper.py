@@ -61,7 +61,9 @@ def test_results_cover_every_controller_scenario_and_seed(quick):
             assert grid[(study, c)] == 2  # the quick protocol's two held-out seeds
     assert grid[("50av-glosa", "qlearning")] == 2
     assert (r.loc[r["study"] == "hdv", "AV u2"].isna()).all()
-    assert (r["HDV fuel [g]"].dropna() > 0).all()
+    assert (r["HDV fuel [g]"] > 0).all()  # every run's HDVs have SUMO's fuel (no NaN)
+    assert (r.loc[r["study"] != "hdv", "AV fuel [g]"].dropna().size
+            == (r["study"] != "hdv").sum() - (r["study"] == "hdv-tau1.5").sum())
 
 
 def test_a_second_run_reuses_every_complete_run(quick):
@@ -71,8 +73,36 @@ def test_a_second_run_reuses_every_complete_run(quick):
     assert stamps == {p: p.stat().st_mtime_ns for p in (quick / "runs").rglob("summary.json")}
 
 
+def test_report_only_without_runs_is_a_one_line_error(tmp_path):
+    proc = paper(tmp_path / "empty", "--report-only")
+    assert proc.returncode == 2
+    line, = proc.stderr.strip().splitlines()
+    assert line.startswith("error: ") and "no finished run" in line
+    assert not (tmp_path / "empty" / "REPORT.md").exists()
+
+
 def test_bad_jobs_is_a_one_line_error(tmp_path):
     proc = paper(tmp_path / "x", "--jobs", "0")
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == ["error: --jobs=0: must be an integer >= 1"]
     assert not (tmp_path / "x").exists()
+
+
+def _report_module():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("report", ROOT / "experiments" / "report.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_a_curve_is_flat_only_when_its_last_two_deciles_agree():
+    report = _report_module()
+    log = pd.DataFrame({"w": [100.0] * 80 + [50.0] * 10 + [52.0] * 10})
+    c = report.curve(log, "w")
+    assert (c["first"], c["ninth"], c["last"]) == (100.0, 50.0, 52.0) and c["flat"] is True
+    assert report.curve(pd.DataFrame({"w": [100.0] * 90 + [60.0] * 10}), "w")["flat"] is False
+    # no value in the last decile (no vehicle left the box): undecided, not "not flat"
+    assert report.curve(pd.DataFrame({"w": [1.0] * 90 + [float("nan")] * 10}), "w")["flat"] is None
+    assert report._all([True, None]) is None and report._all([None, False]) is False

@@ -133,9 +133,12 @@ class Demand:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.rate) and self.rate >= 0):
             _fail("demand.rate", self.rate, "a finite number >= 0 [veh/h]")
-        f = tuple(float(x) for x in self.lane_factors)
+        try:
+            f = tuple(float(x) for x in self.lane_factors)
+        except (TypeError, ValueError):
+            f = ()
         if len(f) != 4 or not all(math.isfinite(x) and x >= 0 for x in f):
-            _fail("demand.lane_factors", list(self.lane_factors),
+            _fail("demand.lane_factors", list(f) if f else self.lane_factors,
                   "4 finite numbers >= 0, one per lane")
         object.__setattr__(self, "lane_factors", f)
         if not (0.0 <= self.av_share <= 1.0):

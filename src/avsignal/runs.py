@@ -51,14 +51,16 @@ def run_config(scenario: Scenario, controller: str, seed: int, duration: float,
 
 def run_is_complete(out: Path, scenario: Scenario, controller: str, seed: int,
                     duration: float, policy: Path | None = None) -> bool:
-    """``out`` holds a finished run of this very configuration (and policy file), so a
-    pipeline may reuse it instead of running it again."""
+    """``out`` holds a finished run of this very configuration (and policy file), made by the
+    same avsignal and SUMO versions, so a pipeline may reuse it instead of running it again.
+    (The source itself is not compared: after changing the simulation code, clear the runs.)"""
     try:
         cfg = json.loads((Path(out) / "config.json").read_text())
     except (OSError, json.JSONDecodeError):
         return False
     want = run_config(scenario, controller, seed, duration, [], policy)
-    return (all(cfg.get(k) == want[k] for k in ("scenario", "controller", "seed", "duration"))
+    keys = ("scenario", "controller", "seed", "duration", "versions")
+    return (all(cfg.get(k) == want[k] for k in keys)
             and (cfg.get("policy") or {}).get("sha256") == (want["policy"] or {}).get("sha256")
             and (Path(out) / "summary.json").exists())
 
