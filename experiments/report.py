@@ -444,13 +444,19 @@ def write_report(out: Path, proto, studies, scenarios, pipeline: dict | None) ->
                            f"{_fmt(_num(t['last_10pct']['mean_waiting']), 1)}",
                            f"{t['first_10pct']['reward']:+.3f} → {t['last_10pct']['reward']:+.3f}"])
     eval_wall = runs["wall [s]"].sum()
+    if pipeline is None and (out / "pipeline.json").exists():
+        pipeline = {**json.loads((out / "pipeline.json").read_text()), "rebuilt": True}
     if pipeline is None:
         wall_line = "(Report rebuilt from existing runs: no pipeline wall time measured.)"
     else:
+        if not pipeline.get("rebuilt"):
+            atomic_write(out / "pipeline.json", json.dumps(pipeline, indent=2) + "\n")
         wall_line = (f"This pipeline ran {pipeline['ran']} jobs and reused "
                      f"{pipeline['reused']} complete ones in **{pipeline['wall_seconds'] / 60:.1f}"
                      f" min** of wall time on {pipeline['jobs']} worker processes "
-                     f"({proto_line(proto)}).")
+                     f"({proto_line(proto)})."
+                     + (" The report text was rebuilt from those runs afterwards "
+                        "(`--report-only`)." if pipeline.get("rebuilt") else ""))
     tau15 = scenarios["50av-tau1.5"]
     md = f"""# avsignal: the paper's results, regenerated
 
@@ -508,7 +514,8 @@ insertion while N_max vehicles were inside; u2, fuel, CO2 per vehicle that compl
 trip; fuel and CO2 from SUMO's emissions device (HBEFA 4, `HBEFA4/PC_petrol_Euro-4`).
 Per completed trip, so arrivals still in SUMO's insertion queue at the end (under N_max)
 and vehicles still inside are not in these means, and the set of completed trips differs
-by controller.
+by controller. `actuated` runs SUMO's own program and announces nothing, so its AVs drive
+SUMO's IDM with the HDVs' parameters: its 50av and hdv runs of one seed are the same run.
 
 {results_table(runs, ["50av", "hdv"], main_cols)}
 
