@@ -501,6 +501,11 @@ the minimum of an all-distinct sample, so `min` is given beside it).
 
 ![Fig. 2: average cumulative reward over training](fig2_reward.png)
 
+The reward telescopes: an episode's rewards sum to ||W X_0||_1 − ||W X_T||_1, minus the CZ
+count at its end (every episode starts empty), so the average cumulative reward settles at
+minus the final queue over the episode length whatever the policy; the waiting time is the
+more telling curve.
+
 ![Fig. 3: average queue length per lane over training](fig3_queues.png)
 
 τ = 1.5 s: [waiting]({learning_figures_tau[0]}), [queues]({learning_figures_tau[1]}),
