@@ -146,34 +146,39 @@ def table_i(runs: pd.DataFrame, base: tuple[str, str]) -> tuple[str, dict]:
     return _md_table(header, rows), stats_out
 
 
-def waiting_test(runs: pd.DataFrame, a: str, b: str, controller: str = "qlearning") -> dict:
-    """Mean waiting time, scenario a against b: paired t-test over seeds (the same seed gives
-    the same arrival times and speeds in both; only the vehicle types differ) and, as a
-    secondary check, Mann-Whitney U over the pooled vehicles."""
-    ra = runs[(runs["study"] == a) & (runs["controller"] == controller)].sort_values("seed")
-    rb = runs[(runs["study"] == b) & (runs["controller"] == controller)].sort_values("seed")
-    x, y = ra["waiting [s]"].to_numpy(), rb["waiting [s]"].to_numpy()
-    paired = stats.ttest_rel(x, y) if len(x) > 1 else None
+def paired(runs: pd.DataFrame, a: tuple[str, str], b: tuple[str, str],
+           col: str = "waiting [s]") -> dict:
+    """(study, controller) a against b over the seeds, paired by seed (one seed gives every
+    study and controller the same arrival times and speeds): means, the mean difference
+    with its 95 % CI half-width, and the paired t-test's p."""
+    def values(key):
+        study, controller = key
+        r = runs[(runs["study"] == study) & (runs["controller"] == controller)]
+        return r.sort_values("seed")[col].to_numpy()
+
+    x, y = values(a), values(b)
     _, half = ci95(x - y)
-    va, vb = vehicles(runs, a, controller), vehicles(runs, b, controller)
-    wa = va["waiting_time"].dropna()
-    wb = vb["waiting_time"].dropna()
+    p = float(stats.ttest_rel(x, y).pvalue) if len(x) > 1 else math.nan
+    return {"a": float(x.mean()), "b": float(y.mean()), "diff": float((x - y).mean()),
+            "diff_ci95": half, "p": p, "n": len(x)}
+
+
+def waiting_test(runs: pd.DataFrame, a: str, b: str, controller: str = "qlearning") -> dict:
+    """Mean waiting time, scenario a against b: :func:`paired` over the seeds (only the
+    vehicle types differ) and, as a secondary check, Mann-Whitney U over pooled vehicles."""
+    t = paired(runs, (a, controller), (b, controller))
+    wa = vehicles(runs, a, controller)["waiting_time"].dropna()
+    wb = vehicles(runs, b, controller)["waiting_time"].dropna()
     mw = stats.mannwhitneyu(wa, wb, alternative="two-sided")
-    return {"a": a, "b": b, "controller": controller, "mean_a": float(x.mean()),
-            "mean_b": float(y.mean()), "diff": float((x - y).mean()), "diff_ci95": half,
-            "p_paired": float(paired.pvalue) if paired is not None else math.nan,
-            "n_seeds": len(x), "p_mannwhitney": float(mw.pvalue),
+    return {"a": a, "b": b, "controller": controller, "mean_a": t["a"], "mean_b": t["b"],
+            "diff": t["diff"], "diff_ci95": t["diff_ci95"], "p_paired": t["p"],
+            "n_seeds": t["n"], "p_mannwhitney": float(mw.pvalue),
             "n_vehicles": (len(wa), len(wb))}
 
 
-def versus(runs: pd.DataFrame, study: str, a: str, b: str, col: str = "waiting [s]") -> dict:
-    """Controller a against b on one study: mean difference over the seeds and the paired
-    t-test's p (the seeds give both the same demand)."""
-    ra = runs[(runs["study"] == study) & (runs["controller"] == a)].sort_values("seed")
-    rb = runs[(runs["study"] == study) & (runs["controller"] == b)].sort_values("seed")
-    x, y = ra[col].to_numpy(), rb[col].to_numpy()
-    p = float(stats.ttest_rel(x, y).pvalue) if len(x) > 1 else math.nan
-    return {"a": float(x.mean()), "b": float(y.mean()), "diff": float((x - y).mean()), "p": p}
+def versus(runs: pd.DataFrame, study: str, a: str, b: str) -> dict:
+    """Controller a against b on one study (:func:`paired` on the waiting time)."""
+    return paired(runs, (study, a), (study, b))
 
 
 def _versus_line(runs, study: str) -> str:
