@@ -203,6 +203,18 @@ def _beats_fixed(runs, study: str) -> str:
     return ", ".join(names) if names else "none"
 
 
+def _flat_from_start(c: dict) -> bool:
+    """The last decile is within FLAT of the first: the curve moved little at all."""
+    return (math.isfinite(c["first"]) and math.isfinite(c["last"]) and c["last"] != 0
+            and abs(c["first"] - c["last"]) / abs(c["last"]) < FLAT)
+
+
+def _kept(runs, study: str) -> str:
+    r = runs[(runs["study"] == study) & (runs["controller"] == "qlearning")]
+    m = r["AVs kept plan [%]"].mean()
+    return f"{m:.1f} %" if math.isfinite(m) else "none"
+
+
 def _ratio(runs, study: str) -> str:
     r = runs[(runs["study"] == study) & (runs["controller"] == "qlearning")]
     ratio = r["AV u2"].mean() / r["HDV u2"].mean()
@@ -279,9 +291,9 @@ def learning_figures(logs: dict[str, pd.DataFrame], out: Path, suffix: str = "",
         plt.close(fig)
         names.append(fname)
     fig, ax = plt.subplots(figsize=(7, 3.4), dpi=110)
-    for name, log in logs.items():
+    for (name, log), style in zip(logs.items(), ("-", "--", ":", "-.")):
         hours = (log["block"] + 1) * block_s / 3600.0
-        ax.plot(hours, log["average_cumulative_reward"], lw=1, label=name)
+        ax.plot(hours, log["average_cumulative_reward"], lw=1.2, ls=style, label=name)
     ax.set(xlabel="training [simulated h]", ylabel="average cumulative reward [veh / block]",
            title="average cumulative reward over training")
     ax.grid(alpha=0.3)
@@ -345,8 +357,11 @@ def claims(runs, logs, base: tuple[str, str], label: str) -> tuple[list[list[str
         f"{conv[n]['mean_waiting']['last']:.1f} s over the last two deciles "
         f"(first {conv[n]['mean_waiting']['first']:.1f}); greedy policy "
         f"{q[n]['qlearning']:.1f} s vs fixed {q[n]['fixed']:.1f} s" for n in base)
-    note = "" if not ok or all(better.values()) else \
-        " (the curve is flat, but the greedy policy does not beat fixed time)"
+    from_start = all(_flat_from_start(conv[n]["mean_waiting"]) for n in base)
+    note = "" if not ok or all(better.values()) else (
+        " (flat, but hardly below its first decile: little was learnt, and the greedy "
+        "policy does not beat fixed time)" if from_start else
+        " (the curve is flat, but the greedy policy does not beat fixed time)")
     out.append(["Q-learning converges in both scenarios", label, _verdict(ok) + note,
                 text + " (Fig. 2, Table 2)"])
     qc = {n: curve(logs[n].assign(queue=logs[n][[f"queue_{j}" for j in (1, 2, 3, 4)]]
@@ -355,8 +370,9 @@ def claims(runs, logs, base: tuple[str, str], label: str) -> tuple[list[list[str
                                "n_max share"].mean()) for n in base}
     ok = _all(qc[n]["flat"] for n in base)
     capped = [n for n in base if share[n] > CAPPED]
-    note = "" if not ok or not capped else \
-        f" (but held by the N_max cap, not by the controller, in {', '.join(capped)})"
+    note = ""
+    if ok and capped:  # flat because the cap holds it: says nothing about the controller
+        ok, note = None, f" (flat, but held by the N_max cap in {', '.join(capped)})"
     out.append(["queues stabilise", label, _verdict(ok) + note,
                 "; ".join(f"{n}: queue {qc[n]['ninth']:.1f} → {qc[n]['last']:.1f} veh over the "
                           f"last two deciles; N_max binding at {100 * share[n]:.0f} % of "
@@ -381,7 +397,9 @@ def claims(runs, logs, base: tuple[str, str], label: str) -> tuple[list[list[str
                 f"margin of ±{margin:.1f} s ({100 * EQUIVALENCE:.0f} %); paired t-test over "
                 f"{t['n_seeds']} seeds p = {t['p_paired']:.3g}; Mann-Whitney over "
                 f"{t['n_vehicles'][0]} + {t['n_vehicles'][1]} vehicles p = "
-                f"{t['p_mannwhitney']:.3g} (vehicles of one run are not independent)"])
+                f"{t['p_mannwhitney']:.3g} (vehicles of one run are not independent); "
+                f"{_kept(runs, av)} of the planning AVs kept their plan to the line, so the "
+                "scenarios differ by that much planned driving (Table 2, planner table)"])
     v_av = vehicles(runs, av, "qlearning")
     v_hdv = vehicles(runs, hdv, "qlearning")
     done_av = v_av[v_av["arrival"].notna()]
@@ -608,31 +626,37 @@ DEVIATIONS = """\
   simulator. HDVs use SUMO's IDM (s0 = 2 m, T = τ, δ = 4), which has no ε-regularised gap
   (the paper's s² + ε², ε = 1.6 m) and brakes for lights with its own junction model
   rather than treating red as a standing vehicle; SUMO's safe-speed and insertion checks
-  apply to every vehicle. u_max / u_min (not given) are SUMO's passenger defaults
-  2.6 / 4.5 m/s² (with 1.0 / 1.5 the IDM braked at emergencyDecel at amber onsets).
-- **u² integral.** Σ a² T_S over SUMO's accelerations of the vehicle's whole trip
-  (CZ, box and exit zone). The paper's HDV values (mean 1.35e4) suggest unbounded
-  accelerations from its regularised IDM; SUMO bounds them, so our HDV values are far
-  smaller and the AV/HDV contrast is weaker.
+  apply to every vehicle. u_max / u_min (not given) are SUMO's passenger defaults 2.6 /
+  4.5 m/s² (with 1.0 / 1.5 the IDM braked at emergencyDecel at amber onsets).
+- **u² integral.** Σ a² T_S over SUMO's accelerations of the vehicle's whole trip (CZ, box
+  and exit zone). The paper's HDV values (mean 1.35e4) suggest unbounded accelerations
+  from its regularised IDM; SUMO bounds them, so our HDV values are far smaller and the
+  AV/HDV contrast is weaker.
 - **Step T_S = 0.1 s; amber** at the start of a block whose pair changes (T_alert = 3 s).
 - **N_max.** SUMO's `--max-num-vehicles 100`: arrivals wait in SUMO's insertion queue and
   enter in order when a place frees; their wait is reported apart (depart delay) and the
   waiting time of Eq. 2 starts at insertion. "blocked arrivals" counts them.
 - **Entry.** Speed uniform in [9, 11] m/s; the entry acceleration (uniform [0, 0.5] m/s²)
   is not imposed: SUMO's IDM sets it from the first step.
-- **Q-learning.** α = 0.1, γ = 0.9, ε from 1 to 0.05 over 1000 blocks, counts binned at
-  edges (0, 3, 8, 15, 25, 40); training in episodes of 240 blocks (1 simulated hour, the
-  evaluation horizon) from an empty intersection instead of the paper's single
-  infinite-horizon run: under oversaturation SUMO's insertion backlog grows by ~340
-  vehicles an hour, so an infinite run drifts into a state no evaluation hour reaches and
-  slows SUMO ~10x (the infinite run is `training.episode_blocks = 0`).
+- **Q-learning.** α = 0.1 (a common tabular rate; 0.05 with slower exploration did worse),
+  γ = 0.9 (a horizon of ~10 blocks, well past the 2-block delay; 0.5 at τ = 5 s and 0.99
+  at τ = 1.5 s did worse), ε from 1 to 0.05 with a 1000-block time constant (most of the
+  budget near-greedy), counts binned at edges (0, 3, 8, 15, 25, 40) (fine where one
+  vehicle changes the choice, coarse near the CZ's jam capacity of ~57; (0, 15) and (0,
+  10, 20) did worse); training in episodes of 240 blocks (1 simulated hour, the evaluation
+  horizon) from an empty intersection instead of the paper's single infinite-horizon run:
+  under oversaturation SUMO's insertion backlog grows by ~340 vehicles an hour, so an
+  infinite run drifts into a state no evaluation hour reaches and slows SUMO ~10x (the
+  infinite run is `training.episode_blocks = 0`).
 - **Planner.** P1/P2 as quadratic programs in CasADi (daqp), solved with hard constraints
-  where feasible and penalty-relaxed (exact L1 penalties, weights K) only where not;
-  t_cross = clip(D / v0, window), the optimum of the paper's free t_cross in closed form;
-  a planned AV's speed is commanded in SUMO speed mode 7; plans start 0.5 s after the
-  green and end 3 s before the block's end; past the line the AV regains v_max through
-  SUMO's IDM (the paper's instantaneous jump to v_max is not physical in SUMO). An AV that
-  closes within d_follow = 5 m, or whose plan expires behind slower traffic, follows IDM.
+  where feasible and penalty-relaxed (exact L1 penalties, weights K) only where not
+  (K_vmax = K_vmin = 1e4, K1 = 2, K2 = 10, k_tstop = 1: exact penalties, so they only
+  shape the fallbacks; reasons in `PlannerConfig`); t_cross = clip(D / v0, window), the
+  optimum of the paper's free t_cross in closed form; a planned AV's speed is commanded in
+  SUMO speed mode 7; plans start 0.5 s after the green and end 3 s before the block's end;
+  past the line the AV regains v_max through SUMO's IDM (the paper's instantaneous jump to
+  v_max is not physical in SUMO). An AV that closes within d_follow = 5 m, or whose plan
+  expires behind slower traffic, follows IDM.
 - **Mode** of a continuous sample: centre of the fullest Freedman-Diaconis bin of
   log10(x), `min` beside it.
 - **Baselines** (not in the paper): fixed alternation every block, max-pressure on the CZ
