@@ -40,7 +40,6 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--scenario", nargs="+", default=["50av", "hdv"])
     args = p.parse_args()
-    steps = round(args.duration / 0.1)
     print(f"{'scenario':8} {'loop steps/s':>13} {'sumo steps/s':>13} {'ratio':>6}")
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.scenario:

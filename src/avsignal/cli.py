@@ -92,14 +92,11 @@ def main(argv: list[str] | None = None) -> int:
         elif args.command == "train":
             from dataclasses import replace
 
-            from avsignal.config import Training
             from avsignal.training import train
 
             sc = load_toml(args.config) if args.config else scenario(args.scenario)
             if args.blocks is not None:
-                t = sc.training
-                sc = replace(sc, training=Training(args.blocks, t.episode_blocks,
-                                                   t.checkpoint_every))
+                sc = replace(sc, training=replace(sc.training, blocks=args.blocks))
             out = args.out or Path("runs") / sc.name / f"seed{args.seed}"
             summary = train(sc, args.seed, out, resume=args.resume, overwrite=args.overwrite,
                             progress=not args.no_progress)

@@ -51,9 +51,21 @@ def _fail(where: str, value: Any, allowed: str) -> typing.NoReturn:
     raise ConfigError(f"{where}={value!r}: must be {allowed}")
 
 
-def _positive(where: str, value: float) -> None:
-    if not (math.isfinite(value) and value > 0):
-        _fail(where, value, "a finite number > 0")
+def _check_number(name: str, value: Any, *, positive: bool = True) -> None:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if not ok or (value <= 0 if positive else value < 0):
+        _fail(name, value, "a finite number > 0" if positive else "a finite number >= 0")
+
+
+def _per_lane(where: str, value: Any) -> tuple[float, float, float, float]:
+    """Four finite numbers >= 0, one per lane 1..4, as floats."""
+    try:
+        f = tuple(float(x) for x in value)
+    except (TypeError, ValueError):
+        f = ()
+    if len(f) != 4 or not all(math.isfinite(x) and x >= 0 for x in f):
+        _fail(where, list(f) if f else value, "4 finite numbers >= 0, one per lane")
+    return f
 
 
 def whole_steps(where: str, duration: float, step: float, unit: str = "the step") -> int:
@@ -82,7 +94,7 @@ class Geometry:
 
     def __post_init__(self) -> None:
         for name in ("control_zone", "box", "exit_zone", "v_max"):
-            _positive(f"geometry.{name}", getattr(self, name))
+            _check_number(f"geometry.{name}", getattr(self, name))
 
     @property
     def free_flow_to_box_exit(self) -> float:
@@ -111,7 +123,7 @@ class Driver:
 
     def __post_init__(self) -> None:
         for name in ("accel", "decel", "emergency_decel", "tau", "delta", "length"):
-            _positive(f"driver.{name}", getattr(self, name))
+            _check_number(f"driver.{name}", getattr(self, name))
         if not (math.isfinite(self.min_gap) and self.min_gap >= 0):
             _fail("driver.min_gap", self.min_gap, "a finite number >= 0")
         if self.emergency_decel < self.decel:
@@ -133,14 +145,8 @@ class Demand:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.rate) and self.rate >= 0):
             _fail("demand.rate", self.rate, "a finite number >= 0 [veh/h]")
-        try:
-            f = tuple(float(x) for x in self.lane_factors)
-        except (TypeError, ValueError):
-            f = ()
-        if len(f) != 4 or not all(math.isfinite(x) and x >= 0 for x in f):
-            _fail("demand.lane_factors", list(f) if f else self.lane_factors,
-                  "4 finite numbers >= 0, one per lane")
-        object.__setattr__(self, "lane_factors", f)
+        object.__setattr__(self, "lane_factors",
+                           _per_lane("demand.lane_factors", self.lane_factors))
         if not (0.0 <= self.av_share <= 1.0):
             _fail("demand.av_share", self.av_share, "in [0, 1]")
         if not (0.0 <= self.entry_speed_min <= self.entry_speed_max):
@@ -163,10 +169,10 @@ class Timing:
     initial_pending: tuple[Pair, ...] = ()
 
     def __post_init__(self) -> None:
-        _positive("timing.step", self.step)
+        _check_number("timing.step", self.step)
         if abs(self.step * 1000 - round(self.step * 1000)) > 1e-9:
             _fail("timing.step", self.step, "a whole number of milliseconds (SUMO's resolution)")
-        _positive("timing.block", self.block)
+        _check_number("timing.block", self.block)
         _integer("timing.delay_blocks", self.delay_blocks, 0)
         block_steps = whole_steps("timing.block", self.block, self.step)
         if not (math.isfinite(self.amber) and self.amber >= 0):
@@ -208,10 +214,7 @@ class Reward:
     weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)  # [-] per lane 1..4
 
     def __post_init__(self) -> None:
-        w = tuple(float(x) for x in self.weights)
-        if len(w) != 4 or not all(math.isfinite(x) and x >= 0 for x in w):
-            _fail("reward.weights", list(self.weights), "4 finite numbers >= 0, one per lane")
-        object.__setattr__(self, "weights", w)
+        object.__setattr__(self, "weights", _per_lane("reward.weights", self.weights))
 
 
 @dataclass(frozen=True)
@@ -230,12 +233,6 @@ class QPSolver(enum.Enum):
     DAQP = "daqp"
     QPOASES = "qpoases"
     OSQP = "osqp"
-
-
-def _check_number(name: str, value: Any, *, positive: bool = True) -> None:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    if not ok or (value <= 0 if positive else value < 0):
-        _fail(name, value, "a finite number > 0" if positive else "a finite number >= 0")
 
 
 @dataclass(frozen=True)
