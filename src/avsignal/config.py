@@ -102,10 +102,45 @@ class Geometry:
         return (self.control_zone + self.box) / self.v_max
 
 
+class DriverModel(enum.Enum):
+    """Who drives the humans (and the AVs whenever they follow IDM)."""
+
+    SUMO = "sumo"  # SUMO's own IDM: sees its leader far ahead, keeps the time gap tau
+    # The paper's Section II-B IDM, commanded by the loop every step (avsignal.paper_driver):
+    # leader and red light sensed only within d_follow, the eps-regularised gap term
+    PAPER = "paper"
+
+
+class DeltaV(enum.Enum):
+    """The sign of the speed difference in the IDM's desired gap s* (paper model)."""
+
+    # the paper's Eq. 3 as printed: Delta v = v_leader - v_i, entering s* with a plus sign,
+    # so closing in on a slower leader shrinks s* (less braking)
+    PAPER = "paper"
+    TREIBER = "treiber"  # Treiber's IDM: Delta v = v_i - v_leader (closing in brakes harder)
+
+
+class Integration(enum.Enum):
+    """SUMO's position update (``--step-method.ballistic``)."""
+
+    EULER = "euler"  # semi-implicit Euler: the vehicle moves by its new speed (SUMO's default)
+    BALLISTIC = "ballistic"  # the mean of the old and new speed
+
+
+class Insertion(enum.Enum):
+    """SUMO's insertion checks for the arrivals (the vehicles' ``insertionChecks``)."""
+
+    WORLD = "world"  # the driver model's own: sumo -> full, paper -> overlap
+    FULL = "full"  # SUMO's: insert only where the vType's IDM gap (tau = 5 s) is safe
+    OVERLAP = "overlap"  # the paper's: insert at p = 0 with the sampled speed unless it overlaps
+
+
 @dataclass(frozen=True)
 class Driver:
-    """Human driver: SUMO's IDM (Section II-B). AVs share it whenever they follow IDM.
+    """Human driver (Section II-B). AVs share it whenever they follow IDM.
 
+    ``model`` picks the world: SUMO's IDM (default) or the paper's own IDM, which senses
+    its leader and the red light only within ``d_follow`` and is commanded by the loop.
     accel and decel are not given by the paper (choice): SUMO's passenger-car defaults,
     a = 2.6 m/s^2 and b = 4.5 m/s^2. Measured (hdv, fixed time, seed 1, 1800 s): with
     Treiber's city values a = 1.0, b = 1.5 the IDM at tau = 5 s braked at emergencyDecel
@@ -113,21 +148,45 @@ class Driver:
     0 times and 692 vehicles (b alone, 1.5 -> 3.0, changed neither).
     """
 
+    model: DriverModel = DriverModel.SUMO  # sumo | paper
     accel: float = 2.6  # [m/s^2] u_max, IDM maximum acceleration (choice, see above)
-    decel: float = 4.5  # [m/s^2] IDM comfortable deceleration b (choice, see above)
+    decel: float = 4.5  # [m/s^2] IDM comfortable deceleration b = u_min (choice, see above)
     emergency_decel: float = 9.0  # [m/s^2] SUMO's physical braking limit (its default)
     min_gap: float = 2.0  # [m] s0, IDM jam distance
     tau: float = 5.0  # [s] T, IDM safety time gap
     delta: float = 4.0  # [-] IDM acceleration exponent
     length: float = 5.0  # [m] vehicle length (SUMO's passenger default)
+    # --- the paper model only (driver.model = "paper") ---
+    d_follow: float = 5.0  # [m] sensing range: leader and red light felt only this close
+    epsilon: float = 1.6  # [m] eps of the regularised gap term s*^2 / (s^2 + eps^2)
+    delta_v: DeltaV = DeltaV.PAPER  # paper | treiber: sign of Delta v in s*
+    # --- both worlds ---
+    integration: Integration = Integration.EULER  # euler | ballistic (SUMO's step method)
+    insertion: Insertion = Insertion.WORLD  # world | full | overlap
 
     def __post_init__(self) -> None:
+        for name, cls in (("model", DriverModel), ("delta_v", DeltaV),
+                          ("integration", Integration), ("insertion", Insertion)):
+            if not isinstance(getattr(self, name), cls):
+                object.__setattr__(self, name, _enum(f"driver.{name}", getattr(self, name), cls))
         for name in ("accel", "decel", "emergency_decel", "tau", "delta", "length"):
             _check_number(f"driver.{name}", getattr(self, name))
-        if not (math.isfinite(self.min_gap) and self.min_gap >= 0):
-            _fail("driver.min_gap", self.min_gap, "a finite number >= 0")
+        for name in ("min_gap", "d_follow", "epsilon"):
+            _check_number(f"driver.{name}", getattr(self, name), positive=False)
         if self.emergency_decel < self.decel:
             _fail("driver.emergency_decel", self.emergency_decel, f">= driver.decel ({self.decel})")
+
+    @property
+    def paper(self) -> bool:
+        """The paper's world: the loop commands every vehicle (speed mode 0)."""
+        return self.model is DriverModel.PAPER
+
+    @property
+    def insertion_checks(self) -> str:
+        """SUMO's ``insertionChecks`` value for every vehicle."""
+        overlap = (self.insertion is Insertion.OVERLAP
+                   or (self.insertion is Insertion.WORLD and self.paper))
+        return "collision" if overlap else "all"
 
 
 @dataclass(frozen=True)
@@ -288,6 +347,14 @@ class AVMode(enum.Enum):
     GLOSA = "glosa"
 
 
+class AfterLine(enum.Enum):
+    """How an AV regains v_max once past the stop line."""
+
+    WORLD = "world"  # the paper world: jump; SUMO's world: its IDM (or avs.regain_accel)
+    JUMP = "jump"  # v = v_max in one step (the paper: "a constant maximum speed profile")
+    IDM = "idm"  # the world's IDM takes it back to v_max
+
+
 @dataclass(frozen=True)
 class AVs:
     """The AVs' reaction to the broadcast (Section II-C)."""
@@ -313,6 +380,9 @@ class AVs:
     # P1 also prices regaining v_max after the line, linearly at regain_accel (off: the
     # paper's free-end P1; measured on a lone AV, pricing it made plans dip to cross fast)
     price_regain: bool = False
+    # past the stop line: world | jump (paper world only) | idm. The jump is outside the
+    # control-zone integral of u^2 (the paper's) but inside the trip's
+    after_line: AfterLine = AfterLine.WORLD
     # [m] mode glosa: the GLOSA device's range to the light (the CZ: the plan is heard there)
     glosa_range: float = 400.0
     # [m/s] mode glosa: the lowest speed GLOSA coasts at towards a red light (SUMO's default)
@@ -321,6 +391,9 @@ class AVs:
     def __post_init__(self) -> None:
         if not isinstance(self.mode, AVMode):
             object.__setattr__(self, "mode", _enum("avs.mode", self.mode, AVMode))
+        if not isinstance(self.after_line, AfterLine):
+            object.__setattr__(self, "after_line",
+                               _enum("avs.after_line", self.after_line, AfterLine))
         for name in ("d_follow", "green_margin", "end_margin", "late_tolerance"):
             _check_number(f"avs.{name}", getattr(self, name), positive=False)
         _check_number("avs.regain_accel", self.regain_accel, positive=False)
@@ -417,9 +490,21 @@ class Scenario:
     def __post_init__(self) -> None:
         if not self.name or not all(c.isalnum() or c in "-_." for c in self.name):
             _fail("name", self.name, "a non-empty name of letters, digits, '-', '_' or '.'")
+        if self.avs.after_line is AfterLine.JUMP and not self.driver.paper:
+            _fail("avs.after_line", "jump", "world or idm unless driver.model = paper (SUMO's "
+                  "own checks cap a commanded speed's rise)")
+        if self.driver.paper and self.avs.mode is AVMode.GLOSA:
+            _fail("avs.mode", "glosa", "planner or idm with driver.model = paper (the loop "
+                  "commands every speed there; SUMO's GLOSA device would be overridden)")
         if self.demand.entry_speed_max > self.geometry.v_max:
             _fail("demand.entry_speed_max", self.demand.entry_speed_max,
                   f"<= geometry.v_max ({self.geometry.v_max} m/s)")
+
+    @property
+    def jump_after_line(self) -> bool:
+        """AVs take v_max in one step past the stop line (the paper's reading)."""
+        a = self.avs.after_line
+        return a is AfterLine.JUMP or (a is AfterLine.WORLD and self.driver.paper)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready data (pairs as 13 / 24)."""
@@ -441,6 +526,11 @@ def _plain(obj: Any) -> Any:
 SCENARIOS: dict[str, Scenario] = {
     "50av": Scenario(name="50av", demand=Demand(av_share=0.5)),
     "hdv": Scenario(name="hdv", demand=Demand(av_share=0.0)),
+    # the paper's own world: its Section II-B driver commanded by the loop
+    "paper-50av": Scenario(name="paper-50av", demand=Demand(av_share=0.5),
+                           driver=Driver(model=DriverModel.PAPER)),
+    "paper-hdv": Scenario(name="paper-hdv", demand=Demand(av_share=0.0),
+                          driver=Driver(model=DriverModel.PAPER)),
 }
 
 

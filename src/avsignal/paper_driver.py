@@ -1,0 +1,124 @@
+"""The paper's human driver (Section II-B), vectorised over the vehicles of one step.
+
+Pure numpy, no SUMO: the loop reads every vehicle's speed, its bumper gap to the vehicle
+ahead and its distance to the stop line, calls :meth:`PaperIDM.speeds`, and commands the
+result in SUMO (speed mode 0, so SUMO's own car-following never intervenes).
+
+The model (Eqs. 1, 3 and 4 of the paper):
+
+    a = u_max * (1 - (v / v_bar)^delta - s*^2 / (s^2 + eps^2))
+    s* = s0 + T v + v * Delta v / (2 sqrt(u_max u_min))
+
+- The leader is sensed only within ``d_follow``: with a bumper gap s > d_follow the
+  interaction term is dropped (s = infinity).
+- A red light is a standing vehicle at the stop line (Delta v from v_TL = 0), sensed only
+  when the line is within ``d_follow``.
+- Amber (:class:`AmberRule`): a vehicle within ``d_follow`` of the line when the amber
+  comes on goes on; every other vehicle treats that amber as red.
+- When both the leader and a red line are sensed, the nearer obstacle governs: the larger
+  of the two interaction terms (the paper describes one at a time; in its world they
+  coincide only when a leader stands at the line).
+- Delta v: the paper prints Delta v = v_leader - v_i with a plus sign in s*, the opposite
+  of Treiber's IDM (``DeltaV``). The paper's is the default here: it is the paper's world.
+  The dynamic part of s* is clipped at 0 as in Treiber's IDM; with the paper's
+  T = 5 s it never binds below 2 T sqrt(u_max u_min) = 34 m/s.
+
+Speeds are integrated as SUMO moves a commanded vehicle: v' = max(0, v + a dt), and the
+vehicle advances by v' (semi-implicit Euler, SUMO's default step method). Within d_follow
+the gap term is large: a vehicle at 13 m/s that first senses a standing leader 5 m ahead
+decelerates at about 170 m/s^2 and stops within one 0.1 s step. That is the paper's
+model, physically impossible, and counted as such (``summary.json``: ``plausibility``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from avsignal.config import DeltaV, Driver
+
+
+@dataclass(frozen=True)
+class PaperIDM:
+    """The paper's IDM with limited sensing; physical fields as in :class:`Driver`."""
+
+    u_max: float  # [m/s^2] maximum acceleration
+    u_min: float  # [m/s^2] comfortable deceleration (the paper's "maximum deceleration")
+    v_bar: float  # [m/s] desired speed (v_max)
+    s0: float  # [m] jam distance
+    tau: float  # [s] safety time gap T
+    delta: float  # [-] acceleration exponent
+    epsilon: float  # [m] regularisation of s^2
+    d_follow: float  # [m] sensing range of the leader and of a red line
+    treiber: bool = False  # Delta v = v_i - v_leader (Treiber) instead of the paper's sign
+
+    @classmethod
+    def from_driver(cls, driver: Driver, v_max: float) -> PaperIDM:
+        return cls(u_max=driver.accel, u_min=driver.decel, v_bar=v_max, s0=driver.min_gap,
+                   tau=driver.tau, delta=driver.delta, epsilon=driver.epsilon,
+                   d_follow=driver.d_follow, treiber=driver.delta_v is DeltaV.TREIBER)
+
+    def _interaction(self, v: np.ndarray, s: np.ndarray, v_obstacle: np.ndarray,
+                     sensed: np.ndarray) -> np.ndarray:
+        """s*^2 / (s^2 + eps^2) where ``sensed``, else 0 (Eq. 1's last term)."""
+        dv = (v - v_obstacle) if self.treiber else (v_obstacle - v)
+        dynamic = np.maximum(0.0, self.tau * v + v * dv / (2.0 * math.sqrt(self.u_max
+                                                                         * self.u_min)))
+        s_star = self.s0 + dynamic
+        s_fin = np.where(sensed, s, 0.0)  # keeps inf out of the arithmetic
+        term = s_star * s_star / (s_fin * s_fin + self.epsilon ** 2)
+        return np.where(sensed, term, 0.0)
+
+    def accelerations(self, v, gap, v_leader, to_line, stop) -> np.ndarray:
+        """[m/s^2] each vehicle's acceleration.
+
+        ``v`` speed [m/s]; ``gap`` bumper gap to the vehicle ahead [m] (inf: none);
+        ``v_leader`` its speed [m/s]; ``to_line`` distance from the front bumper to the stop
+        line [m] (inf: past it or not approaching one); ``stop``: the light is red for this
+        vehicle (red, or an amber it treats as red).
+        """
+        v = np.asarray(v, dtype=float)
+        gap = np.asarray(gap, dtype=float)
+        to_line = np.asarray(to_line, dtype=float)
+        free = 1.0 - (v / self.v_bar) ** self.delta
+        leader = self._interaction(v, gap, np.asarray(v_leader, dtype=float),
+                                   gap <= self.d_follow)
+        red = self._interaction(v, to_line, np.zeros_like(v),
+                                np.asarray(stop, dtype=bool) & (to_line <= self.d_follow))
+        return self.u_max * (free - np.maximum(leader, red))
+
+    def speeds(self, v, gap, v_leader, to_line, stop, dt: float) -> np.ndarray:
+        """[m/s] the speeds to command for the next step of ``dt`` [s]: v + a dt, >= 0."""
+        a = self.accelerations(v, gap, v_leader, to_line, stop)
+        return np.maximum(0.0, np.asarray(v, dtype=float) + a * dt)
+
+
+class AmberRule:
+    """Which vehicles may go through an amber: those within ``d_follow`` of the line at
+    its onset. Every other vehicle treats the amber as red (Section II-B, last paragraph).
+    """
+
+    def __init__(self, d_follow: float) -> None:
+        self.d_follow = d_follow
+        self._previous: dict[int, str] = {}
+        self._go: dict[int, frozenset[str]] = {}
+
+    def stop_mask(self, state: dict[int, str], vehicles, arms, to_line) -> np.ndarray:
+        """For each vehicle (ids, arm of its approach, distance to the line): True if its
+        light is red to it now. ``state`` maps each arm to its light: 'G'/'g', 'y' or 'r'."""
+        arms = np.asarray(arms)
+        to_line = np.asarray(to_line, dtype=float)
+        for arm, ch in state.items():
+            if ch == "y" and self._previous.get(arm) != "y":  # amber onset: latch who goes
+                near = (arms == arm) & (to_line <= self.d_follow)
+                self._go[arm] = frozenset(v for v, n in zip(vehicles, near) if n)
+            elif ch != "y":
+                self._go.pop(arm, None)
+        self._previous = dict(state)
+        stop = np.zeros(len(vehicles), dtype=bool)
+        for i, (vid, arm) in enumerate(zip(vehicles, arms)):
+            ch = state.get(int(arm), "G")
+            stop[i] = ch == "r" or (ch == "y" and vid not in self._go.get(int(arm), ()))
+        return stop
