@@ -37,7 +37,7 @@ def test_named_scenarios_carry_the_papers_parameters():
     ({"demand": {"rate": "fast"}}, "demand.rate='fast': must be a number"),
     ({"demand": {"entry_speed_max": 20.0}}, "demand.entry_speed_max=20.0: must be <="),
     ({"demnd": {}}, "demnd={}: must be a known key; known: name, geometry"),
-    ({"driver": {"taux": 1}}, "driver.taux=1: must be a known key; known: accel"),
+    ({"driver": {"taux": 1}}, "driver.taux=1: must be a known key; known: model, accel"),
     ({"driver": {"tau": 0}}, "driver.tau=0.0: must be a finite number > 0"),
     ({"base": "cars"}, "scenario='cars': must be one of 50av, hdv"),
     ({"reward": {"weights": [1, 1, 1]}}, "reward.weights=[1, 1, 1]: must be a list of 4"),

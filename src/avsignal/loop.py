@@ -17,10 +17,12 @@ from typing import Protocol
 import numpy as np
 
 from avsignal import demand as demand_mod
+from avsignal import frame as frame_mod
 from avsignal import network
-from avsignal.config import AVMode, ConfigError, Pair, Scenario, whole_steps
+from avsignal.config import AVMode, ConfigError, Integration, Pair, Scenario, whole_steps
 from avsignal.files import atomic_write
 from avsignal.fleet import AVReading, Fleet
+from avsignal.paper_driver import AmberRule, PaperIDM
 from avsignal.planner import Planner
 from avsignal.signal import (
     Block,
@@ -31,7 +33,15 @@ from avsignal.signal import (
     block_states,
     state_string,
 )
-from avsignal.sumo import DEFAULT_SPEED_MODE, PLANNED_SPEED_MODE, Sumo, SumoRun
+from avsignal.sumo import (
+    COMMANDED_SPEED_MODE,
+    DEFAULT_SPEED_MODE,
+    PLANNED_SPEED_MODE,
+    Snapshot,
+    Sumo,
+    SumoRun,
+)
+from avsignal.tally import Tally
 
 ARMS = (1, 2, 3, 4)
 
@@ -99,11 +109,11 @@ class VehicleRecord:
     box_enter: float = float("nan")
     box_exit: float = float("nan")
     arrival: float = float("nan")
-    u2_integral: float = 0.0
+    u2_integral: float = 0.0  # over the trip
+    u2_cz: float = 0.0  # over the control zone: insertion to the stop line
     hard_braking_steps: int = 0
     emergency_braking_steps: int = 0
     emergency_braking_events: int = 0  # runs of consecutive emergency-braking steps
-    last_emergency_step: int = -2
     entered_on_red: bool = False
     held_by_n_max: bool = False
 
@@ -125,6 +135,7 @@ class RunResult:
     steps: int
     tripinfo: Path | None
     fleet: Fleet | None = None
+    plausibility: dict | None = None  # per vtype: peak decel, steps beyond it, min gap
 
 
 class ControlLoop:
@@ -194,9 +205,15 @@ class ControlLoop:
         if not self.outputs:
             outputs = dict(tripinfo=None, additional=tuple(p.resolve() for p in own), extra=())
             self.tripinfo_path = None
+        paper = sc.driver.paper
         self.sumo_run = SumoRun(
             net=net_path.resolve(), routes=self.routes_path.resolve(), step=t.step,
             seed=self.seed, n_max=sc.demand.n_max, tripinfo=outputs["tripinfo"],
+            insertion_checks=sc.driver.insertion_checks,
+            ballistic=sc.driver.integration is Integration.BALLISTIC,
+            # the paper's drivers queue closer than s0 (the eps term rests at
+            # sqrt(s0^2 - eps^2) = 1.2 m): only a physical overlap is a collision there
+            collision_mingap_factor=0.0 if paper else None,
             additional=outputs["additional"], gui=self.gui,
             extra=(*outputs["extra"], *self.sumo_extra))
         self._due: dict[int, list[str]] = defaultdict(list)
@@ -204,6 +221,12 @@ class ControlLoop:
         for a in self.arrivals:
             self._due[a.step].append(a.vehicle)
             self.vehicles[a.vehicle] = VehicleRecord(a.vehicle, a.vtype, a.lane, a.time)
+        self._records = list(self.vehicles.values())  # in the tally's row order
+        d = sc.driver
+        self.tally = Tally(list(self.vehicles), [r.vtype for r in self._records], t.step,
+                           d.decel, d.emergency_decel)
+        self._paper = PaperIDM.from_driver(d, sc.geometry.v_max) if d.paper else None
+        self._amber = AmberRule(d.d_follow)
         self.fleet = self._make_fleet()
         self._av_speed = {a.vehicle: a.speed for a in self.arrivals if a.vtype == "av"}
         self.schedule = SignalSchedule(t)
@@ -216,8 +239,8 @@ class ControlLoop:
         if self.program is not None:
             self.sim.set_program(self.net.tl_id, self.program.program_id)
         self._cz_lanes = [self.net.cz_lane[j] for j in ARMS]
-        self._cz_lane_arm = {self.net.cz_lane[j]: j for j in ARMS}
-        self._in_box: set[str] = set()
+        self._lanes = frame_mod.LaneMap.from_net(self.net)
+        self._frame = frame_mod.build(Snapshot.empty(), self._lanes, sc.driver.length)
         self._plan_moded: set[str] = set()  # AVs in PLANNED_SPEED_MODE
         self._running_avs: set[str] = set()
         self._unflagged_waiting: set[str] = set()  # due, not inserted, not yet held by N_max
@@ -232,21 +255,22 @@ class ControlLoop:
         return Fleet(Planner.from_scenario(sc), d_follow=sc.avs.d_follow,
                      v_max=sc.geometry.v_max, control_zone=sc.geometry.control_zone,
                      late_tolerance=sc.avs.late_tolerance, guard_decel=sc.driver.decel,
-                     regain_accel=sc.avs.regain_accel)
+                     # the paper: v = v_max at once past the line
+                     regain_accel=math.inf if sc.jump_after_line else sc.avs.regain_accel)
 
     def _av_readings(self, vids: list[str]) -> list[AVReading]:
-        """Plain readings of AVs for the fleet (position from the CZ entry)."""
-        sim, geo = self.sim, self.scenario.geometry
-        lane_arm = self._cz_lane_arm
-        horizon = self.scenario.avs.d_follow + 1.0
-        min_gap = self.scenario.driver.min_gap
+        """Plain readings of AVs for the fleet (position from the CZ entry), from the frame
+        of the last step."""
+        f = self._frame
+        if not vids:
+            return []
+        row = {vid: i for i, vid in enumerate(f.ids)}
         out = []
         for vid in vids:
-            lane, pos, speed = sim.kinematics(vid)
-            if lane not in lane_arm:  # in the box or the exit zone: past the stop line
-                pos = geo.control_zone + pos
-            out.append(AVReading(vid, self.vehicles[vid].lane, pos, speed,
-                                 sim.leader_gap(vid, horizon, min_gap)))
+            i = row.get(vid)
+            if i is not None:
+                out.append(AVReading(vid, int(f.arm[i]), float(f.x[i]), float(f.speed[i]),
+                                     float(f.gap[i])))
         return out
 
     def _broadcast(self, block: Block, t_k: float) -> None:
@@ -264,16 +288,15 @@ class ControlLoop:
                 return ph.state[lane - 1]
         return "r"
 
-    def _drive_avs(self, t_next: float) -> None:
-        """Set, for the coming step, the speed of every AV the fleet drives.
+    def _fleet_commands(self, t_next: float) -> dict[str, float]:
+        """The fleet's speeds for the coming step (-1: an AV it hands back)."""
+        readings = {r.vehicle: r for r in self._av_readings(self.fleet.driven)}
+        return self.fleet.speeds(t_next, readings, self._light_at, self.scenario.timing.step)
 
-        A driven AV runs in PLANNED_SPEED_MODE; one the fleet lets go (here or at the
-        broadcast) is handed back to its IDM with SUMO's default speed mode.
-        """
+    def _apply_fleet(self, commands: dict[str, float]) -> None:
+        """SUMO's world: a driven AV runs in PLANNED_SPEED_MODE; one the fleet lets go
+        (here or at the broadcast) is handed back to its IDM with SUMO's default mode."""
         sim, moded = self.sim, self._plan_moded
-        driven = self.fleet.driven
-        readings = {r.vehicle: r for r in self._av_readings(driven)}
-        commands = self.fleet.speeds(t_next, readings, self._light_at, self.scenario.timing.step)
         now_driven = set(self.fleet.driven)
         for vid in sorted(now_driven - moded):
             sim.set_speed_mode(vid, PLANNED_SPEED_MODE)
@@ -285,6 +308,23 @@ class ControlLoop:
                 sim.set_speed(vid, -1.0)
                 sim.set_speed_mode(vid, DEFAULT_SPEED_MODE)
         self._plan_moded = now_driven
+
+    def _command_paper(self, commands: dict[str, float], state: str) -> None:
+        """The paper's world: every vehicle's speed for the coming step, from the paper's
+        IDM (Section II-B) unless the fleet drives it (an AV on its plan)."""
+        f = self._frame
+        if not len(f):
+            return
+        light = {j: state[j - 1] for j in ARMS}
+        stop = self._amber.stop_mask(light, f.ids, f.arm, f.to_line)
+        v = self._paper.speeds(f.speed, f.gap, f.v_leader, f.to_line, stop,
+                               self.scenario.timing.step)
+        if commands:
+            row = {vid: i for i, vid in enumerate(f.ids)}
+            for vid, cmd in commands.items():
+                if cmd >= 0.0 and vid in row:
+                    v[row[vid]] = cmd
+        self.sim.set_speeds(f.ids, v.tolist())
 
     @property
     def block(self) -> int:
@@ -355,21 +395,21 @@ class ControlLoop:
         sim, dt = self.sim, self.scenario.timing.step
         tl = self.net.tl_id
         n_max = self.scenario.demand.n_max
-        decel = self.scenario.driver.decel
-        # SUMO warns of emergency braking when a vehicle brakes at its emergencyDecel
-        # (severity 1 at --emergencydecel.warning-threshold 1, the default).
-        emergency = self.scenario.driver.emergency_decel - 1e-3
-        vehicles, monitor, in_box = self.vehicles, self.monitor, self._in_box
+        vehicles, monitor, tally = self.vehicles, self.monitor, self.tally
+        records = self._records
         waiting = self._unflagged_waiting
-        box_lanes = [self.net.box_lane[j] for j in ARMS]
         outflow = blocked = 0
         amber = False
         wait_sum, wait_n = [0.0] * 4, [0] * 4
         free_flow = self.scenario.geometry.free_flow_to_box_exit
-        fleet = self.fleet
+        fleet, paper = self.fleet, self._paper is not None
+        length = self.scenario.driver.length
         for i in range(len(expected)):
-            if fleet is not None:
-                self._drive_avs((sim.steps + 1) * dt)
+            commands = self._fleet_commands((sim.steps + 1) * dt) if fleet is not None else {}
+            if paper:
+                self._command_paper(commands, sim.tls_state(tl))
+            elif fleet is not None:
+                self._apply_fleet(commands)
             sim.step()
             step = sim.steps
             # SUMO labels a step's events with its time before the clock advances
@@ -381,19 +421,23 @@ class ControlLoop:
             if self.on_step is not None:
                 self.on_step(sim, state)
             departed = sim.departed()
-            for vid in departed:
-                vehicles[vid].depart = now
-                if fleet is not None and vid in self._av_speed:
-                    self._running_avs.add(vid)
-                    fleet.enter(AVReading(vid, vehicles[vid].lane, 0.0, self._av_speed[vid],
-                                          math.inf))
+            if departed:
+                sim.watch(departed)
+                for vid in departed:
+                    vehicles[vid].depart = now
+                    if paper:
+                        sim.set_speed_mode(vid, COMMANDED_SPEED_MODE)
+                    if fleet is not None and vid in self._av_speed:
+                        self._running_avs.add(vid)
+                        fleet.enter(AVReading(vid, vehicles[vid].lane, 0.0,
+                                              self._av_speed[vid], math.inf))
             for vid in sim.arrived():
                 vehicles[vid].arrival = now
                 if fleet is not None:
                     fleet.leave(vid)
                     self._running_avs.discard(vid)
-            accelerations = sim.accelerations()
-            running = len(accelerations)
+            f = self._frame = frame_mod.build(sim.snapshot(), self._lanes, length)
+            running = len(f)
             self.max_in_system = max(self.max_in_system, running)
             # Arrivals due but not inserted; those waiting while N_max vehicles are inside
             # are held back by N_max (each counted once, in the block it first happens).
@@ -406,35 +450,13 @@ class ControlLoop:
                 waiting.clear()
             for c in sim.collisions():
                 self.collisions.add(c)
-            for vid, a in accelerations.items():
-                v = vehicles[vid]
-                v.u2_integral += a * a * dt
-                if a < -decel - 1e-6:
-                    v.hard_braking_steps += 1
-                    if a <= -emergency:
-                        v.emergency_braking_steps += 1
-                        if v.last_emergency_step != step - 1:
-                            v.emergency_braking_events += 1
-                        v.last_emergency_step = step
-            # The box: a vehicle first seen on its arm's internal lane enters it; one that
-            # was in the box and is on none of its lanes now has left it for the exit zone.
-            now_in_box = set()
-            for arm, ids in zip(ARMS, sim.lane_vehicles(box_lanes)):
-                for vid in ids:
-                    now_in_box.add(vid)
-                    if vid not in in_box:
-                        v = vehicles[vid]
-                        v.box_enter = now
-                        v.entered_on_red = state[arm - 1] == "r"
-            for vid in sorted(in_box - now_in_box):
-                v = vehicles[vid]
-                v.box_exit = now
+            red = np.array([False] + [state[j - 1] == "r" for j in ARMS])
+            for r in tally.step(step, now, f, tally.rows(f.ids), red):
+                v = records[r]
                 outflow += 1
                 # Eq. 2's waiting time, summed per lane for the block's record
                 wait_sum[v.lane - 1] += now - v.depart - free_flow
                 wait_n[v.lane - 1] += 1
-            in_box = now_in_box
-        self._in_box = in_box
         waiting = tuple(s / n if n else math.nan for s, n in zip(wait_sum, wait_n))
         return outflow, blocked, waiting, amber
 
@@ -449,12 +471,20 @@ class ControlLoop:
         """The run's records; closes SUMO first so its outputs are complete."""
         steps = self.sim.steps if self.sim is not None else 0
         self.close()
+        t = self.tally
+        for r, v in enumerate(self._records):
+            v.box_enter, v.box_exit = float(t.box_enter[r]), float(t.box_exit[r])
+            v.u2_integral, v.u2_cz = float(t.u2[r]), float(t.u2_cz[r])
+            v.hard_braking_steps = int(t.hard_steps[r])
+            v.emergency_braking_steps = int(t.emergency_steps[r])
+            v.emergency_braking_events = int(t.emergency_events[r])
+            v.entered_on_red = bool(t.entered_on_red[r])
         return RunResult(
             scenario=self.scenario, controller=controller, seed=self.seed,
             duration=self.duration, blocks=self.blocks, vehicles=self.vehicles,
             monitor=self.monitor, collisions=self.collisions, max_in_system=self.max_in_system,
             wall_seconds=time.perf_counter() - self._wall0, steps=steps,
-            tripinfo=self.tripinfo_path, fleet=self.fleet)
+            tripinfo=self.tripinfo_path, fleet=self.fleet, plausibility=t.summary())
 
 
 def run(loop: ControlLoop, controller: Controller, progress: bool = False) -> RunResult:

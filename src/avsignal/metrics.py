@@ -7,7 +7,9 @@ Definitions (the paper's where it gives one):
   first, and that wait is ``depart_delay`` (SUMO's departDelay), reported apart.
 - ``total_delay`` = box_exit - scheduled_depart - (L_C + L_M) / v_free: the same excess
   counted from the scheduled arrival, so the insertion wait is included.
-- ``u2_integral`` = sum over steps of a^2 * T_S with a SUMO's acceleration in that step.
+- ``u2_integral`` = sum over steps of a^2 * T_S with a SUMO's acceleration in that step,
+  over the trip; ``u2_cz`` the same over the control zone only (insertion to the step that
+  crosses the stop line: the domain of the paper's P1 / P2).
 - The mode of a continuous sample: the centre of the fullest bin of a histogram of
   log10(u2) (Freedman-Diaconis bins over the positive values); exact zeros form their own
   bin at 0. The paper's MATLAB ``mode`` returns the smallest value of an all-distinct
@@ -46,6 +48,8 @@ VEHICLE_COLUMNS = [
     "plans", "fell_back", "planned_t_cross",
     # SUMO's emissions device over the trip so far [g] (HBEFA, the vTypes' emission class)
     "fuel", "co2",
+    # the integral of u^2 over the control zone (the paper's P1 / P2 domain)
+    "u2_cz",
 ]
 
 
@@ -108,6 +112,7 @@ def vehicles_frame(result: RunResult) -> pd.DataFrame:
             "fell_back": av.fell_back if av else False,
             "planned_t_cross": av.planned_t_cross if av else math.nan,
             "fuel": trip.get("fuel", math.nan), "co2": trip.get("co2", math.nan),
+            "u2_cz": math.nan if math.isnan(depart) else v.u2_cz,
         })
     return pd.DataFrame(rows, columns=VEHICLE_COLUMNS)
 
@@ -209,11 +214,13 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
     total_delay = vehicles["total_delay"].fillna(
         (sim_s - vehicles["scheduled_depart"] - free).clip(lower=0))
     done = vehicles[vehicles["arrival"].notna()]
+    crossed = vehicles[vehicles["box_enter"].notna()]  # past the stop line: u2_cz complete
     per_vtype = {}
     for vt in ("av", "hdv"):
         mine = vehicles[vehicles["vtype"] == vt]
         per_vtype[vt] = {
             "u2_integral": describe(done.loc[done["vtype"] == vt, "u2_integral"]),
+            "u2_cz": describe(crossed.loc[crossed["vtype"] == vt, "u2_cz"]),
             "fuel_g": describe(done.loc[done["vtype"] == vt, "fuel"]),
             "co2_g": describe(done.loc[done["vtype"] == vt, "co2"]),
             "hard_braking_vehicles": int((mine["hard_braking_steps"] > 0).sum()),
@@ -263,6 +270,8 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
         "max_in_system": result.max_in_system,
         "vtypes": per_vtype,
         "planner": planner_summary(result, vehicles),
+        "driver_model": result.scenario.driver.model.value,
+        "plausibility": result.plausibility,
         "safety": {
             "collisions": len(result.collisions),
             "conflicting_green_steps": result.monitor.conflict_steps,
@@ -284,6 +293,11 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
             "hard_braking": "a step with deceleration above the driver's comfortable decel b",
             "emergency_braking": "braking at emergencyDecel; an event is a run of such steps, "
                                  "as SUMO's warnings and statistics count them",
+            "u2_cz": "integral of u^2 from insertion to the stop line, over the vehicles "
+                     "that crossed it [m^2/s^3]; u2_integral: over completed trips",
+            "plausibility": "per vtype: peak realised deceleration [m/s^2], vehicle-steps "
+                            "braking beyond emergencyDecel, smallest bumper gap to the "
+                            "vehicle ahead on the same arm [m]",
             "fuel_g, co2_g": "per vehicle that completed its trip, from SUMO's emissions "
                              "device (HBEFA, class of the vTypes) [g]",
             "mode": "centre of the fullest Freedman-Diaconis bin of log10(x); zeros apart",

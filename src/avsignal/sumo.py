@@ -2,15 +2,18 @@
 
 The loop runs on libsumo (about 1 us a call, in process); traci (a socket, about 100 us
 a call) is used only to drive sumo-gui. Everything returned is plain Python data.
-Per step the loop reads only what it needs: every vehicle's acceleration (one call each,
-measured cheaper than a four-variable subscription) and who is in the box.
+Per step the loop reads every vehicle's lane, position, speed and acceleration in one
+call: each vehicle is subscribed to them once, when it departs (:meth:`Sumo.watch`), and
+:meth:`Sumo.snapshot` returns them all as arrays.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from avsignal.network import sumo_binary
 from avsignal.signal import Phase
@@ -26,6 +29,27 @@ PROGRAM_ID = "avsignal"
 # green) and the fleet's red guard hands an AV back to mode 31 before it could.
 DEFAULT_SPEED_MODE = 31
 PLANNED_SPEED_MODE = 7
+# The paper's world: the loop commands every speed and SUMO checks nothing (no safe speed,
+# no accel / decel limits, no red light): SUMO moves the vehicle by the commanded speed.
+COMMANDED_SPEED_MODE = 0
+# libsumo's variable ids (libsumo.constants) of what Sumo.watch subscribes to
+_LANE_ID, _LANE_POSITION, _SPEED, _ACCELERATION = 0x51, 0x56, 0x40, 0x72
+_WATCHED = (_LANE_ID, _LANE_POSITION, _SPEED, _ACCELERATION)
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """Every running vehicle after the last step, in SUMO's order (plain data)."""
+
+    ids: list[str]
+    lanes: list[str]  # lane id (an internal lane ':...' inside the junction)
+    pos: np.ndarray  # [m] front bumper position on that lane
+    speed: np.ndarray  # [m/s]
+    accel: np.ndarray  # [m/s^2] acceleration in the last step (SUMO's)
+
+    @classmethod
+    def empty(cls) -> Snapshot:
+        return cls([], [], np.empty(0), np.empty(0), np.empty(0))
 
 
 @dataclass(frozen=True)
@@ -38,6 +62,11 @@ class SumoRun:
     seed: int
     n_max: int  # [veh] --max-num-vehicles: insertion waits while this many run
     tripinfo: Path | None = None
+    insertion_checks: str = "all"  # SUMO's insertionChecks for every vehicle
+    ballistic: bool = False  # --step-method.ballistic (else semi-implicit Euler)
+    # --collision.mingap-factor: a collision is a gap below this fraction of minGap (None:
+    # SUMO's default, the car-following model's, 1 for the IDM; 0: physical overlap only)
+    collision_mingap_factor: float | None = None
     additional: tuple[Path, ...] = ()
     gui: bool = False
     extra: tuple[str, ...] = field(default=())
@@ -57,9 +86,14 @@ class SumoRun:
             "--time-to-teleport", "-1",
             "--collision.action", "warn",
             "--collision.check-junctions", "true",
+            "--insertion-checks", self.insertion_checks,
             "--no-step-log", "true",
             "--duration-log.disable", "true",
         ]
+        if self.ballistic:
+            cmd += ["--step-method.ballistic", "true"]
+        if self.collision_mingap_factor is not None:
+            cmd += ["--collision.mingap-factor", repr(self.collision_mingap_factor)]
         if self.tripinfo is not None:
             # every vehicle carries SUMO's emissions device (HBEFA, the vType's emission
             # class): tripinfo then holds its fuel and CO2 for the trip
@@ -108,26 +142,29 @@ class Sumo:
         """Vehicles that left the network in the last step."""
         return self._api.simulation.getArrivedIDList()
 
-    def accelerations(self) -> dict[str, float]:
-        """Every running vehicle's acceleration [m/s^2] in the last step."""
-        vehicle = self._api.vehicle
-        return {vid: vehicle.getAcceleration(vid) for vid in vehicle.getIDList()}
+    def watch(self, vids: Iterable[str]) -> None:
+        """Subscribe vehicles (just departed) to what :meth:`snapshot` returns; SUMO drops
+        the subscription when the vehicle leaves."""
+        subscribe = self._api.vehicle.subscribe
+        for vid in vids:
+            subscribe(vid, _WATCHED)
 
-    def kinematics(self, vid: str) -> tuple[str, float, float]:
-        """A vehicle's lane id, position on that lane [m] and speed [m/s]."""
-        vehicle = self._api.vehicle
-        return vehicle.getLaneID(vid), vehicle.getLanePosition(vid), vehicle.getSpeed(vid)
+    def snapshot(self) -> Snapshot:
+        """Every watched vehicle's lane, position, speed and acceleration: one call."""
+        res = self._api.vehicle.getAllSubscriptionResults()
+        n = len(res)
+        vals = list(res.values())
+        return Snapshot(
+            ids=list(res), lanes=[d[_LANE_ID] for d in vals],
+            pos=np.fromiter((d[_LANE_POSITION] for d in vals), float, n),
+            speed=np.fromiter((d[_SPEED] for d in vals), float, n),
+            accel=np.fromiter((d[_ACCELERATION] for d in vals), float, n))
 
-    def leader_gap(self, vid: str, horizon: float, min_gap: float) -> float:
-        """Bumper-to-bumper gap [m] to the vehicle ahead within ``horizon``, else inf.
-
-        SUMO's getLeader reports the gap less the follower's minGap (``min_gap``, known to
-        the caller): it is added back.
-        """
-        leader = self._api.vehicle.getLeader(vid, horizon)
-        if not leader or not leader[0]:
-            return float("inf")
-        return leader[1] + min_gap
+    def set_speeds(self, vids: Iterable[str], speeds: Iterable[float]) -> None:
+        """:meth:`set_speed` for many vehicles."""
+        set_speed = self._api.vehicle.setSpeed
+        for vid, v in zip(vids, speeds):
+            set_speed(vid, v)
 
     def set_speed(self, vid: str, speed: float) -> None:
         """Command ``speed`` [m/s] from the next step on (-1 hands the vehicle back to its
