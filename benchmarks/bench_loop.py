@@ -2,7 +2,8 @@
 
     python benchmarks/bench_loop.py [--duration 3600] [--seed 1] [--scenario 50av hdv]
 
-For each scenario it runs ``avsignal simulate`` (fixed-time controller, libsumo, all the
+For each scenario (SUMO's world and the paper's, where the loop commands every vehicle) it
+runs ``avsignal simulate`` (fixed-time controller, libsumo, all the
 per-step bookkeeping) and then the `sumo` binary alone on the routes that run wrote, with
 the same step length, seed and N_max and the net's static program (the fixed controller's
 steady state). It prints steps per wall second of both and their ratio: a ratio, never a
@@ -28,7 +29,7 @@ def sumo_alone(sc, seed: int, duration: float, routes: Path, work: Path) -> floa
     output and the emissions device it brings, so the two do the same SUMO work."""
     run = SumoRun(net=net_for(sc.geometry, work), routes=routes, step=sc.timing.step,
                   seed=seed, n_max=sc.demand.n_max, tripinfo=work / "alone-tripinfo.xml",
-                  extra=("--end", repr(duration)))
+                  insertion_checks=sc.driver.insertion_checks, extra=("--end", repr(duration)))
     t0 = time.perf_counter()
     subprocess.run(run.command(), check=True, capture_output=True)
     return time.perf_counter() - t0
@@ -38,7 +39,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--duration", type=float, default=3600.0)
     p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--scenario", nargs="+", default=["50av", "hdv"])
+    p.add_argument("--scenario", nargs="+", default=["50av", "hdv", "paper-50av", "paper-hdv"])
     args = p.parse_args()
     print(f"{'scenario':8} {'loop steps/s':>13} {'sumo steps/s':>13} {'ratio':>6}")
     with tempfile.TemporaryDirectory() as tmp:

@@ -62,6 +62,11 @@ STUDIES = (
     Study("50av-tau1.5", True, "50av-tau1.5"),
     Study("hdv-tau1.5", True, "hdv-tau1.5"),
     Study("50av-asym", True, "50av-asym"),
+    # the paper's own world (driver.model = "paper"), and its Table I at a coarser step
+    Study("paper-50av", True, "paper-50av"),
+    Study("paper-hdv", True, "paper-hdv"),
+    Study("paper-50av-coarse", False, "paper-50av", ("fixed",)),
+    Study("paper-hdv-coarse", False, "paper-hdv", ("fixed",)),
 )
 
 

@@ -16,22 +16,27 @@ LANES = LaneMap(arm={"in1_0": 1, ":C_0": 1, "out1_0": 1, "in2_0": 2},
 
 
 def snap(rows):
+    """A snapshot as SUMO gives it: lane by lane in LaneMap.lanes order, back to front."""
+    order = LANES.lanes
+    rows = sorted(rows, key=lambda r: (order.index(r[1]), r[2]))
     ids, lanes, pos, speed, accel = zip(*rows)
-    return Snapshot(list(ids), list(lanes), np.array(pos), np.array(speed), np.array(accel))
+    return Snapshot(list(ids), np.array([order.index(ln) for ln in lanes]), np.array(pos),
+                    np.array(speed), np.array(accel))
 
 
 def test_leaders_follow_the_route_across_lanes_and_never_across_arms():
     f = build(snap([("a", "in1_0", 390.0, 5.0, 0.0), ("b", ":C_0", 2.0, 8.0, 0.0),
                     ("c", "in2_0", 399.0, 3.0, 0.0), ("d", "in1_0", 100.0, 9.0, 0.0)]),
               LANES, length=5.0)
-    assert list(f.zone) == [CZ, BOX, CZ, CZ]
-    assert f.x[1] == 402.0
-    assert f.gap[0] == pytest.approx(402.0 - 5.0 - 390.0)  # behind b, in the box
-    assert f.v_leader[0] == 8.0
-    assert f.gap[3] == pytest.approx(390.0 - 5.0 - 100.0)
-    assert math.isinf(f.gap[1]) and math.isinf(f.gap[2])  # c is alone on arm 2
-    assert f.to_line[0] == pytest.approx(10.0) and f.to_line[2] == pytest.approx(1.0)
-    assert math.isinf(f.to_line[1])
+    i = {v: k for k, v in enumerate(f.ids)}
+    assert [f.zone[i[v]] for v in "abcd"] == [CZ, BOX, CZ, CZ]
+    assert f.x[i["b"]] == 402.0
+    assert f.gap[i["a"]] == pytest.approx(402.0 - 5.0 - 390.0)  # behind b, in the box
+    assert f.v_leader[i["a"]] == 8.0
+    assert f.gap[i["d"]] == pytest.approx(390.0 - 5.0 - 100.0)
+    assert math.isinf(f.gap[i["b"]]) and math.isinf(f.gap[i["c"]])  # c is alone on arm 2
+    assert f.to_line[i["a"]] == pytest.approx(10.0) and f.to_line[i["c"]] == pytest.approx(1.0)
+    assert math.isinf(f.to_line[i["b"]])
 
 
 def test_tally_splits_the_control_zone_from_the_trip():

@@ -39,7 +39,7 @@ def test_sumo_realises_the_commanded_speeds(tmp_path):
 
     def step_and_compare():
         orig_step()
-        snap = loop.sim.snapshot()
+        snap = loop.sim.snapshot(loop._lanes.lanes)
         for vid, v in zip(snap.ids, snap.speed):
             if vid in sent:
                 assert v == pytest.approx(sent[vid], abs=1e-9), vid

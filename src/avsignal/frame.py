@@ -3,8 +3,10 @@
 Pure (numpy, no SUMO): built from a :class:`~avsignal.sumo.Snapshot` and the lanes of the
 net. Every route here is one arm straight through (control zone, box, exit zone), so a
 vehicle's position along its route is its lane's offset plus its lane position, and its
-leader is the next vehicle ahead on the same arm. Leaders come from sorting those
-positions (one ``argsort`` a step), not from a SUMO call per vehicle.
+leader is the next vehicle ahead on the same arm. The snapshot lists the lanes arm by arm
+in route order (``LaneMap.lanes``), each from the back to the front, so a vehicle's leader
+is simply the next vehicle of the snapshot when it is on the same arm: no SUMO call per
+vehicle, no sort.
 """
 
 from __future__ import annotations
@@ -25,6 +27,20 @@ class LaneMap:
     zone: dict[str, int]
     offset: dict[str, float]  # [m] from the CZ entry to the lane's start
     stop_line: dict[int, float]  # [m] per arm, the stop line's route position (L_C)
+
+    def __post_init__(self) -> None:
+        names = self.lanes
+        object.__setattr__(self, "_arm", np.array([self.arm[ln] for ln in names], np.int64))
+        object.__setattr__(self, "_zone", np.array([self.zone[ln] for ln in names], np.int64))
+        object.__setattr__(self, "_offset", np.array([self.offset[ln] for ln in names], float))
+        line = np.array([self.stop_line.get(j, math.inf) for j in range(max(self.arm.values(),
+                                                                            default=0) + 1)])
+        object.__setattr__(self, "_line", line)
+
+    @property
+    def lanes(self) -> list[str]:
+        """The lanes arm by arm (ascending), each arm's in route order (CZ, box, EZ)."""
+        return sorted(self.arm, key=lambda ln: (self.arm[ln], self.zone[ln]))
 
     @classmethod
     def from_net(cls, net) -> LaneMap:
@@ -57,20 +73,19 @@ class Frame:
 
 
 def build(snapshot, lanes: LaneMap, length: float) -> Frame:
-    """The frame of ``snapshot``; ``length`` [m] is every vehicle's length."""
+    """The frame of ``snapshot`` (taken on ``lanes.lanes``); ``length`` [m] is every
+    vehicle's length."""
     n = len(snapshot.ids)
-    arm = np.fromiter((lanes.arm[ln] for ln in snapshot.lanes), np.int64, n)
-    zone = np.fromiter((lanes.zone[ln] for ln in snapshot.lanes), np.int64, n)
-    x = np.fromiter((lanes.offset[ln] for ln in snapshot.lanes), float, n) + snapshot.pos
+    k = snapshot.lane  # the rows of LaneMap.lanes
+    arm, zone = lanes._arm[k], lanes._zone[k]
+    x = lanes._offset[k] + snapshot.pos
     gap = np.full(n, math.inf)
     v_leader = np.zeros(n)
     if n > 1:
-        order = np.lexsort((x, arm))  # by arm, then from the back to the front
-        same = arm[order[:-1]] == arm[order[1:]]
-        follower, leader = order[:-1][same], order[1:][same]
-        gap[follower] = x[leader] - length - x[follower]
-        v_leader[follower] = snapshot.speed[leader]
-    line = np.array([lanes.stop_line.get(j, math.inf) for j in range(5)])
-    to_line = np.where(zone == CZ, line[arm] - x, math.inf)
+        # ordered by arm, then from the back to the front: the leader is the next one
+        same = np.flatnonzero(arm[:-1] == arm[1:])
+        gap[same] = x[same + 1] - length - x[same]
+        v_leader[same] = snapshot.speed[same + 1]
+    to_line = np.where(zone == CZ, lanes._line[arm] - x, math.inf)
     return Frame(list(snapshot.ids), arm, zone, x, snapshot.speed, snapshot.accel, gap,
                  v_leader, to_line)

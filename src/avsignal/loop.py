@@ -361,6 +361,7 @@ class ControlLoop:
         sim, t = self.sim, self.scenario.timing
         obs = self._obs
         in_system = sim.running()
+        assert in_system == len(self._frame), "a vehicle off the approaches' lanes"
         if self.program is None:
             prev = self.schedule.previous
             block = self.schedule.commit(Pair(decision))
@@ -404,6 +405,8 @@ class ControlLoop:
         free_flow = self.scenario.geometry.free_flow_to_box_exit
         fleet, paper = self.fleet, self._paper is not None
         length = self.scenario.driver.length
+        lane_ids = self._lanes.lanes
+        speeds = paper or fleet is not None  # what the paper's IDM and the fleet read
         for i in range(len(expected)):
             commands = self._fleet_commands((sim.steps + 1) * dt) if fleet is not None else {}
             if paper:
@@ -422,7 +425,6 @@ class ControlLoop:
                 self.on_step(sim, state)
             departed = sim.departed()
             if departed:
-                sim.watch(departed)
                 for vid in departed:
                     vehicles[vid].depart = now
                     if paper:
@@ -436,7 +438,8 @@ class ControlLoop:
                 if fleet is not None:
                     fleet.leave(vid)
                     self._running_avs.discard(vid)
-            f = self._frame = frame_mod.build(sim.snapshot(), self._lanes, length)
+            f = self._frame = frame_mod.build(sim.snapshot(lane_ids, speeds), self._lanes,
+                                              length)
             running = len(f)
             self.max_in_system = max(self.max_in_system, running)
             # Arrivals due but not inserted; those waiting while N_max vehicles are inside

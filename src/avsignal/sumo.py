@@ -2,9 +2,13 @@
 
 The loop runs on libsumo (about 1 us a call, in process); traci (a socket, about 100 us
 a call) is used only to drive sumo-gui. Everything returned is plain Python data.
-Per step the loop reads every vehicle's lane, position, speed and acceleration in one
-call: each vehicle is subscribed to them once, when it departs (:meth:`Sumo.watch`), and
-:meth:`Sumo.snapshot` returns them all as arrays.
+Per step the loop reads every vehicle's position and acceleration (and speed where it
+needs them) with :meth:`Sumo.snapshot`: the lanes' vehicle lists (one call a lane, in
+position order) and one getter per vehicle and variable. Measured against subscriptions
+(hdv, 1800 s, 0.1 s steps): subscribing every vehicle to lane, position, speed and
+acceleration made SUMO's own step 2x slower (3.99 s against ~2.0 s: SUMO builds every
+result at every step) and reading them back cost another 1.1 s; the getters cost ~0.2 us
+a call.
 """
 
 from __future__ import annotations
@@ -32,24 +36,23 @@ PLANNED_SPEED_MODE = 7
 # The paper's world: the loop commands every speed and SUMO checks nothing (no safe speed,
 # no accel / decel limits, no red light): SUMO moves the vehicle by the commanded speed.
 COMMANDED_SPEED_MODE = 0
-# libsumo's variable ids (libsumo.constants) of what Sumo.watch subscribes to
-_LANE_ID, _LANE_POSITION, _SPEED, _ACCELERATION = 0x51, 0x56, 0x40, 0x72
-_WATCHED = (_LANE_ID, _LANE_POSITION, _SPEED, _ACCELERATION)
 
 
 @dataclass(frozen=True)
 class Snapshot:
-    """Every running vehicle after the last step, in SUMO's order (plain data)."""
+    """The vehicles on the given lanes after the last step, lane by lane and on each lane
+    from the back to the front (plain data)."""
 
     ids: list[str]
-    lanes: list[str]  # lane id (an internal lane ':...' inside the junction)
+    lane: np.ndarray  # index into the lanes asked for
     pos: np.ndarray  # [m] front bumper position on that lane
-    speed: np.ndarray  # [m/s]
+    speed: np.ndarray  # [m/s] (zeros unless asked for)
     accel: np.ndarray  # [m/s^2] acceleration in the last step (SUMO's)
 
     @classmethod
     def empty(cls) -> Snapshot:
-        return cls([], [], np.empty(0), np.empty(0), np.empty(0))
+        e = np.empty(0)
+        return cls([], np.empty(0, dtype=np.int64), e, e, e)
 
 
 @dataclass(frozen=True)
@@ -142,23 +145,20 @@ class Sumo:
         """Vehicles that left the network in the last step."""
         return self._api.simulation.getArrivedIDList()
 
-    def watch(self, vids: Iterable[str]) -> None:
-        """Subscribe vehicles (just departed) to what :meth:`snapshot` returns; SUMO drops
-        the subscription when the vehicle leaves."""
-        subscribe = self._api.vehicle.subscribe
-        for vid in vids:
-            subscribe(vid, _WATCHED)
-
-    def snapshot(self) -> Snapshot:
-        """Every watched vehicle's lane, position, speed and acceleration: one call."""
-        res = self._api.vehicle.getAllSubscriptionResults()
-        n = len(res)
-        vals = list(res.values())
-        return Snapshot(
-            ids=list(res), lanes=[d[_LANE_ID] for d in vals],
-            pos=np.fromiter((d[_LANE_POSITION] for d in vals), float, n),
-            speed=np.fromiter((d[_SPEED] for d in vals), float, n),
-            accel=np.fromiter((d[_ACCELERATION] for d in vals), float, n))
+    def snapshot(self, lanes: Sequence[str], speeds: bool = True) -> Snapshot:
+        """Every vehicle on ``lanes``: its lane, position, acceleration and, if ``speeds``,
+        its speed. SUMO lists a lane's vehicles from the back to the front."""
+        api = self._api
+        per_lane = [api.lane.getLastStepVehicleIDs(ln) for ln in lanes]
+        counts = [len(p) for p in per_lane]
+        ids = [v for p in per_lane for v in p]
+        n = len(ids)
+        vehicle = api.vehicle
+        pos, acc = vehicle.getLanePosition, vehicle.getAcceleration
+        speed = (np.fromiter(map(vehicle.getSpeed, ids), float, n) if speeds else np.zeros(n))
+        return Snapshot(ids=ids, lane=np.repeat(np.arange(len(lanes)), counts),
+                        pos=np.fromiter(map(pos, ids), float, n), speed=speed,
+                        accel=np.fromiter(map(acc, ids), float, n))
 
     def set_speeds(self, vids: Iterable[str], speeds: Iterable[float]) -> None:
         """:meth:`set_speed` for many vehicles."""

@@ -44,13 +44,18 @@ class Tally:
         self.box_exit = np.full(n, math.nan)
         self.entered_on_red = np.zeros(n, dtype=bool)
         self._zone = np.full(n, -1, dtype=np.int64)  # zone after the last step (-1: not yet)
-        self.peak_decel = np.zeros(len(VTYPES))  # [m/s^2]
-        self.beyond_emergency_steps = np.zeros(len(VTYPES), dtype=np.int64)
-        self.min_gap = np.full(len(VTYPES), math.inf)  # [m]
+        self.min_accel = np.zeros(n)  # [m/s^2] most negative realised acceleration
+        self.beyond_steps = np.zeros(n, dtype=np.int64)  # steps braking beyond emergencyDecel
+        self.min_gap = np.full(n, math.inf)  # [m] smallest bumper gap to the vehicle ahead
+        self._ids: list[str] = []
+        self._rows = np.empty(0, dtype=np.int64)
 
     def rows(self, ids: list[str]) -> np.ndarray:
-        index = self.index
-        return np.fromiter((index[v] for v in ids), np.int64, len(ids))
+        """The rows of ``ids`` (reused while the running set and its order are unchanged)."""
+        if ids != self._ids:
+            index = self.index
+            self._ids, self._rows = ids, np.fromiter((index[v] for v in ids), np.int64, len(ids))
+        return self._rows
 
     def step(self, step: int, now: float, frame: Frame, rows: np.ndarray,
              red: np.ndarray) -> np.ndarray:
@@ -71,13 +76,9 @@ class Tally:
             self.emergency_steps[em] += 1
             self.emergency_events[em[self._last_emergency[em] != step - 1]] += 1
             self._last_emergency[em] = step
-        vt = self.vtype[rows]
-        for k in range(len(VTYPES)):
-            mine = vt == k
-            if mine.any():
-                self.peak_decel[k] = max(self.peak_decel[k], float(-a[mine].min()))
-                self.beyond_emergency_steps[k] += int((a[mine] < -self.beyond).sum())
-                self.min_gap[k] = min(self.min_gap[k], float(frame.gap[mine].min()))
+            self.beyond_steps[rows[a < -self.beyond]] += 1
+        self.min_accel[rows] = np.minimum(self.min_accel[rows], a)
+        self.min_gap[rows] = np.minimum(self.min_gap[rows], frame.gap)
         zone = frame.zone
         entered = (zone != CZ) & ((before == CZ) | (before == -1))
         if entered.any():
@@ -91,9 +92,12 @@ class Tally:
 
     def summary(self) -> dict:
         """The plausibility counters, per vtype."""
-        return {t: {"peak_decel": float(self.peak_decel[k]),
-                    "steps_beyond_emergency_decel": int(self.beyond_emergency_steps[k]),
-                    "min_gap": (float(self.min_gap[k]) if math.isfinite(self.min_gap[k])
-                                else None)}
-                for k, t in enumerate(VTYPES)}
+        out = {}
+        for k, t in enumerate(VTYPES):
+            mine = self.vtype == k
+            gap = float(self.min_gap[mine].min()) if mine.any() else math.inf
+            out[t] = {"peak_decel": float(-self.min_accel[mine].min()) if mine.any() else 0.0,
+                      "steps_beyond_emergency_decel": int(self.beyond_steps[mine].sum()),
+                      "min_gap": gap if math.isfinite(gap) else None}
+        return out
 
