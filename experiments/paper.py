@@ -67,6 +67,8 @@ STUDIES = (
     Study("paper-hdv", True, "paper-hdv"),
     Study("paper-50av-coarse", False, "paper-50av", ("fixed",)),
     Study("paper-hdv-coarse", False, "paper-hdv", ("fixed",)),
+    Study("paper-50av-treiber", False, "paper-50av", ("fixed",)),
+    Study("paper-hdv-treiber", False, "paper-hdv", ("fixed",)),
 )
 
 

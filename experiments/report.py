@@ -30,14 +30,39 @@ FAR_LESS = 0.5  # "far less": at most this fraction of the other mean
 FLAT = 0.05  # a curve is flat when its last two deciles differ by less than this fraction
 EQUIVALENCE = 0.10  # waiting times are "not different" within +-10 % of their mean
 CAPPED = 0.5  # N_max binds at more than this share of blocks: queues are held by the cap
+WINS_NEEDED = 4  # the trained policy "beats fixed time" on at least this many held-out seeds
+U2 = "u2_cz"  # Table I and the energy claims: the integral of u^2 over the control zone
+
+def _vt(s: dict, vt: str, key: str) -> float | None:
+    return (s["vtypes"][vt].get(key) or {}).get("mean")
+
+
+def _plaus(s: dict, key: str, agg) -> float | None:
+    vals = [d[key] for d in (s.get("plausibility") or {}).values() if d.get(key) is not None]
+    return agg(vals) if vals else None
+
 
 METRICS = {  # report column -> (function of summary.json, decimals)
     "waiting [s]": (lambda s: s["mean_waiting_time"]["all"], 1),
+    "delay [s]": (lambda s: s["mean_total_delay"], 1),
+    # arrivals that left the box within the run, over those scheduled (the last ~35 s of
+    # arrivals cannot leave it at free flow: a perfect junction shows ~98 %)
+    "served [%]": (lambda s: 100.0 * s["throughput"] / s["vehicles_scheduled"]
+                   if s["vehicles_scheduled"] else None, 1),
     "queue [veh]": (lambda s: s["mean_queue"]["all"], 1),
     "throughput [veh/h]": (lambda s: s["throughput_per_hour"], 0),
     "blocked arrivals": (lambda s: s["blocked_arrivals"], 0),
-    "AV u2": (lambda s: (s["vtypes"]["av"]["u2_integral"] or {}).get("mean"), 2),
-    "HDV u2": (lambda s: (s["vtypes"]["hdv"]["u2_integral"] or {}).get("mean"), 2),
+    "AV u2": (lambda s: _vt(s, "av", "u2_integral"), 2),
+    "HDV u2": (lambda s: _vt(s, "hdv", "u2_integral"), 2),
+    # over the control zone (insertion to the stop line: the domain of P1 / P2)
+    "AV u2 CZ": (lambda s: _vt(s, "av", "u2_cz"), 2),
+    "HDV u2 CZ": (lambda s: _vt(s, "hdv", "u2_cz"), 2),
+    "peak decel [m/s²]": (lambda s: _plaus(s, "peak_decel", max), 1),
+    "steps beyond emergencyDecel": (lambda s: _plaus(s, "steps_beyond_emergency_decel", sum),
+                                    0),
+    "min gap [m]": (lambda s: _plaus(s, "min_gap", min), 2),
+    "collisions": (lambda s: s["safety"]["collisions"], 0),
+    "entered on red": (lambda s: sum(s["safety"]["entered_on_red"].values()), 0),
     "AV fuel [g]": (lambda s: (s["vtypes"]["av"]["fuel_g"] or {}).get("mean"), 1),
     "HDV fuel [g]": (lambda s: (s["vtypes"]["hdv"]["fuel_g"] or {}).get("mean"), 1),
     "AV CO2 [g]": (lambda s: (s["vtypes"]["av"]["co2_g"] or {}).get("mean"), 0),
@@ -117,15 +142,25 @@ def vehicles(runs: pd.DataFrame, study: str, controller: str) -> pd.DataFrame:
 
 
 # --- statistics ---------------------------------------------------------------------------
-def table_i(runs: pd.DataFrame, base: tuple[str, str]) -> tuple[str, dict]:
-    """Table I from the qlearning runs of the two scenarios ``base`` (50 % AVs, 100 % HDVs)."""
+def done_mask(v: pd.DataFrame, column: str) -> pd.Series:
+    """The vehicles whose integral ``column`` is complete: past the stop line for the
+    control zone's (u2_cz), at the end of the network for the trip's (u2_integral)."""
+    return v["box_enter"].notna() if column == "u2_cz" else v["arrival"].notna()
+
+
+def table_i(runs: pd.DataFrame, base: tuple[str, str], column: str = "u2_cz",
+            controller: str = "qlearning") -> tuple[str, dict]:
+    """Table I from the ``controller`` runs of the two scenarios ``base`` (50 % AVs,
+    100 % HDVs), over the domain of ``column`` (u2_cz: the control zone; u2_integral: the
+    trip)."""
     av_study, hdv_study = base
     sel = {("50% AVs", "AVs"): (av_study, "av"), ("50% AVs", "HDVs"): (av_study, "hdv"),
            ("100% HDVs", "HDVs"): (hdv_study, "hdv")}
     rows, stats_out = [], {}
     for key, (study, vt) in sel.items():
-        v = vehicles(runs, study, "qlearning")
-        x = v.loc[(v["vtype"] == vt) & v["arrival"].notna(), "u2_integral"]
+        v = vehicles(runs, study, controller)
+        done = done_mask(v, column)
+        x = v.loc[(v["vtype"] == vt) & done, column]
         d = describe(x)
         stats_out[key] = d
         paper = PAPER_TABLE_I[key]
@@ -134,8 +169,8 @@ def table_i(runs: pd.DataFrame, base: tuple[str, str]) -> tuple[str, dict]:
                     + [f"{_fmt(o, 3)} ({p:.5g})" for o, p in zip(ours, paper)]
                     + [_fmt(d["min"], 3)])
         if key == ("50% AVs", "AVs"):
-            kept = v.loc[(v["vtype"] == "av") & v["arrival"].notna() & (v["plans"] > 0)
-                         & ~v["fell_back"].astype(bool), "u2_integral"]
+            kept = v.loc[(v["vtype"] == "av") & done & (v["plans"] > 0)
+                         & ~v["fell_back"].astype(bool), column]
             k = describe(kept)
             stats_out["kept"] = k
             rows.append(["50% AVs", "AVs that kept their plan (not in the paper)", k["count"]]
@@ -217,7 +252,7 @@ def _kept(runs, study: str) -> str:
 
 def _ratio(runs, study: str) -> str:
     r = runs[(runs["study"] == study) & (runs["controller"] == "qlearning")]
-    ratio = r["AV u2"].mean() / r["HDV u2"].mean()
+    ratio = r["AV u2 CZ"].mean() / r["HDV u2 CZ"].mean()
     return f"{ratio:.2f} times" if math.isfinite(ratio) else "(no data)"
 
 
@@ -402,31 +437,172 @@ def claims(runs, logs, base: tuple[str, str], label: str) -> tuple[list[list[str
                 "scenarios differ by that much planned driving (Table 2, planner table)"])
     v_av = vehicles(runs, av, "qlearning")
     v_hdv = vehicles(runs, hdv, "qlearning")
-    done_av = v_av[v_av["arrival"].notna()]
-    done_hdv = v_hdv[v_hdv["arrival"].notna()]
-    a = u2_less(done_av.loc[done_av["vtype"] == "av", "u2_integral"],
-                done_av.loc[done_av["vtype"] == "hdv", "u2_integral"])
+    # the integral of u^2 over the control zone: the domain of the paper's P1 / P2
+    done_av = v_av[done_mask(v_av, U2)]
+    done_hdv = v_hdv[done_mask(v_hdv, U2)]
+    trip_av = v_av[done_mask(v_av, "u2_integral")]
+    a = u2_less(done_av.loc[done_av["vtype"] == "av", U2],
+                done_av.loc[done_av["vtype"] == "hdv", U2])
+    a_trip = u2_less(trip_av.loc[trip_av["vtype"] == "av", "u2_integral"],
+                     trip_av.loc[trip_av["vtype"] == "hdv", "u2_integral"])
     ok = a["ratio"] <= FAR_LESS and a["p"] < ALPHA if math.isfinite(a["ratio"]) else None
     out.append(["AVs spend far less integral of u² than HDVs", label, _verdict(ok),
-                f"{av}: AV mean {a['mean_x']:.2f} vs HDV {a['mean_y']:.2f} (ratio "
-                f"{a['ratio']:.2f}; 'far less' = at most {FAR_LESS}); one-sided Mann-Whitney "
-                f"p = {a['p']:.3g} (Table I)"])
-    b = u2_less(done_av.loc[done_av["vtype"] == "hdv", "u2_integral"],
-                done_hdv.loc[done_hdv["vtype"] == "hdv", "u2_integral"])
+                f"{av}, control zone: AV mean {a['mean_x']:.2f} vs HDV {a['mean_y']:.2f} "
+                f"(ratio {a['ratio']:.2f}; 'far less' = at most {FAR_LESS}); one-sided "
+                f"Mann-Whitney p = {a['p']:.3g}; over the whole trip AV {a_trip['mean_x']:.2f}"
+                f" vs HDV {a_trip['mean_y']:.2f} (ratio {a_trip['ratio']:.2f}) (Table I)"])
+    b = u2_less(done_av.loc[done_av["vtype"] == "hdv", U2],
+                done_hdv.loc[done_hdv["vtype"] == "hdv", U2])
     ok = b["mean_x"] < b["mean_y"] and b["p"] < ALPHA if math.isfinite(b["p"]) else None
     out.append(["HDVs spend less beside AVs than alone (the paper's text, Section IV; its "
                 "own Table I shows the opposite: mean 1.35e4 beside AVs, 1.62e3 alone)",
                 label, _verdict(ok),
-                f"HDV mean {b['mean_x']:.2f} in {av} vs {b['mean_y']:.2f} in {hdv}; one-sided "
-                f"Mann-Whitney p = {b['p']:.3g} (Table I)"])
+                f"control zone: HDV mean {b['mean_x']:.2f} in {av} vs {b['mean_y']:.2f} in "
+                f"{hdv}; one-sided Mann-Whitney p = {b['p']:.3g} (Table I)"])
+    crit = {n: beats_fixed_criterion(runs, n) for n in base}
+    ok = _all(c["ok"] for c in crit.values())
+    out.append(["the delayed policy does not cost waiting time (Conclusion: \"without "
+                "increasing the wait-time\"; decided as: beats fixed time on at least "
+                f"{WINS_NEEDED} of the held-out seeds, all vehicles counted, with no larger "
+                "total delay)", label, _verdict(ok),
+                "; ".join(f"{n}: {c['text']}" for n, c in crit.items())])
     return out, {"convergence": conv, "queue": qc, "waiting_test": t, "av_vs_hdv": a,
-                 "hdv_beside_avs": b, "n_max_share": share}
+                 "av_vs_hdv_trip": a_trip, "hdv_beside_avs": b, "n_max_share": share,
+                 "beats_fixed": crit}
+
+
+def beats_fixed_criterion(runs: pd.DataFrame, study: str) -> dict:
+    """The trained policy against fixed time, seed by seed: it wins a seed when its mean
+    waiting time over all vehicles (those still inside included) is lower; the criterion
+    holds when it wins at least WINS_NEEDED seeds and its mean total delay (from the
+    scheduled arrival) is not larger, by the paired test's 95 % CI."""
+    w = paired(runs, (study, "qlearning"), (study, "fixed"))
+    d = paired(runs, (study, "qlearning"), (study, "fixed"), "delay [s]")
+
+    def col(c, k):
+        r = runs[(runs["study"] == study) & (runs["controller"] == c)]
+        return r.sort_values("seed")[k].to_numpy()
+
+    wins = int((col("qlearning", "waiting [s]") < col("fixed", "waiting [s]")).sum())
+    n = len(col("fixed", "waiting [s]"))
+    not_worse = math.isfinite(d["diff_ci95"]) and d["diff"] - d["diff_ci95"] <= 0
+    ok = wins >= min(WINS_NEEDED, n) and not_worse if n else None
+    return {"ok": ok, "wins": wins, "n": n, "waiting": w, "delay": d,
+            "text": f"wins {wins} of {n} seeds, waiting {w['a']:.1f} vs {w['b']:.1f} s "
+                    f"(paired difference {w['diff']:+.1f} ± {w['diff_ci95']:.1f} s), total "
+                    f"delay {d['a']:.1f} vs {d['b']:.1f} s ({d['diff']:+.1f} ± "
+                    f"{d['diff_ci95']:.1f} s)"}
 
 
 def _q(runs, study: str) -> dict[str, float]:
     r = runs[runs["study"] == study]
     return {c: float(r.loc[r["controller"] == c, "waiting [s]"].mean())
             for c in dict.fromkeys(r["controller"])}
+
+
+WORLDS = (  # (label, (50 % AV study, all-HDV study)): every claim is decided in each
+    ("SUMO's world, τ = 5 s", ("50av", "hdv")),
+    ("the paper's world", ("paper-50av", "paper-hdv")),
+    ("SUMO's world, τ = 1.5 s", ("50av-tau1.5", "hdv-tau1.5")),
+)
+MAIN_COLS = ["waiting [s]", "delay [s]", "queue [veh]", "throughput [veh/h]",
+             "blocked arrivals", "AV u2 CZ", "HDV u2 CZ", "AV u2", "HDV u2", "AV fuel [g]",
+             "HDV fuel [g]", "AV CO2 [g]", "HDV CO2 [g]"]
+
+
+def plausibility_table(runs: pd.DataFrame, studies: list[str]) -> str:
+    """Per study and controller: demand served and N_max (mean ± CI over seeds), and the
+    plausibility counters aggregated over the seeds as extremes or totals."""
+    rows = []
+    for st in studies:
+        for c in dict.fromkeys(runs.loc[runs["study"] == st, "controller"]):
+            r = runs[(runs["study"] == st) & (runs["controller"] == c)]
+            rows.append([st, c, _cell(r["served [%]"], 1), _cell(r["blocked arrivals"], 0),
+                         _cell(100 * r["n_max share"], 0),
+                         _fmt(r["peak decel [m/s²]"].max(), 1),
+                         _fmt(r["steps beyond emergencyDecel"].mean(), 0),
+                         _fmt(r["min gap [m]"].min(), 2), _fmt(r["collisions"].sum(), 0),
+                         _fmt(r["entered on red"].sum(), 0)])
+    return _md_table(["scenario", "controller", "served [%]", "blocked arrivals",
+                      "N_max binding [% of blocks]", "peak decel [m/s²] (max)",
+                      "vehicle-steps beyond emergencyDecel (mean per run)",
+                      "min gap [m] (min)", "collisions (all runs)",
+                      "entered on red (all runs)"], rows)
+
+
+def claims_table(claim_sets: dict[str, list[list[str]]]) -> str:
+    """One row per claim, one verdict column per world; the evidence follows as lists."""
+    labels = list(claim_sets)
+    first = claim_sets[labels[0]]
+    rows = [[c[0]] + [claim_sets[lb][i][2] for lb in labels] for i, c in enumerate(first)]
+    table = _md_table(["claim"] + labels, rows)
+    details = []
+    for lb in labels:
+        details.append(f"**{lb}**\n")
+        details += [f"- *{c[0].split(' (')[0]}*: {c[3]}" for c in claim_sets[lb]]
+        details.append("")
+    return table + "\n\nThe numbers behind each verdict:\n\n" + "\n".join(details)
+
+
+def per_seed_table(runs: pd.DataFrame, study: str) -> str:
+    """Q-learning against fixed time seed by seed: waiting (all vehicles) and total delay."""
+    rows = []
+    for seed in sorted(runs.loc[runs["study"] == study, "seed"].unique()):
+        r = runs[(runs["study"] == study) & (runs["seed"] == seed)].set_index("controller")
+        q, f = r.loc["qlearning"], r.loc["fixed"]
+        rows.append([study, seed, _fmt(q["waiting [s]"], 1), _fmt(f["waiting [s]"], 1),
+                     "yes" if q["waiting [s]"] < f["waiting [s]"] else "no",
+                     _fmt(q["delay [s]"], 1), _fmt(f["delay [s]"], 1)])
+    return _md_table(["scenario", "seed", "qlearning waiting [s]", "fixed waiting [s]",
+                      "qlearning wins", "qlearning delay [s]", "fixed delay [s]"], rows)
+
+
+def _pipeline_line(out: Path, proto, pipeline: dict | None) -> str:
+    if pipeline is None and (out / "pipeline.json").exists():
+        pipeline = {**json.loads((out / "pipeline.json").read_text()), "rebuilt": True}
+    if pipeline is None:
+        return "(Report rebuilt from existing runs: no pipeline wall time measured.)"
+    if not pipeline.get("rebuilt"):
+        atomic_write(out / "pipeline.json", json.dumps(pipeline, indent=2) + "\n")
+    return (f"This pipeline ran {pipeline['ran']} jobs and reused "
+            f"{pipeline['reused']} complete ones in **{pipeline['wall_seconds'] / 60:.1f}"
+            f" min** of wall time on {pipeline['jobs']} worker processes "
+            f"({proto_line(proto)})."
+            + (" The report text was rebuilt from those runs afterwards "
+               "(`--report-only`)." if pipeline.get("rebuilt") else ""))
+
+
+def _train_rows(tsum: dict) -> list[list]:
+    rows = []
+    for n, t in tsum.items():
+        rows.append([n, f"{t['training']['simulated_hours']:.1f}",
+                     t["training"]["episodes"], t["training"]["episode_blocks"] or "∞",
+                     f"{t['wall_seconds_this_session'] / 60:.1f}", t["states_visited"],
+                     f"{_fmt(_num(t['first_10pct']['mean_waiting']), 1)} → "
+                     f"{_fmt(_num(t['last_10pct']['mean_waiting']), 1)}",
+                     f"{t['first_10pct']['reward']:+.3f} → {t['last_10pct']['reward']:+.3f}"])
+    return rows
+
+
+def _step_sensitivity(runs: pd.DataFrame, scenarios: dict) -> str:
+    """Table I's means under fixed time at T_S = 0.1 s and at the coarse step."""
+    coarse = scenarios["paper-50av-coarse"].timing.step
+    rows = []
+    for label, (a, h) in ((f"T_S = {scenarios['paper-50av'].timing.step} s",
+                           ("paper-50av", "paper-hdv")),
+                          (f"T_S = {coarse} s", ("paper-50av-coarse", "paper-hdv-coarse")),
+                          ("Treiber's Δv sign, T_S = 0.1 s",
+                           ("paper-50av-treiber", "paper-hdv-treiber"))):
+        _, st = table_i(runs, (a, h), U2, "fixed")
+        rows.append([label] + [f"{_fmt(st[k]['mean'], 1)} / {_fmt(st[k]['median'], 1)}"
+                               for k in (("50% AVs", "AVs"), ("50% AVs", "HDVs"),
+                                         ("100% HDVs", "HDVs"))]
+                    + [_cell(runs.loc[(runs["study"] == s_) & (runs["controller"] == "fixed"),
+                                      "waiting [s]"], 1) for s_ in (a, h)]
+                    + [_fmt(runs.loc[runs["study"].isin([a, h]), "collisions"].sum(), 0)])
+    return _md_table(["paper's world, fixed time", "50 % AV: AVs mean / median",
+                      "50 % AV: HDVs mean / median", "100 % HDV: HDVs mean / median",
+                      "waiting 50 % AV [s]", "waiting 100 % HDV [s]", "collisions"], rows)
 
 
 def write_report(out: Path, proto, studies, scenarios, pipeline: dict | None) -> None:
@@ -442,51 +618,34 @@ def write_report(out: Path, proto, studies, scenarios, pipeline: dict | None) ->
             for n in trained}
     block_s = scenarios["50av"].timing.block
     figs = learning_figures({n: logs[n] for n in ("50av", "hdv")}, out, block_s=block_s)
-    controller_figure(runs[runs["study"].isin(["50av", "hdv", "50av-tau1.5", "hdv-tau1.5"])],
-                      ["50av", "hdv", "50av-tau1.5", "hdv-tau1.5"], out)
-    learning_figures_tau = learning_figures(
-        {n: logs[n] for n in ("50av-tau1.5", "hdv-tau1.5")}, out, "_tau1.5", block_s=block_s)
-    t1, t1_stats = table_i(runs, ("50av", "hdv"))
-    t1_tau, _ = table_i(runs, ("50av-tau1.5", "hdv-tau1.5"))
-    claims5, c5 = claims(runs, logs, ("50av", "hdv"), "τ = 5 s")
-    claims15, c15 = claims(runs, logs, ("50av-tau1.5", "hdv-tau1.5"), "τ = 1.5 s")
-    sc = scenarios["50av"]
-    main_cols = ["waiting [s]", "queue [veh]", "throughput [veh/h]", "blocked arrivals",
-                 "AV u2", "HDV u2", "AV fuel [g]", "HDV fuel [g]", "AV CO2 [g]", "HDV CO2 [g]"]
-    glosa_cols = ["waiting [s]", "throughput [veh/h]", "AV u2", "HDV u2", "AV fuel [g]",
+    figs_paper = learning_figures({n: logs[n] for n in ("paper-50av", "paper-hdv")}, out,
+                                  "_paper", block_s=block_s)
+    figs_tau = learning_figures({n: logs[n] for n in ("50av-tau1.5", "hdv-tau1.5")}, out,
+                                "_tau1.5", block_s=block_s)
+    both = ["50av", "hdv", "paper-50av", "paper-hdv"]
+    controller_figure(runs[runs["study"].isin(both)], both, out)
+    claim_sets, claim_stats, tables_i = {}, {}, {}
+    for label, base in WORLDS:
+        claim_sets[label], claim_stats[label] = claims(runs, logs, base, label)
+        tables_i[label] = table_i(runs, base)
+    t1_trip, _ = table_i(runs, ("50av", "hdv"), "u2_integral")
+    t1_trip_paper, _ = table_i(runs, ("paper-50av", "paper-hdv"), "u2_integral")
+    sc, psc = scenarios["50av"], scenarios["paper-50av"]
+    c5 = claim_stats[WORLDS[0][0]]
+    c15 = claim_stats[WORLDS[2][0]]
+    glosa_cols = ["waiting [s]", "throughput [veh/h]", "AV u2 CZ", "HDV u2 CZ", "AV fuel [g]",
                   "HDV fuel [g]", "AV CO2 [g]"]
     glosa_runs = runs[runs["study"].isin(["50av", "50av-glosa"])
                       & (runs["controller"] == "qlearning")]
-    train_rows = []
-    for n in trained:
-        t = tsum[n]
-        train_rows.append([n, f"{t['training']['simulated_hours']:.1f}",
-                           t["training"]["episodes"], t["training"]["episode_blocks"] or "∞",
-                           f"{t['wall_seconds_this_session'] / 60:.1f}", t["states_visited"],
-                           f"{_fmt(_num(t['first_10pct']['mean_waiting']), 1)} → "
-                           f"{_fmt(_num(t['last_10pct']['mean_waiting']), 1)}",
-                           f"{t['first_10pct']['reward']:+.3f} → {t['last_10pct']['reward']:+.3f}"])
     eval_wall = runs["wall [s]"].sum()
-    if pipeline is None and (out / "pipeline.json").exists():
-        pipeline = {**json.loads((out / "pipeline.json").read_text()), "rebuilt": True}
-    if pipeline is None:
-        wall_line = "(Report rebuilt from existing runs: no pipeline wall time measured.)"
-    else:
-        if not pipeline.get("rebuilt"):
-            atomic_write(out / "pipeline.json", json.dumps(pipeline, indent=2) + "\n")
-        wall_line = (f"This pipeline ran {pipeline['ran']} jobs and reused "
-                     f"{pipeline['reused']} complete ones in **{pipeline['wall_seconds'] / 60:.1f}"
-                     f" min** of wall time on {pipeline['jobs']} worker processes "
-                     f"({proto_line(proto)})."
-                     + (" The report text was rebuilt from those runs afterwards "
-                        "(`--report-only`)." if pipeline.get("rebuilt") else ""))
     tau15 = scenarios["50av-tau1.5"]
-    md = f"""# avsignal: the paper's results, regenerated
+    table_i_text = "\n\n".join(f"{label}:\n\n{tables_i[label][0]}" for label, _ in WORLDS)
+    md = f"""# avsignal: the paper's results, regenerated in two worlds
 
 Generated by `make paper` (`experiments/paper.py`, report built by `experiments/report.py`)
 from the run directories under `runs/` (not committed: `make paper` rebuilds them). Every
 number below is a mean over the evaluation seeds with its 95 % Student-t confidence
-interval (± half-width), unless the text says otherwise. {wall_line}
+interval (± half-width), unless the text says otherwise. {_pipeline_line(out, proto, pipeline)}
 Evaluation runs: {len(runs)}, {eval_wall / 60:.1f} min of run wall time in all.
 
 Protocol: the Q-learning agent trains on seed {proto.train_seed} (its episodes draw their own
@@ -498,58 +657,139 @@ the package default (README "Choices"). Paper values: τ = {sc.driver.tau} s,
 N_max = {sc.demand.n_max}, d_a = {sc.timing.delay_blocks}, T_RL = {sc.timing.block} s,
 450 veh/h per lane.
 
+## Two worlds
+
+Every claim is decided twice, because the paper's human driver is not SUMO's:
+
+- **SUMO's world** (`driver.model = "sumo"`, scenarios `50av`, `hdv`): SUMO's IDM
+  (s0 = 2 m, T = 5 s) sees its leader far ahead, brakes for a red light with SUMO's junction
+  model and is inserted only where its own gap is safe. At 450 veh/h per lane the junction
+  is **oversaturated**: N_max binds and SUMO's insertion queue grows.
+- **The paper's world** (`driver.model = "paper"`, scenarios `paper-50av`, `paper-hdv`): the
+  loop commands every vehicle's speed each step (SUMO speed mode 0) from the paper's
+  Section II-B model: IDM with ε = {psc.driver.epsilon} m, the leader and a red line sensed
+  only within d_follow = {psc.driver.d_follow} m, amber passed only by a vehicle within
+  d_follow at its onset, Δv with the paper's printed sign; vehicles enter at p = 0 with
+  their sampled speed (SUMO checks only that they do not overlap); AVs jump to v_max past
+  the line. SUMO still owns the net, insertion, N_max, collisions and every output. Here a
+  lane discharges about twice as fast and the junction is **undersaturated**.
+
+What each world serves and how physical its driving is, per controller over the seeds:
+served = vehicles that left the box over the arrivals scheduled (the last ~35 s of
+arrivals cannot reach it at free flow, so a perfect junction shows ~98 %); peak
+deceleration of any vehicle (a car brakes at most ~10 m/s²; SUMO's emergencyDecel is
+9 m/s²); min gap = the smallest bumper-to-bumper gap to the vehicle ahead on the same arm.
+
+{plausibility_table(runs, both)}
+
+In the paper's world a vehicle that first senses a standing obstacle 5 m ahead at 13 m/s
+stops within one 0.1 s step (130 m/s²): that is the paper's model, physically impossible,
+and it is what makes its HDVs' integral of u² large (each such stop adds v² / T_S).
+
 ## Claims of the paper
 
-| claim | τ | verdict | decided by |
-|---|---|---|---|
-""" + "\n".join("| " + " | ".join(r) + " |" for r in claims5 + claims15) + f"""
+{claims_table(claim_sets)}
 
-## Table I: integral of u² per vehicle (Q-learning policy, completed trips, pooled seeds)
+## Table I: integral of u² per vehicle (Q-learning policy, pooled seeds)
 
-τ = 5 s (the paper's setting). Our value first, the paper's in brackets; "mode" is the
+Over the **control zone** (insertion to the stop line, for every vehicle that crossed it):
+the domain of the paper's P1 / P2, whose cost ½∫u² runs from t_k to t_cross, after which
+"we set a constant maximum speed profile" (Section II-C); the paper's Table I is the
+statistic of that integral. Our value first, the paper's in brackets; "mode" is the
 centre of the fullest Freedman-Diaconis bin of log10(u²) (the paper's MATLAB `mode` returns
 the minimum of an all-distinct sample, so `min` is given beside it).
 
-{t1}
+{table_i_text}
 
-τ = 1.5 s (sensitivity):
+Over the whole trip (completed trips; includes the AVs' regain of v_max past the line,
+which the paper does not count), SUMO's world:
 
-{t1_tau}
+{t1_trip}
+
+The paper's world:
+
+{t1_trip_paper}
+
+### The step T_S and the sign of Δv (the paper gives neither)
+
+Under fixed time in the paper's world (mean / median over the control zone). A stop within
+one step adds v² / T_S, so the integral grows as the step shrinks; at T_S = 0.5 s vehicles
+step over the 5 m sensing window and collide, so {scenarios['paper-50av-coarse'].timing.step} s
+is the coarsest step measured clean. The paper's Table I is matched at 0.1 s.
+
+{_step_sensitivity(runs, scenarios)}
 
 ## Training (Fig. 2, Fig. 3)
 
-{_md_table(TRAIN_HEADER, train_rows)}
+{_md_table(TRAIN_HEADER, _train_rows(tsum))}
+
+SUMO's world:
 
 ![Fig. 2: average waiting time per lane over training](fig2_waiting.png)
 
 ![Fig. 2: average cumulative reward over training](fig2_reward.png)
+
+![Fig. 3: average queue length per lane over training](fig3_queues.png)
+
+The paper's world:
+
+![Fig. 2 (paper's world): average waiting time per lane over training]({figs_paper[0]})
+
+![Fig. 2 (paper's world): average cumulative reward over training]({figs_paper[2]})
+
+![Fig. 3 (paper's world): average queue length per lane over training]({figs_paper[1]})
 
 The reward telescopes: an episode's rewards sum to ||W X_0||_1 − ||W X_T||_1, minus the CZ
 count at its end (every episode starts empty), so the average cumulative reward settles at
 minus the final queue over the episode length whatever the policy; the waiting time is the
 more telling curve.
 
-![Fig. 3: average queue length per lane over training](fig3_queues.png)
+τ = 1.5 s: [waiting]({figs_tau[0]}), [queues]({figs_tau[1]}), [reward]({figs_tau[2]}).
 
-τ = 1.5 s: [waiting]({learning_figures_tau[0]}), [queues]({learning_figures_tau[1]}),
-[reward]({learning_figures_tau[2]}).
-
-## All controllers, both scenarios (Table 2)
+## All controllers, both scenarios, both worlds (Table 2)
 
 waiting = mean waiting time (Eq. 2, vehicles still inside counted with their wait so far);
-queue = mean CZ vehicles (four lanes) at block starts; blocked = arrivals that waited for
-insertion while N_max vehicles were inside; u2, fuel, CO2 per vehicle that completed its
-trip; fuel and CO2 from SUMO's emissions device (HBEFA 4, `HBEFA4/PC_petrol_Euro-4`).
-Per completed trip, so arrivals still in SUMO's insertion queue at the end (under N_max)
-and vehicles still inside are not in these means, and the set of completed trips differs
-by controller. `actuated` runs SUMO's own program and announces nothing, so its AVs drive
-SUMO's IDM with the HDVs' parameters: its 50av and hdv runs of one seed are the same run.
+delay = the same from the scheduled arrival (the wait before insertion included, never
+inserted arrivals too); queue = mean CZ vehicles (four lanes) at block starts; blocked =
+arrivals that waited for insertion while N_max vehicles were inside; u2 CZ per vehicle that
+crossed the stop line, u2 (trip), fuel, CO2 per vehicle that completed its trip; fuel and
+CO2 from SUMO's emissions device (HBEFA 4, `HBEFA4/PC_petrol_Euro-4`), which computes them
+from the realised speeds and accelerations also in the paper's world. `actuated` runs
+SUMO's own program and announces nothing, so its AVs drive as HDVs: its 50av and hdv runs
+of one seed are the same run.
 
-{results_table(runs, ["50av", "hdv"], main_cols)}
+SUMO's world:
+
+{results_table(runs, ["50av", "hdv"], MAIN_COLS)}
+
+The paper's world:
+
+{results_table(runs, ["paper-50av", "paper-hdv"], MAIN_COLS)}
 
 ![controllers](controllers.png)
 
-## GLOSA against the paper's planner (50av, the same Q-learning policy and seeds)
+## Does the trained policy beat fixed time?
+
+Seed by seed, all vehicles counted (those still inside with their wait so far):
+
+{per_seed_table(runs, "paper-50av")}
+
+{per_seed_table(runs, "paper-hdv")}
+
+{per_seed_table(runs, "50av")}
+
+Controllers that wait less than fixed-time alternation (paired t-test, p < {ALPHA}):
+""" + "\n".join(f"- {st}: {_beats_fixed(runs, st)}" for st in
+                ("paper-50av", "paper-hdv", "50av", "hdv", "50av-tau1.5", "hdv-tau1.5",
+                 "50av-asym")) + """
+
+Mean waiting time of the greedy policy against each baseline on the same seeds:
+
+""" + "\n".join(f"- {_versus_line(runs, st)}" for st in
+                ("paper-50av", "paper-hdv", "50av", "hdv", "50av-tau1.5", "hdv-tau1.5",
+                 "50av-asym")) + f"""
+
+## GLOSA against the paper's planner (SUMO's world, 50av, the same policy and seeds)
 
 SUMO's GLOSA device reads the program the controller installs every block (the committed
 plan of blocks k .. k + d_a with real switch times, red beyond), with range
@@ -559,39 +799,31 @@ plan of blocks k .. k + d_a with real switch times, red beyond), with range
 
 ## The planner in the loop (Q-learning runs)
 
-In 50av the AVs spend {_ratio(runs, "50av")} the HDVs' mean u². An AV keeps its plan
-only while nothing slower is ahead: SUMO's safe speed holds a planned AV behind a slower
-vehicle until its green window has passed (the plan *expires*) or it closes within
-d_follow (it *falls back*); from then on it drives SUMO's IDM like an HDV. The share of
-planning AVs that kept their plan to the line:
+In SUMO's world the AVs spend {_ratio(runs, "50av")} the HDVs' mean u² over the control
+zone; in the paper's world {_ratio(runs, "paper-50av")}. An AV keeps its plan only while
+nothing is within d_follow ahead: in SUMO's world its safe speed holds a planned AV behind
+a slower vehicle until its green window has passed (the plan *expires*) or it closes within
+d_follow (it *falls back*); from then on it drives the world's IDM like an HDV. The share
+of planning AVs that kept their plan to the line:
 
 {results_table(runs[runs["controller"] == "qlearning"],
-               ["50av", "50av-tau1.5", "50av-asym"],
-               ["AVs planned", "AVs kept plan [%]", "plans expired", "AV u2", "HDV u2"])}
+               ["paper-50av", "50av", "50av-tau1.5", "50av-asym"],
+               ["AVs planned", "AVs kept plan [%]", "plans expired", "AV u2 CZ", "HDV u2 CZ"])}
 
-## Sensitivity: τ = 1.5 s
+## Sensitivity: τ = 1.5 s (SUMO's world)
 
 Under Q-learning N_max binds at {100 * c5['n_max_share']['50av']:.0f} % of the 50av blocks at
 τ = 5 s and at {100 * c15['n_max_share']['50av-tau1.5']:.0f} % at τ = {tau15.driver.tau} s; where
 it binds, queues are held by the cap rather than by the controller.
 
-{results_table(runs, ["50av-tau1.5", "hdv-tau1.5"], main_cols)}
+{results_table(runs, ["50av-tau1.5", "hdv-tau1.5"], MAIN_COLS)}
 
-## Q-learning against the baselines, and asymmetric demand (beyond the paper)
-
-Mean waiting time of the greedy policy against each baseline on the same seeds:
-
-""" + "\n".join(f"- {_versus_line(runs, st)}" for st in
-                ("50av", "hdv", "50av-tau1.5", "hdv-tau1.5", "50av-asym")) + f"""
-
-Controllers that wait less than fixed-time alternation (paired t-test, p < {ALPHA}):
-""" + "\n".join(f"- {st}: {_beats_fixed(runs, st)}" for st in
-                ("50av", "hdv", "50av-tau1.5", "hdv-tau1.5", "50av-asym")) + f"""
+## Asymmetric demand (beyond the paper, SUMO's world)
 
 `50av-asym` has lanes 1 and 3 at 450 veh/h and lanes 2 and 4 at 135 veh/h (τ = 5 s), where
 alternating every block wastes green; the agent is the same, with the same budget:
 
-{results_table(runs, ["50av-asym"], main_cols)}
+{results_table(runs, ["50av-asym"], MAIN_COLS)}
 
 ## Deviations from the paper and choices where it is silent
 
@@ -599,8 +831,9 @@ alternating every block wastes green; the agent is the same, with the same budge
 """
     atomic_write(out / "REPORT.md", md)
     atomic_write(out / "claims.json", json.dumps(
-        {"tau5": c5, "tau1.5": c15}, indent=2, default=_json_default) + "\n")
-    _ = figs, t1_stats
+        {label: claim_stats[label] for label, _ in WORLDS}, indent=2,
+        default=_json_default) + "\n")
+    _ = figs
 
 
 TRAIN_HEADER = ["scenario", "simulated h", "episodes", "episode [blocks]", "wall [min]",
@@ -622,22 +855,34 @@ def _json_default(o):
 
 
 DEVIATIONS = """\
-- **Simulator.** SUMO 1.28 (microscopic, 0.1 s Euler steps) instead of the authors' MATLAB
-  simulator. HDVs use SUMO's IDM (s0 = 2 m, T = τ, δ = 4), which has no ε-regularised gap
-  (the paper's s² + ε², ε = 1.6 m) and brakes for lights with its own junction model
-  rather than treating red as a standing vehicle; SUMO's safe-speed and insertion checks
-  apply to every vehicle. u_max / u_min (not given) are SUMO's passenger defaults 2.6 /
-  4.5 m/s² (with 1.0 / 1.5 the IDM braked at emergencyDecel at amber onsets).
-- **u² integral.** Σ a² T_S over SUMO's accelerations of the vehicle's whole trip (CZ, box
-  and exit zone). The paper's HDV values (mean 1.35e4) suggest unbounded accelerations
-  from its regularised IDM; SUMO bounds them, so our HDV values are far smaller and the
-  AV/HDV contrast is weaker.
+- **Simulator.** SUMO 1.28 (microscopic, 0.1 s semi-implicit Euler steps: a vehicle moves
+  by its new speed) instead of the authors' MATLAB simulator, in two worlds:
+  - *SUMO's world*: HDVs use SUMO's IDM (s0 = 2 m, T = τ, δ = 4), which has no
+    ε-regularised gap, senses its leader far ahead and brakes for lights with its own
+    junction model; SUMO's safe-speed and insertion checks apply to every vehicle.
+  - *The paper's world*: the loop computes every vehicle's acceleration from the paper's
+    Eqs. 1, 3, 4 (`avsignal.paper_driver`) and commands v + a T_S (clipped at 0) with SUMO
+    speed mode 0. Choices there: when the leader and a red line are both sensed the nearer
+    one governs (the larger gap term); the amber rule is decided once, at the amber's onset
+    (a vehicle that comes within d_follow during the amber treats it as red); the dynamic
+    part of s* is clipped at 0 as in Treiber's IDM (it never binds at T = 5 s); Δv has the
+    paper's printed sign (v_leader − v_i; Treiber's sign is measured above); insertion
+    checks only overlap (`--insertion-checks collision`), as the paper inserts at p = 0 with
+    the sampled speed; a collision is a physical overlap (`--collision.mingap-factor 0`),
+    since the paper's queues rest at sqrt(s0² − ε²) = 1.2 m, closer than s0.
+  - u_max / u_min (not given) are SUMO's passenger defaults 2.6 / 4.5 m/s² in both (with
+    1.0 / 1.5 SUMO's IDM braked at emergencyDecel at amber onsets).
+- **u² integral.** Σ a² T_S over SUMO's realised accelerations, over the control zone
+  (Table I and the energy claims, the domain of P1 / P2) and over the whole trip (CZ, box
+  and exit zone). In SUMO's world accelerations are bounded, so HDV values are far below
+  the paper's; in the paper's world a stop within one step adds v² / T_S, which is how the
+  paper's HDVs reach their Table I values.
 - **Step T_S = 0.1 s; amber** at the start of a block whose pair changes (T_alert = 3 s).
 - **N_max.** SUMO's `--max-num-vehicles 100`: arrivals wait in SUMO's insertion queue and
   enter in order when a place frees; their wait is reported apart (depart delay) and the
   waiting time of Eq. 2 starts at insertion. "blocked arrivals" counts them.
 - **Entry.** Speed uniform in [9, 11] m/s; the entry acceleration (uniform [0, 0.5] m/s²)
-  is not imposed: SUMO's IDM sets it from the first step.
+  is not imposed: the driver model sets it from the first step.
 - **Q-learning.** α = 0.1 (a common tabular rate; 0.05 with slower exploration did worse),
   γ = 0.9 (a horizon of ~10 blocks, well past the 2-block delay; 0.5 at τ = 5 s and 0.99
   at τ = 1.5 s did worse), ε from 1 to 0.05 with a 1000-block time constant (most of the
@@ -647,16 +892,17 @@ DEVIATIONS = """\
   horizon) from an empty intersection instead of the paper's single infinite-horizon run:
   under oversaturation SUMO's insertion backlog grows by ~340 vehicles an hour, so an
   infinite run drifts into a state no evaluation hour reaches and slows SUMO ~10x (the
-  infinite run is `training.episode_blocks = 0`).
+  infinite run is `training.episode_blocks = 0`). The same settings in both worlds.
 - **Planner.** P1/P2 as quadratic programs in CasADi (daqp), solved with hard constraints
   where feasible and penalty-relaxed (exact L1 penalties, weights K) only where not
   (K_vmax = K_vmin = 1e4, K1 = 2, K2 = 10, k_tstop = 1: exact penalties, so they only
   shape the fallbacks; reasons in `PlannerConfig`); t_cross = clip(D / v0, window), the
-  optimum of the paper's free t_cross in closed form; a planned AV's speed is commanded in
-  SUMO speed mode 7; plans start 0.5 s after the green and end 3 s before the block's end;
-  past the line the AV regains v_max through SUMO's IDM (the paper's instantaneous jump to
-  v_max is not physical in SUMO). An AV that closes within d_follow = 5 m, or whose plan
-  expires behind slower traffic, follows IDM.
+  optimum of the paper's free t_cross in closed form; plans start 0.5 s after the green and
+  end 3 s before the block's end. In SUMO's world a planned AV's speed is commanded in
+  speed mode 7 and past the line it regains v_max through SUMO's IDM; in the paper's world
+  in speed mode 0, and past the line it takes v_max in one step (the paper's constant
+  maximum speed, outside the control-zone integral). An AV that closes within
+  d_follow = 5 m, or whose plan expires behind slower traffic, follows the world's IDM.
 - **Mode** of a continuous sample: centre of the fullest Freedman-Diaconis bin of
   log10(x), `min` beside it.
 - **Baselines** (not in the paper): fixed alternation every block, max-pressure on the CZ

@@ -28,14 +28,18 @@ def quick(tmp_path_factory):
 
 def test_report_has_every_section_figure_and_claim(quick):
     md = (quick / "REPORT.md").read_text()
-    for heading in ("## Claims of the paper", "## Table I", "## Training (Fig. 2, Fig. 3)",
-                    "## All controllers, both scenarios", "## GLOSA against the paper's planner",
-                    "## Sensitivity: τ = 1.5 s", "## Q-learning against the baselines",
+    for heading in ("## Two worlds", "## Claims of the paper", "## Table I",
+                    "### The step T_S and the sign of Δv", "## Training (Fig. 2, Fig. 3)",
+                    "## All controllers, both scenarios, both worlds",
+                    "## Does the trained policy beat fixed time?",
+                    "## GLOSA against the paper's planner", "## Sensitivity: τ = 1.5 s",
                     "## Deviations from the paper"):
         assert heading in md, heading
-    claim_rows = [ln for ln in md.splitlines() if ln.startswith("| ") and " τ = " in ln]
-    assert len(claim_rows) == 10  # five claims at tau = 5 s and at 1.5 s
-    assert all(VERDICT.search(r) for r in claim_rows)
+    table = md.split("## Claims of the paper")[1].split("The numbers behind")[0]
+    header, _, *claim_rows = [ln for ln in table.splitlines() if ln.startswith("|")]
+    assert "the paper's world" in header and "SUMO's world, τ = 5 s" in header
+    assert len(claim_rows) == 6  # six claims, each with a verdict in each of three worlds
+    assert all(len(VERDICT.findall(r)) == 3 for r in claim_rows)
     for png in re.findall(r"\]\(([\w.\-]+\.png)\)", md) + ["controllers.png"]:
         data = (quick / png).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, png
@@ -44,7 +48,7 @@ def test_report_has_every_section_figure_and_claim(quick):
 def test_table_i_is_computed_from_the_evaluation_runs(quick):
     v = pd.concat(pd.read_csv(p) for p in sorted(
         (quick / "runs/eval/50av/qlearning").glob("seed*/vehicles.csv")))
-    av = v.loc[(v["vtype"] == "av") & v["arrival"].notna(), "u2_integral"]
+    av = v.loc[(v["vtype"] == "av") & v["box_enter"].notna(), "u2_cz"]  # the control zone
     row = next(ln for ln in (quick / "REPORT.md").read_text().splitlines()
                if ln.startswith("| 50% AVs | AVs |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
@@ -56,14 +60,22 @@ def test_table_i_is_computed_from_the_evaluation_runs(quick):
 def test_results_cover_every_controller_scenario_and_seed(quick):
     r = pd.read_csv(quick / "results.csv")
     grid = r.groupby(["study", "controller"]).size()
-    for study in ("50av", "hdv", "50av-tau1.5", "hdv-tau1.5", "50av-asym"):
+    for study in ("50av", "hdv", "50av-tau1.5", "hdv-tau1.5", "50av-asym", "paper-50av",
+                  "paper-hdv"):
         for c in ("qlearning", "fixed", "maxpressure", "actuated"):
             assert grid[(study, c)] == 2  # the quick protocol's two held-out seeds
     assert grid[("50av-glosa", "qlearning")] == 2
+    for study in ("paper-50av-coarse", "paper-hdv-coarse", "paper-50av-treiber",
+                  "paper-hdv-treiber"):
+        assert grid[(study, "fixed")] == 2
+    paper = r[r["study"].str.startswith("paper-")]
+    assert (paper["blocked arrivals"] == 0).all() and (paper["collisions"] == 0).all()
+    assert (paper["peak decel [m/s²]"] > 20).all()  # the paper's model stops within a step
     assert (r.loc[r["study"] == "hdv", "AV u2"].isna()).all()
     assert (r["HDV fuel [g]"] > 0).all()  # every run's HDVs have SUMO's fuel (no NaN)
-    assert (r.loc[r["study"] != "hdv", "AV fuel [g]"].dropna().size
-            == (r["study"] != "hdv").sum() - (r["study"] == "hdv-tau1.5").sum())
+    no_avs = r["study"].isin(["hdv", "hdv-tau1.5", "paper-hdv", "paper-hdv-coarse",
+                              "paper-hdv-treiber"])
+    assert r.loc[~no_avs, "AV fuel [g]"].notna().all()
 
 
 def test_a_second_run_reuses_every_complete_run(quick):
