@@ -65,6 +65,7 @@ STUDIES = (
     # the paper's own world (driver.model = "paper"), and its Table I at a coarser step
     Study("paper-50av", True, "paper-50av"),
     Study("paper-hdv", True, "paper-hdv"),
+    Study("paper-50av-asym", True, "paper-50av-asym"),
     Study("paper-50av-coarse", False, "paper-50av", ("fixed",)),
     Study("paper-hdv-coarse", False, "paper-hdv", ("fixed",)),
     Study("paper-50av-treiber", False, "paper-50av", ("fixed",)),

@@ -780,14 +780,14 @@ Seed by seed, all vehicles counted (those still inside with their wait so far):
 
 Controllers that wait less than fixed-time alternation (paired t-test, p < {ALPHA}):
 """ + "\n".join(f"- {st}: {_beats_fixed(runs, st)}" for st in
-                ("paper-50av", "paper-hdv", "50av", "hdv", "50av-tau1.5", "hdv-tau1.5",
-                 "50av-asym")) + """
+                ("paper-50av", "paper-hdv", "paper-50av-asym", "50av", "hdv", "50av-tau1.5",
+                 "hdv-tau1.5", "50av-asym")) + """
 
 Mean waiting time of the greedy policy against each baseline on the same seeds:
 
 """ + "\n".join(f"- {_versus_line(runs, st)}" for st in
-                ("paper-50av", "paper-hdv", "50av", "hdv", "50av-tau1.5", "hdv-tau1.5",
-                 "50av-asym")) + f"""
+                ("paper-50av", "paper-hdv", "paper-50av-asym", "50av", "hdv", "50av-tau1.5",
+                 "hdv-tau1.5", "50av-asym")) + f"""
 
 ## GLOSA against the paper's planner (SUMO's world, 50av, the same policy and seeds)
 
@@ -818,12 +818,13 @@ it binds, queues are held by the cap rather than by the controller.
 
 {results_table(runs, ["50av-tau1.5", "hdv-tau1.5"], MAIN_COLS)}
 
-## Asymmetric demand (beyond the paper, SUMO's world)
+## Asymmetric demand (beyond the paper, both worlds)
 
-`50av-asym` has lanes 1 and 3 at 450 veh/h and lanes 2 and 4 at 135 veh/h (τ = 5 s), where
-alternating every block wastes green; the agent is the same, with the same budget:
+`50av-asym` and `paper-50av-asym` have lanes 1 and 3 at 450 veh/h and lanes 2 and 4 at
+135 veh/h, where alternating every block wastes green; the agent is the same, with the
+same budget:
 
-{results_table(runs, ["50av-asym"], MAIN_COLS)}
+{results_table(runs, ["50av-asym", "paper-50av-asym"], MAIN_COLS)}
 
 ## Deviations from the paper and choices where it is silent
 

@@ -61,7 +61,7 @@ def test_results_cover_every_controller_scenario_and_seed(quick):
     r = pd.read_csv(quick / "results.csv")
     grid = r.groupby(["study", "controller"]).size()
     for study in ("50av", "hdv", "50av-tau1.5", "hdv-tau1.5", "50av-asym", "paper-50av",
-                  "paper-hdv"):
+                  "paper-hdv", "paper-50av-asym"):
         for c in ("qlearning", "fixed", "maxpressure", "actuated"):
             assert grid[(study, c)] == 2  # the quick protocol's two held-out seeds
     assert grid[("50av-glosa", "qlearning")] == 2
