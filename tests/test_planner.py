@@ -352,9 +352,9 @@ def test_solvers_print_nothing_and_agree(capfd, planner, solver):
 @pytest.mark.parametrize("field,value,message", [
     ("n_intervals", 1, "planner.n_intervals=1: must be an integer in [2, 1000]"),
     ("n_intervals", 50.0, "planner.n_intervals=50.0: must be an integer"),
-    ("k_vmax", 0.0, "planner.k_vmax=0.0: must be a finite number > 0"),
-    ("k2_tcross", float("inf"), "planner.k2_tcross=inf: must be a finite number > 0"),
-    ("stop_offset", -1.0, "planner.stop_offset=-1.0: must be a finite number >= 0"),
+    ("k_vmax", 0.0, "planner.k_vmax=0.0: must be a finite number in (0, 1e+08] m/s^2"),
+    ("k2_tcross", float("inf"), "planner.k2_tcross=inf: must be a finite number in (0, 1e+08]"),
+    ("stop_offset", -1.0, "planner.stop_offset=-1.0: must be a finite number in [0, 100] m"),
     ("solver", "ipopt", "planner.solver='ipopt': must be one of daqp, qpoases, osqp"),
 ])
 def test_config_errors_name_field_value_and_rule(field, value, message):
@@ -368,8 +368,8 @@ def test_planner_validates_the_scenario_parameters():
         Planner(PlannerConfig(), L_C, V_MAX, T_RL, T_DELAY, 15.0)
     with pytest.raises(ConfigError, match=r"planner.v_max=0: must be a finite number > 0"):
         Planner(PlannerConfig(), L_C, 0, T_RL, T_DELAY, T_ALERT)
-    with pytest.raises(ConfigError, match=r"planner.stop_offset=500.0: must be < L_C"):
-        Planner(PlannerConfig(stop_offset=500.0), L_C, V_MAX, T_RL, T_DELAY, T_ALERT)
+    with pytest.raises(ConfigError, match=r"planner.stop_offset=50.0: must be < L_C"):
+        Planner(PlannerConfig(stop_offset=50.0), 40.0, V_MAX, T_RL, T_DELAY, T_ALERT)
 
 
 def test_from_scenario_uses_the_papers_timing():

@@ -2,16 +2,29 @@
 
 Every physical field carries its unit. Values the paper leaves open (see
 ``../shared/paper/PAPER.md``) are marked "choice" with the reason in the field comment.
-A bad value raises :class:`ConfigError` naming the field, the value and what is allowed.
+
+Validation (one layer for every value that reaches SUMO, numpy or the file system): each
+number field declares its allowed range with :func:`bounded` (the reason is in the field
+comment) and every ``__post_init__`` runs :func:`_validate` over all fields first: a number
+must be a finite int or float (never a bool, never a string) inside its range, an integer
+field takes integers only (3.0 is refused, not truncated), a list has its length and each
+item its range, an enum one of its values, a name the safe characters of
+:data:`NAME_PATTERN`. Cross-field rules follow in the class. A bad value raises
+:class:`ConfigError` naming the field, the value (shortened) and what is allowed, in one
+line. Run-level limits (a run's duration and the demand it builds up front) are in
+:func:`run_blocks`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import math
+import numbers
+import re
+import reprlib
 import tomllib
-import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +33,37 @@ from typing import Any
 
 class ConfigError(ValueError):
     """A configuration value outside what is allowed; the message is one line."""
+
+
+class _Short(reprlib.Repr):
+    """repr for error messages: long lists, strings and deep nesting shortened, and no
+    integer so large that printing it fails (Python refuses > 4300 digits)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.maxlevel, self.maxlist, self.maxtuple, self.maxdict = 3, 8, 8, 6
+        self.maxstring, self.maxother, self.maxlong = 60, 60, 40
+
+    def repr_int(self, x: int, level: int) -> str:
+        if x.bit_length() > 128:
+            return f"<an integer of {x.bit_length()} bits>"
+        return super().repr_int(x, level)
+
+
+
+_short = _Short().repr
+
+
+def short(value: Any) -> str:
+    """``repr(value)`` fit for a one-line error message."""
+    try:
+        return _short(value)
+    except Exception:  # a broken __repr__ of a foreign object
+        return f"<{type(value).__name__}>"
+
+
+def _fail(where: str, value: Any, allowed: str) -> typing.NoReturn:
+    raise ConfigError(f"{where}={short(value)}: must be {allowed}")
 
 
 class Pair(enum.IntEnum):
@@ -40,61 +84,187 @@ class Pair(enum.IntEnum):
 
     @classmethod
     def parse(cls, value: Any, where: str) -> Pair:
-        """A pair from 13 / 24 (int or string), else a ConfigError naming ``where``."""
-        try:
+        """A pair from the integer 13 or 24, else a ConfigError naming ``where`` (no floats,
+        no strings: 13.7 is refused, not truncated)."""
+        if isinstance(value, Pair):
+            return value
+        if (isinstance(value, numbers.Integral) and not isinstance(value, bool)
+                and int(value) in (13, 24)):
             return cls(int(value))
-        except (TypeError, ValueError):
-            raise ConfigError(f"{where}={value!r}: must be 13 or 24") from None
+        _fail(where, value, "13 or 24")
 
 
-def _fail(where: str, value: Any, allowed: str) -> typing.NoReturn:
-    raise ConfigError(f"{where}={value!r}: must be {allowed}")
+# --- number ranges -----------------------------------------------------------------------
+@dataclass(frozen=True)
+class Bounds:
+    """The closed range [lo, hi] (or (lo, hi] with ``lo_open``) of a number, in ``unit``."""
+
+    lo: float
+    hi: float
+    unit: str = ""
+    lo_open: bool = False
+
+    def __contains__(self, x: Any) -> bool:
+        return (self.lo < x if self.lo_open else self.lo <= x) and x <= self.hi
+
+    def text(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        return f"in {'(' if self.lo_open else '['}{_num(self.lo)}, {_num(self.hi)}]{unit}"
+
+
+def _num(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e7 else f"{x:g}"
+
+
+def bounded(default: Any, lo: float, hi: float, unit: str = "", *, lo_open: bool = False,
+            length: tuple[int, int] | None = None) -> Any:
+    """A dataclass field whose number (or, for a tuple, each item) must lie in [lo, hi]
+    (``lo_open``: (lo, hi]); ``length``: the (min, max) items of a tuple field."""
+    return field(default=default, metadata={"bounds": Bounds(lo, hi, unit, lo_open),
+                                            "length": length})
+
+
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+NAME_RULE = ("a name of 1-64 letters, digits, '.', '-' or '_' starting with a letter or "
+             "digit (it becomes a folder name)")
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _is_integer(value: Any) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+def _finite(value: Any) -> bool:
+    """A finite number (a Python int is, however large: math.isfinite would overflow)."""
+    return _is_integer(value) or (_is_number(value) and math.isfinite(value))
+
+
+def _finite_float(where: str, value: Any, b: Bounds, what: str = "a finite number") -> float:
+    if not _finite(value) or value not in b:
+        _fail(where, value, f"{what} {b.text()}")
+    return float(value)
+
+
+def _bounded_int(where: str, value: Any, b: Bounds, what: str = "an integer") -> int:
+    if not _is_integer(value) or value not in b:
+        _fail(where, value, f"{what} {b.text()}")
+    return int(value)
+
+
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _checked(where: str, value: Any, hint: Any, meta: typing.Mapping[str, Any]) -> Any:
+    """``value`` checked against the field's annotation and bounds, in its canonical type
+    (int -> float for float fields, list -> tuple, strings -> enum members)."""
+    b: Bounds | None = meta.get("bounds")
+    if hint is bool:
+        if not isinstance(value, bool):
+            _fail(where, value, "true or false")
+        return value
+    if hint is float:
+        assert b is not None, f"{where}: a float field needs bounded(...)"
+        return _finite_float(where, value, b)
+    if hint is int:
+        assert b is not None, f"{where}: an int field needs bounded(...)"
+        return _bounded_int(where, value, b)
+    if hint is str:
+        if not isinstance(value, str) or not NAME_PATTERN.fullmatch(value):
+            _fail(where, value, NAME_RULE)
+        return value
+    if hint is Pair:
+        return Pair.parse(value, where)
+    if isinstance(hint, type) and issubclass(hint, enum.Enum):
+        return _enum(where, value, hint)
+    if typing.get_origin(hint) is tuple:
+        args = typing.get_args(hint)
+        item = args[0]
+        lo, hi = meta.get("length") or ((len(args),) * 2 if args[-1] is not Ellipsis
+                                        else (0, 10**6))
+        n = f"{lo}" if lo == hi else f"{lo} to {hi}"
+        kind = ("finite numbers" if item is float else "integers" if item is int
+                else "pairs (13 or 24)")
+        rule = f"a list of {n} {kind}" + (f" {b.text()}" if b is not None else "")
+        if not isinstance(value, (list, tuple)) or not lo <= len(value) <= hi:
+            _fail(where, value, rule)
+        out = []
+        for i, x in enumerate(value):
+            if item is float and (not _finite(x) or x not in b):
+                _fail(where, value, rule)
+            if item is int and (not _is_integer(x) or x not in b):
+                _fail(where, value, rule)
+            out.append(_checked(f"{where}[{i}]", x, item, meta))
+        return tuple(out)
+    raise AssertionError(f"unhandled config type {hint!r} at {where}")
+
+
+def _validate(obj: Any, section: str) -> None:
+    """Every field of the config dataclass ``obj`` checked and stored in its canonical type."""
+    hints = _hints(type(obj))
+    for f in dataclasses.fields(obj):
+        where = f"{section}.{f.name}" if section else f.name
+        hint = hints[f.name]
+        value = getattr(obj, f.name)
+        if dataclasses.is_dataclass(hint):
+            if not isinstance(value, hint):
+                _fail(where, value, f"a {hint.__name__} (a table of its fields)")
+            continue
+        object.__setattr__(obj, f.name, _checked(where, value, hint, f.metadata))
 
 
 def _check_number(name: str, value: Any, *, positive: bool = True) -> None:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    if not ok or (value <= 0 if positive else value < 0):
+    """A finite number > 0 (``positive``) or >= 0; for arguments outside the dataclasses."""
+    if not _finite(value) or (value <= 0 if positive else value < 0):
         _fail(name, value, "a finite number > 0" if positive else "a finite number >= 0")
-
-
-def _per_lane(where: str, value: Any) -> tuple[float, float, float, float]:
-    """Four finite numbers >= 0, one per lane 1..4, as floats."""
-    try:
-        f = tuple(float(x) for x in value)
-    except (TypeError, ValueError):
-        f = ()
-    if len(f) != 4 or not all(math.isfinite(x) and x >= 0 for x in f):
-        _fail(where, list(f) if f else value, "4 finite numbers >= 0, one per lane")
-    return f
 
 
 def whole_steps(where: str, duration: float, step: float, unit: str = "the step") -> int:
     """``duration`` as an integer number of ``step``; a ConfigError if it is not a multiple."""
-    if not math.isfinite(duration) or duration <= 0:
+    if not _finite(duration) or duration <= 0:
         _fail(where, duration, f"a whole positive multiple of {unit} ({step} s)")
+    if duration > 1e15:  # a number of steps no run reaches (and an int too large for floats)
+        _fail(where, duration, f"a whole positive multiple of {unit} ({step} s), at most 1e15 s")
     n = round(duration / step)
     if n < 1 or abs(n * step - duration) > 1e-9 * max(1.0, duration):
         _fail(where, duration, f"a whole positive multiple of {unit} ({step} s)")
     return n
 
 
-def _integer(where: str, value: Any, minimum: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        _fail(where, value, f"an integer >= {minimum}")
+def _enum(where: str, value: Any, cls: type[enum.Enum]) -> Any:
+    if isinstance(value, cls):
+        return value
+    try:
+        if isinstance(value, str):
+            return cls(value)
+    except ValueError:
+        pass
+    _fail(where, value, f"one of {', '.join(str(m.value) for m in cls)}")
 
 
 @dataclass(frozen=True)
 class Geometry:
     """The intersection of Section II-A: one lane per arm, straight through only."""
 
-    control_zone: float = 400.0  # [m] L_C: CZ length, lane entry to stop line
-    box: float = 30.0  # [m] L_M: side of the square merging zone (the junction box)
-    exit_zone: float = 400.0  # [m] L_E: EZ length after the box
-    v_max: float = 13.0  # [m/s] speed limit, also the free-flow speed v_free
+    # [m] L_C: CZ length, lane entry to stop line. [20, 2000]: at least a few queued cars
+    # (7 m each) beside the planner's stop offset; at most 2 km, twice the ~1 km range of
+    # V2I radio (the broadcast is heard in the CZ) and > 2.5 min of driving at 13 m/s
+    control_zone: float = bounded(400.0, 20.0, 2000.0, "m")
+    # [m] L_M: side of the square merging zone (the junction box). [6.4, 100]: the two
+    # crossing lanes of a pair (3.2 m each) must fit; 100 m is twice a large urban junction
+    box: float = bounded(30.0, 6.4, 100.0, "m")
+    # [m] L_E: EZ length after the box. [10, 2000]: room to leave the box at v_max; as L_C
+    exit_zone: float = bounded(400.0, 10.0, 2000.0, "m")
+    # [m/s] speed limit, also the free-flow speed v_free. [1, 50]: 50 m/s = 180 km/h, above
+    # any road's limit; below 1 m/s nothing crosses the zone within a block
+    v_max: float = bounded(13.0, 1.0, 50.0, "m/s")
 
     def __post_init__(self) -> None:
-        for name in ("control_zone", "box", "exit_zone", "v_max"):
-            _check_number(f"geometry.{name}", getattr(self, name))
+        _validate(self, "geometry")
 
     @property
     def free_flow_to_box_exit(self) -> float:
@@ -149,32 +319,42 @@ class Driver:
     """
 
     model: DriverModel = DriverModel.SUMO  # sumo | paper
-    accel: float = 2.6  # [m/s^2] u_max, IDM maximum acceleration (choice, see above)
-    decel: float = 4.5  # [m/s^2] IDM comfortable deceleration b = u_min (choice, see above)
-    emergency_decel: float = 9.0  # [m/s^2] SUMO's physical braking limit (its default)
-    min_gap: float = 2.0  # [m] s0, IDM jam distance
-    tau: float = 5.0  # [s] T, IDM safety time gap
-    delta: float = 4.0  # [-] IDM acceleration exponent
-    length: float = 5.0  # [m] vehicle length (SUMO's passenger default)
+    # [m/s^2] u_max, IDM maximum acceleration (choice, see above). [0.1, 10]: cars manage
+    # 1-4 m/s^2, the quickest about 10 (1 g)
+    accel: float = bounded(2.6, 0.1, 10.0, "m/s^2")
+    # [m/s^2] IDM comfortable deceleration b = u_min (choice, see above). [0.1, 10]: as accel
+    decel: float = bounded(4.5, 0.1, 10.0, "m/s^2")
+    # [m/s^2] SUMO's physical braking limit (its default 9). [0.1, 15]: tyre friction
+    # gives ~1 g on dry asphalt; 15 leaves room for what-if studies
+    emergency_decel: float = bounded(9.0, 0.1, 15.0, "m/s^2")
+    # [m] s0, IDM jam distance. [0, 20]: standing cars keep 1-5 m
+    min_gap: float = bounded(2.0, 0.0, 20.0, "m")
+    # [s] T, IDM safety time gap. [0.1, 10]: drivers keep 0.5-2 s, the paper 5 s; at 10 s a
+    # lane passes at most ~360 veh/h (the issue's 1e300 s passed nothing, without a word)
+    tau: float = bounded(5.0, 0.1, 10.0, "s")
+    # [-] IDM acceleration exponent (4 in Treiber's IDM). [0.5, 20]: the usual 1-10 with room
+    delta: float = bounded(4.0, 0.5, 20.0)
+    # [m] vehicle length (SUMO's passenger default). [1, 25]: a bicycle to an articulated bus
+    length: float = bounded(5.0, 1.0, 25.0, "m")
     # --- the paper model only (driver.model = "paper") ---
-    d_follow: float = 5.0  # [m] sensing range: leader and red light felt only this close
-    epsilon: float = 1.6  # [m] eps of the regularised gap term s*^2 / (s^2 + eps^2)
+    # [m] sensing range: leader and red light felt only this close. [0, 200]: the paper's
+    # 5 m up to an attentive driver's view of the road ahead
+    d_follow: float = bounded(5.0, 0.0, 200.0, "m")
+    # [m] eps of the regularised gap term s*^2 / (s^2 + eps^2). [0, 10]: the paper's 1.6 m,
+    # the scale of s0; 0 is the plain IDM term
+    epsilon: float = bounded(1.6, 0.0, 10.0, "m")
     delta_v: DeltaV = DeltaV.PAPER  # paper | treiber: sign of Delta v in s*
     # --- both worlds ---
     integration: Integration = Integration.EULER  # euler | ballistic (SUMO's step method)
     insertion: Insertion = Insertion.WORLD  # world | full | overlap
 
     def __post_init__(self) -> None:
-        for name, cls in (("model", DriverModel), ("delta_v", DeltaV),
-                          ("integration", Integration), ("insertion", Insertion)):
-            if not isinstance(getattr(self, name), cls):
-                object.__setattr__(self, name, _enum(f"driver.{name}", getattr(self, name), cls))
-        for name in ("accel", "decel", "emergency_decel", "tau", "delta", "length"):
-            _check_number(f"driver.{name}", getattr(self, name))
-        for name in ("min_gap", "d_follow", "epsilon"):
-            _check_number(f"driver.{name}", getattr(self, name), positive=False)
+        _validate(self, "driver")
         if self.emergency_decel < self.decel:
             _fail("driver.emergency_decel", self.emergency_decel, f">= driver.decel ({self.decel})")
+        if self.paper and self.epsilon == 0 and self.min_gap == 0:
+            _fail("driver.epsilon", self.epsilon, "> 0 when driver.min_gap = 0 with driver.model"
+                  " = paper (the gap term is 0 / 0 at a standstill)")
 
     @property
     def paper(self) -> bool:
@@ -189,62 +369,76 @@ class Driver:
         return "collision" if overlap else "all"
 
 
+# [veh/h] the highest Poisson rate of one lane, demand.rate x its lane factor: one arrival
+# a second, twice a lane's saturation flow (~1800 veh/h); beyond it nearly every arrival
+# would only wait in SUMO's insertion queue
+MAX_LANE_RATE = 3600.0
+
+
 @dataclass(frozen=True)
 class Demand:
     """Seeded Poisson arrivals, one independent stream per lane (Section IV)."""
 
-    rate: float = 450.0  # [veh/h] lambda, Poisson arrival rate per lane
-    av_share: float = 0.5  # [-] probability that an arrival is an AV
-    entry_speed_min: float = 9.0  # [m/s] entry speed is uniform in [min, max]
-    entry_speed_max: float = 11.0  # [m/s]
-    n_max: int = 100  # [veh] N_max: arrivals are held while this many are inside
-    # [-] lane j's rate is rate * lane_factors[j - 1] (the paper's: 1 on every lane)
-    lane_factors: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    # [veh/h] lambda, Poisson arrival rate per lane. [0, MAX_LANE_RATE = 3600]
+    rate: float = bounded(450.0, 0.0, MAX_LANE_RATE, "veh/h")
+    # [-] probability that an arrival is an AV
+    av_share: float = bounded(0.5, 0.0, 1.0)
+    # [m/s] entry speed is uniform in [min, max]; both <= geometry.v_max (<= 50)
+    entry_speed_min: float = bounded(9.0, 0.0, 50.0, "m/s")
+    entry_speed_max: float = bounded(11.0, 0.0, 50.0, "m/s")
+    # [veh] N_max: arrivals are held while this many are inside. [1, 10000]: SUMO's
+    # --max-num-vehicles is a C int; the default net holds ~470 jammed vehicles (4 x 830 m /
+    # 7 m) and the largest geometry allowed ~2400, so a larger cap never binds
+    n_max: int = bounded(100, 1, 10_000, "veh")
+    # [-] lane j's rate is rate * lane_factors[j - 1] (the paper's: 1 on every lane).
+    # [0, 10] each, and rate x factor <= MAX_LANE_RATE
+    lane_factors: tuple[float, float, float, float] = bounded((1.0, 1.0, 1.0, 1.0), 0.0, 10.0)
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.rate) and self.rate >= 0):
-            _fail("demand.rate", self.rate, "a finite number >= 0 [veh/h]")
-        object.__setattr__(self, "lane_factors",
-                           _per_lane("demand.lane_factors", self.lane_factors))
-        if not (0.0 <= self.av_share <= 1.0):
-            _fail("demand.av_share", self.av_share, "in [0, 1]")
-        if not (0.0 <= self.entry_speed_min <= self.entry_speed_max):
+        _validate(self, "demand")
+        if self.entry_speed_min > self.entry_speed_max:
             _fail("demand.entry_speed_min", self.entry_speed_min,
                   f"in [0, demand.entry_speed_max = {self.entry_speed_max}]")
-        if not math.isfinite(self.entry_speed_max):
-            _fail("demand.entry_speed_max", self.entry_speed_max, "finite")
-        _integer("demand.n_max", self.n_max, 1)
+        top = max(self.lane_factors)
+        if self.rate * top > MAX_LANE_RATE:
+            _fail("demand.rate", self.rate, f"at most {_num(MAX_LANE_RATE)} veh/h per lane "
+                  f"after demand.lane_factors (here up to {_num(top)} x the rate)")
+
+    @property
+    def total_rate(self) -> float:
+        """[veh/h] the arrival rate summed over the four lanes."""
+        return self.rate * sum(self.lane_factors)
 
 
 @dataclass(frozen=True)
 class Timing:
     """Simulation step, traffic-light blocks, amber and the action delay (Sections II-A, III)."""
 
-    step: float = 0.1  # [s] T_S, SUMO step length (choice: SUMO's usual 0.1 s for IDM)
-    block: float = 15.0  # [s] T_RL, traffic-light block length
-    amber: float = 3.0  # [s] T_alert, amber at the start of a block that changes pair
-    delay_blocks: int = 2  # [blocks] d_a: the decision at block k applies at block k + d_a
+    # [s] T_S, SUMO step length (choice: SUMO's usual 0.1 s for IDM). [0.001, 1]: SUMO's
+    # resolution is 1 ms; beyond 1 s the IDM integrates poorly (the paper world collides
+    # at 0.5 s: vehicles step over the 5 m sensing range)
+    step: float = bounded(0.1, 0.001, 1.0, "s")
+    # [s] T_RL, traffic-light block length. [1, 300]: a block holds its amber and some green;
+    # two 300 s blocks make a 10 min cycle, beyond any signal's (30-180 s)
+    block: float = bounded(15.0, 1.0, 300.0, "s")
+    # [s] T_alert, amber at the start of a block that changes pair. [0, 10]: amber runs 3-6 s
+    amber: float = bounded(3.0, 0.0, 10.0, "s")
+    # [blocks] d_a: the decision at block k applies at block k + d_a. [0, 10]: the paper's
+    # 2; every pending decision doubles the information state's count (2^10 = 1024x)
+    delay_blocks: int = bounded(2, 0, 10, "blocks")
     # The d_a decisions pending at k = 0, for blocks 0..d_a-1; empty: alternate from 13.
-    initial_pending: tuple[Pair, ...] = ()
+    initial_pending: tuple[Pair, ...] = field(default=(), metadata={"length": (0, 10)})
 
     def __post_init__(self) -> None:
-        _check_number("timing.step", self.step)
+        _validate(self, "timing")
         if abs(self.step * 1000 - round(self.step * 1000)) > 1e-9:
             _fail("timing.step", self.step, "a whole number of milliseconds (SUMO's resolution)")
-        _check_number("timing.block", self.block)
-        _integer("timing.delay_blocks", self.delay_blocks, 0)
         block_steps = whole_steps("timing.block", self.block, self.step)
-        if not (math.isfinite(self.amber) and self.amber >= 0):
-            _fail("timing.amber", self.amber, "a finite number >= 0")
         if self.amber > 0:
             amber_steps = whole_steps("timing.amber", self.amber, self.step)
             if amber_steps >= block_steps:
                 _fail("timing.amber", self.amber, f"shorter than timing.block ({self.block} s)")
-        pending = tuple(
-            Pair.parse(p, f"timing.initial_pending[{i}]")
-            for i, p in enumerate(self.initial_pending)
-        )
-        object.__setattr__(self, "initial_pending", pending)
+        pending = self.initial_pending
         if pending and len(pending) != self.delay_blocks:
             _fail("timing.initial_pending", [int(p) for p in pending],
                   f"empty or exactly timing.delay_blocks = {self.delay_blocks} pairs")
@@ -270,20 +464,23 @@ class Timing:
 class Reward:
     """Reward g = ||W X_k||_1 - ||W X_{k+1}||_1 (Eq. 12), W diagonal."""
 
-    weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)  # [-] per lane 1..4
+    # [-] per lane 1..4. [0, 100] each: relative lane priorities (the scale only scales the
+    # reward), bounded so that |g| <= 4 x 100 x N_max keeps Q-values far from overflow
+    weights: tuple[float, float, float, float] = bounded((1.0, 1.0, 1.0, 1.0), 0.0, 100.0)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "weights", _per_lane("reward.weights", self.weights))
+        _validate(self, "reward")
 
 
 @dataclass(frozen=True)
 class FixedTime:
     """The fixed-time controller: the pair alternates every ``period_blocks`` blocks."""
 
-    period_blocks: int = 1  # [blocks] m: blocks each pair stays green
+    # [blocks] m: blocks each pair stays green. [1, 100]: 100 x 15 s = 25 min of green
+    period_blocks: int = bounded(1, 1, 100, "blocks")
 
     def __post_init__(self) -> None:
-        _integer("fixed.period_blocks", self.period_blocks, 1)
+        _validate(self, "fixed")
 
 
 class QPSolver(enum.Enum):
@@ -292,6 +489,9 @@ class QPSolver(enum.Enum):
     DAQP = "daqp"
     QPOASES = "qpoases"
     OSQP = "osqp"
+
+
+_K = 1e8  # the largest penalty weight: 1e4 x the defaults, still 1e8 from float overflow
 
 
 @dataclass(frozen=True)
@@ -310,31 +510,35 @@ class PlannerConfig:
     matters when the AV cannot stop before the line anyway. A P2 stop after t_stop is
     harmless (the AV still stops), hence k_tstop = 1. Speeding by s [m/s] over a horizon T
     buys about s T / v_max seconds; at K_vmax = 1e4 that is ~300x dearer than K2, so the
-    fallbacks respect v_max, and K_vmin = 1e4 likewise keeps v >= 0.
+    fallbacks respect v_max, and K_vmin = 1e4 likewise keeps v >= 0. Every weight is in
+    (0, 1e8]: positive (an exact penalty needs one) and small enough for the QP's scaling.
     """
 
-    stop_offset: float = 12.0  # [m] delta_a: P2 stops this far before the stop line
-    n_intervals: int = 50  # [-] N: piecewise-constant acceleration intervals per horizon
-    k_vmax: float = 1e4  # [m/s^2] K_vmax: cost per m/s of the peak excess over v_max
-    k_vmin: float = 1e4  # [m/s^2] K_vmin: cost per m/s of the peak negative speed
-    k1_tcross: float = 2.0  # [m^2/s^4] K1: cost per s of crossing before the window
-    k2_tcross: float = 10.0  # [m^2/s^4] K2: cost per s of crossing after the window (P1)
-    k_tstop: float = 1.0  # [m^2/s^4] cost per s of stopping after t_stop (P2; not in paper)
-    min_horizon: float = 0.5  # [s] shortest horizon planned; a shorter one is PASSED
-    time_tol: float = 0.01  # [s] golden-section tolerance on the fallback terminal time
-    violation_tol: float = 1e-6  # [m/s] slack above which a relaxed plan counts as RELAXED
+    # [m] delta_a: P2 stops this far before the stop line. [0, 100], and < geometry.control_zone
+    stop_offset: float = bounded(12.0, 0.0, 100.0, "m")
+    # [-] N: piecewise-constant acceleration intervals per horizon. [2, 1000]: a QP of N
+    # variables is solved per plan (~50-100 us at 50)
+    n_intervals: int = bounded(50, 2, 1000)
+    k_vmax: float = bounded(1e4, 0.0, _K, "m/s^2", lo_open=True)  # K_vmax: per m/s over v_max
+    k_vmin: float = bounded(1e4, 0.0, _K, "m/s^2", lo_open=True)  # K_vmin: per m/s below 0
+    # [m^2/s^4] K1: cost per s of crossing before the window
+    k1_tcross: float = bounded(2.0, 0.0, _K, "m^2/s^4", lo_open=True)
+    # [m^2/s^4] K2: cost per s of crossing after the window (P1)
+    k2_tcross: float = bounded(10.0, 0.0, _K, "m^2/s^4", lo_open=True)
+    # [m^2/s^4] cost per s of stopping after t_stop (P2; not in paper)
+    k_tstop: float = bounded(1.0, 0.0, _K, "m^2/s^4", lo_open=True)
+    # [s] shortest horizon planned; a shorter one is PASSED. (0, 60]: below a block
+    min_horizon: float = bounded(0.5, 0.0, 60.0, "s", lo_open=True)
+    # [s] golden-section tolerance on the fallback terminal time. [1e-6, 10]: the search
+    # takes log(T_RL / tol) / 0.48 QP solves
+    time_tol: float = bounded(0.01, 1e-6, 10.0, "s")
+    # [m/s] slack above which a relaxed plan counts as RELAXED. [1e-12, 1]: above the QP
+    # solver's precision, below a speed that matters
+    violation_tol: float = bounded(1e-6, 1e-12, 1.0, "m/s")
     solver: QPSolver = QPSolver.DAQP  # casadi conic plugin: daqp (fastest), qpoases, osqp
 
     def __post_init__(self) -> None:
-        _check_number("planner.stop_offset", self.stop_offset, positive=False)
-        n = self.n_intervals
-        if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= 1000:
-            _fail("planner.n_intervals", n, "an integer in [2, 1000]")
-        for name in ("k_vmax", "k_vmin", "k1_tcross", "k2_tcross", "k_tstop", "min_horizon",
-                     "time_tol", "violation_tol"):
-            _check_number(f"planner.{name}", getattr(self, name))
-        if not isinstance(self.solver, QPSolver):
-            object.__setattr__(self, "solver", _enum("planner.solver", self.solver, QPSolver))
+        _validate(self, "planner")
 
 
 class AVMode(enum.Enum):
@@ -360,54 +564,40 @@ class AVs:
     """The AVs' reaction to the broadcast (Section II-C)."""
 
     mode: AVMode = AVMode.PLANNER  # planner | idm | glosa
-    d_follow: float = 5.0  # [m] an AV this close to its leader drops its plan for IDM
+    # [m] an AV this close to its leader drops its plan for IDM. [0, 200]: as driver.d_follow
+    d_follow: float = bounded(5.0, 0.0, 200.0, "m")
     # [s] a green plan crosses at least this long after its green starts: a margin for
-    # SUMO's Euler steps, since a planned AV's speed is commanded past SUMO's red check
-    green_margin: float = 0.5
+    # SUMO's Euler steps, since a planned AV's speed is commanded past SUMO's red check.
+    # [0, 60] (the planner never lets the margins empty a window)
+    green_margin: float = bounded(0.5, 0.0, 60.0, "s")
     # [s] a green plan crosses at least this long before its block ends, so that with the
     # next block's amber a slow crossing (an AV that waited at the line) clears the box
-    # before the conflicting green
-    end_margin: float = 3.0
+    # before the conflicting green. [0, 60]
+    end_margin: float = bounded(3.0, 0.0, 60.0, "s")
     # [s] a green plan this long over with the AV still short of the line expires (SUMO's
-    # safe speed held it behind a slower vehicle); the AV then follows IDM
-    late_tolerance: float = 1.0
+    # safe speed held it behind a slower vehicle); the AV then follows IDM. [0, 600]
+    late_tolerance: float = bounded(1.0, 0.0, 600.0, "s")
     # [m/s^2] past the line an AV regains v_max at this constant rate, then SUMO's IDM
     # drives it; 0: SUMO's IDM at once. The paper jumps to v_max at no cost in u^2; in
     # SUMO regaining costs ~1/2 a dv. Measured (50av, fixed, 1 h): at 0.5 or 1.0 m/s^2
     # lone AVs spend less, but followers close in, fall back and brake hard (2-18 AV
-    # emergency-braking events an hour); with the IDM none.
-    regain_accel: float = 0.0
+    # emergency-braking events an hour); with the IDM none. [0, 10]: as driver.accel
+    regain_accel: float = bounded(0.0, 0.0, 10.0, "m/s^2")
     # P1 also prices regaining v_max after the line, linearly at regain_accel (off: the
     # paper's free-end P1; measured on a lone AV, pricing it made plans dip to cross fast)
     price_regain: bool = False
     # past the stop line: world | jump (paper world only) | idm. The jump is outside the
     # control-zone integral of u^2 (the paper's) but inside the trip's
     after_line: AfterLine = AfterLine.WORLD
-    # [m] mode glosa: the GLOSA device's range to the light (the CZ: the plan is heard there)
-    glosa_range: float = 400.0
-    # [m/s] mode glosa: the lowest speed GLOSA coasts at towards a red light (SUMO's default)
-    glosa_min_speed: float = 5.0
+    # [m] mode glosa: the GLOSA device's range to the light (the CZ: the plan is heard
+    # there). [1, 2000]: as geometry.control_zone
+    glosa_range: float = bounded(400.0, 1.0, 2000.0, "m")
+    # [m/s] mode glosa: the lowest speed GLOSA coasts at towards a red light (SUMO's
+    # default). [0, 50]: as geometry.v_max
+    glosa_min_speed: float = bounded(5.0, 0.0, 50.0, "m/s")
 
     def __post_init__(self) -> None:
-        if not isinstance(self.mode, AVMode):
-            object.__setattr__(self, "mode", _enum("avs.mode", self.mode, AVMode))
-        if not isinstance(self.after_line, AfterLine):
-            object.__setattr__(self, "after_line",
-                               _enum("avs.after_line", self.after_line, AfterLine))
-        for name in ("d_follow", "green_margin", "end_margin", "late_tolerance"):
-            _check_number(f"avs.{name}", getattr(self, name), positive=False)
-        _check_number("avs.regain_accel", self.regain_accel, positive=False)
-        _check_number("avs.glosa_range", self.glosa_range)
-        _check_number("avs.glosa_min_speed", self.glosa_min_speed, positive=False)
-        if not isinstance(self.price_regain, bool):
-            _fail("avs.price_regain", self.price_regain, "true or false")
-
-
-def _enum(where: str, value: Any, cls: type[enum.Enum]) -> Any:
-    try:
-        return cls(value)
-    except ValueError:
-        _fail(where, value, f"one of {', '.join(str(m.value) for m in cls)}")
+        _validate(self, "avs")
 
 
 @dataclass(frozen=True)
@@ -423,30 +613,35 @@ class QLearning:
     vehicle more changes the choice, coarse near the CZ's jam capacity (~57 vehicles).
     """
 
-    alpha: float = 0.1  # [-] learning rate
-    gamma: float = 0.9  # [-] discount per block
-    epsilon_start: float = 1.0  # [-] exploration rate at block 0
-    epsilon_end: float = 0.05  # [-] exploration floor
-    epsilon_decay: float = 1000.0  # [blocks] time constant of the exponential decay
-    count_edges: tuple[int, ...] = (0, 3, 8, 15, 25, 40)  # [veh] lower bin edges of X_k
+    alpha: float = bounded(0.1, 0.0, 1.0, lo_open=True)  # [-] learning rate, (0, 1]
+    # [-] discount per block. [0, 0.999]: 0.999 is a horizon of 1000 blocks (~4 h); 1 makes
+    # the undiscounted sum of a non-terminating task diverge
+    gamma: float = bounded(0.9, 0.0, 0.999)
+    epsilon_start: float = bounded(1.0, 0.0, 1.0)  # [-] exploration rate at block 0
+    epsilon_end: float = bounded(0.05, 0.0, 1.0)  # [-] exploration floor
+    # [blocks] time constant of the exponential decay. [1, 1e7]: beyond 1e7 blocks (~4.8
+    # simulated years) nothing decays within any budget allowed
+    epsilon_decay: float = bounded(1000.0, 1.0, 1e7, "blocks")
+    # [veh] lower bin edges of X_k: increasing from 0, each <= 10000 (demand.n_max's
+    # bound), at most 16 bins: the table holds up to bins^4 x 2^d_a states (16^4 = 65536)
+    count_edges: tuple[int, ...] = bounded((0, 3, 8, 15, 25, 40), 0, 10_000, "veh",
+                                           length=(1, 16))
 
     def __post_init__(self) -> None:
-        for name in ("alpha", "gamma"):
-            v = getattr(self, name)
-            if not (0.0 < v <= 1.0) if name == "alpha" else not (0.0 <= v < 1.0):
-                _fail(f"qlearning.{name}", v, "in (0, 1]" if name == "alpha" else "in [0, 1)")
-        for name in ("epsilon_start", "epsilon_end"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                _fail(f"qlearning.{name}", getattr(self, name), "in [0, 1]")
-        _check_number("qlearning.epsilon_decay", self.epsilon_decay)
+        _validate(self, "qlearning")
         e = self.count_edges
-        if not e or e[0] != 0 or any(b <= a for a, b in zip(e, e[1:])):
+        if e[0] != 0 or any(b <= a for a, b in zip(e, e[1:])):
             _fail("qlearning.count_edges", list(e), "increasing integers starting at 0")
 
     def epsilon(self, block: int) -> float:
         """Exploration rate at training block ``block``."""
         return self.epsilon_end + (self.epsilon_start - self.epsilon_end) * math.exp(
             -block / self.epsilon_decay)
+
+
+# [blocks] the largest training budget: 200,000 x 15 s = 833 simulated hours (~21x the
+# paper's 40 h, ~2 h of wall time); a policy then holds at most one row per block
+MAX_TRAINING_BLOCKS = 200_000
 
 
 @dataclass(frozen=True)
@@ -458,24 +653,27 @@ class Training:
     (40 h, seed 1): the infinite run took 36.7 min and its policy waited 203.5 +- 44.1 s on
     the held-out seeds; 1 h episodes took 6.3 min and gave 159.7 +- 4.1 s (fixed: 154.2).
     Oversaturated, SUMO's insertion backlog grows by ~340 vehicles an hour, so one endless
-    run drifts into states no evaluation hour reaches, and slows SUMO ~10x.
+    run drifts into states no evaluation hour reaches, and slows SUMO ~10x. Each run (an
+    episode, or the whole budget when ``episode_blocks`` = 0) must also satisfy
+    :func:`run_blocks`.
     """
 
-    blocks: int = 9600  # [blocks] budget: 9600 x 15 s = 40 simulated hours
-    episode_blocks: int = 240  # [blocks] episode length (1 h); 0: one run for the whole budget
-    checkpoint_every: int = 240  # [blocks] checkpoint interval (240 = 1 simulated hour)
+    # [blocks] budget: 9600 x 15 s = 40 simulated hours. [1, MAX_TRAINING_BLOCKS]
+    blocks: int = bounded(9600, 1, MAX_TRAINING_BLOCKS, "blocks")
+    # [blocks] episode length (1 h); 0: one run for the whole budget. [0, MAX_TRAINING_BLOCKS]
+    episode_blocks: int = bounded(240, 0, MAX_TRAINING_BLOCKS, "blocks")
+    # [blocks] checkpoint interval (240 = 1 simulated hour). [1, MAX_TRAINING_BLOCKS]
+    checkpoint_every: int = bounded(240, 1, MAX_TRAINING_BLOCKS, "blocks")
 
     def __post_init__(self) -> None:
-        _integer("training.blocks", self.blocks, 1)
-        _integer("training.episode_blocks", self.episode_blocks, 0)
-        _integer("training.checkpoint_every", self.checkpoint_every, 1)
+        _validate(self, "training")
 
 
 @dataclass(frozen=True)
 class Scenario:
     """Everything a run needs besides the controller choice, the seed and the duration."""
 
-    name: str = "50av"
+    name: str = "50av"  # NAME_PATTERN: it names the run folders (runs/<name>/seed<N>)
     geometry: Geometry = field(default_factory=Geometry)
     driver: Driver = field(default_factory=Driver)
     demand: Demand = field(default_factory=Demand)
@@ -488,8 +686,7 @@ class Scenario:
     training: Training = field(default_factory=Training)
 
     def __post_init__(self) -> None:
-        if not self.name or not all(c.isalnum() or c in "-_." for c in self.name):
-            _fail("name", self.name, "a non-empty name of letters, digits, '-', '_' or '.'")
+        _validate(self, "")
         if self.avs.after_line is AfterLine.JUMP and not self.driver.paper:
             _fail("avs.after_line", "jump", "world or idm unless driver.model = paper (SUMO's "
                   "own checks cap a commanded speed's rise)")
@@ -499,6 +696,9 @@ class Scenario:
         if self.demand.entry_speed_max > self.geometry.v_max:
             _fail("demand.entry_speed_max", self.demand.entry_speed_max,
                   f"<= geometry.v_max ({self.geometry.v_max} m/s)")
+        if self.planner.stop_offset >= self.geometry.control_zone:
+            _fail("planner.stop_offset", self.planner.stop_offset,
+                  f"< geometry.control_zone ({self.geometry.control_zone} m)")
 
     @property
     def jump_after_line(self) -> bool:
@@ -523,6 +723,38 @@ def _plain(obj: Any) -> Any:
     return obj
 
 
+# --- run-level limits --------------------------------------------------------------------
+# [s] the longest run: 7 days of simulated time, 4x the paper's 40 h training run (longer
+# is a sign of hours given as seconds)
+MAX_DURATION = 7 * 86_400.0
+# [veh] the most arrivals a run may expect (rate x lane factors x duration): the demand,
+# the route file and the vehicle records are built up front, ~1 kB each in Python
+# (measured: 576,454 arrivals took 517 MB), so at most about 0.5 GB
+MAX_ARRIVALS = 500_000
+
+
+def check_seed(seed: Any, where: str = "--seed") -> int:
+    """A run seed: an integer in [0, 2^31 - 1] (SUMO's --seed is a C int)."""
+    if not _is_integer(seed) or not 0 <= seed < 2**31:
+        _fail(where, seed, "an integer in [0, 2^31 - 1]")
+    return int(seed)
+
+
+def run_blocks(scenario: Scenario, duration: Any, where: str = "--duration") -> int:
+    """The number of blocks of a run of ``duration`` [s]: a whole positive number of
+    blocks, at most MAX_DURATION, and no more than MAX_ARRIVALS expected arrivals."""
+    t = scenario.timing
+    n = whole_steps(where, duration, t.block, "timing.block")
+    if duration > MAX_DURATION:
+        _fail(where, duration, f"at most {_num(MAX_DURATION)} s (7 days of simulated time)")
+    rate = scenario.demand.total_rate
+    if rate * duration / 3600.0 > MAX_ARRIVALS:
+        _fail(where, duration, f"at most {math.floor(MAX_ARRIVALS * 3600.0 / rate):d} s at "
+              f"{_num(rate)} veh/h in all (demand.rate x demand.lane_factors): more than "
+              f"{MAX_ARRIVALS} arrivals are not built up front")
+    return n
+
+
 SCENARIOS: dict[str, Scenario] = {
     "50av": Scenario(name="50av", demand=Demand(av_share=0.5)),
     "hdv": Scenario(name="hdv", demand=Demand(av_share=0.0)),
@@ -534,58 +766,21 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 
-def scenario(name: str) -> Scenario:
+def scenario(name: str, where: str = "scenario") -> Scenario:
     """A named scenario carrying the paper's parameters."""
     try:
         return SCENARIOS[name]
-    except KeyError:
-        _fail("scenario", name, f"one of {', '.join(SCENARIOS)}")
-
-
-def _coerce(where: str, value: Any, hint: Any) -> Any:
-    """``value`` checked against the annotation ``hint`` (TOML / JSON types only)."""
-    origin = typing.get_origin(hint)
-    if hint is bool:
-        if not isinstance(value, bool):
-            _fail(where, value, "true or false")
-        return value
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            _fail(where, value, "a number")
-        return float(value)
-    if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            _fail(where, value, "an integer")
-        return value
-    if hint is str:
-        if not isinstance(value, str):
-            _fail(where, value, "a string")
-        return value
-    if origin is tuple:
-        if not isinstance(value, (list, tuple)):
-            _fail(where, value, "a list")
-        args = typing.get_args(hint)
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_coerce(f"{where}[{i}]", v, args[0]) for i, v in enumerate(value))
-        if len(value) != len(args):
-            _fail(where, value, f"a list of {len(args)} values")
-        return tuple(_coerce(f"{where}[{i}]", v, a) for i, (v, a) in enumerate(zip(value, args)))
-    if hint is Pair:
-        return Pair.parse(value, where)
-    if isinstance(hint, type) and issubclass(hint, enum.Enum):
-        return _enum(where, value, hint)
-    if origin in (typing.Union, types.UnionType):
-        raise AssertionError(f"no unions in config fields ({where})")
-    raise AssertionError(f"unhandled config type {hint!r} at {where}")
+    except (KeyError, TypeError):
+        _fail(where, name, f"one of {', '.join(SCENARIOS)}")
 
 
 def _build(cls: type, data: dict[str, Any], where: str, base: Any) -> Any:
-    hints = typing.get_type_hints(cls)
+    hints = _hints(cls)
     names = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(data) - set(names))
-    if unknown:
+    bad = [k for k in data if not isinstance(k, str) or k not in names]
+    if bad:
         prefix = f"{where}." if where else ""
-        _fail(f"{prefix}{unknown[0]}", data[unknown[0]], f"a known key; known: {', '.join(names)}")
+        _fail(f"{prefix}{bad[0]}", data[bad[0]], f"a known key; known: {', '.join(names)}")
     changes = {}
     for name, value in data.items():
         sub = f"{where}.{name}" if where else name
@@ -595,7 +790,7 @@ def _build(cls: type, data: dict[str, Any], where: str, base: Any) -> Any:
                 _fail(sub, value, "a table")
             changes[name] = _build(hint, value, sub, getattr(base, name))
         else:
-            changes[name] = _coerce(sub, value, hint)
+            changes[name] = value  # checked by the dataclass's own __post_init__
     return dataclasses.replace(base, **changes)
 
 
@@ -604,13 +799,15 @@ def scenario_from_dict(data: dict[str, Any], base: Scenario | None = None) -> Sc
 
     A top-level ``base`` key names the scenario to start from (default ``50av``).
     """
+    if not isinstance(data, dict):
+        _fail("scenario", data, "a table of the configuration's sections")
     data = dict(data)
     if base is None:
-        base_name = data.pop("base", "50av")
-        if not isinstance(base_name, str):
-            _fail("base", base_name, f"one of {', '.join(SCENARIOS)}")
-        base = scenario(base_name)
+        base = scenario(data.pop("base", "50av"), where="base")
     return _build(Scenario, data, "", base)
+
+
+MAX_TOML_BYTES = 1 << 20  # [bytes] a scenario file is a few hundred bytes; 1 MiB is plenty
 
 
 def load_toml(path: str | Path) -> Scenario:
@@ -619,13 +816,16 @@ def load_toml(path: str | Path) -> Scenario:
     Unless the file sets ``name``, the scenario is named after the file (``tau1.5.toml``
     -> ``tau1.5``), so that a modified scenario is never reported as the base one.
     """
+    from avsignal.files import read_limited
+
     path = Path(path)
+    raw = read_limited(path, "--config", MAX_TOML_BYTES, "a readable TOML file")
     try:
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        _fail("--config", str(path), f"valid TOML ({exc})")
-    except OSError as exc:
-        _fail("--config", str(path), f"a readable TOML file ({exc.strerror})")
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        _fail("--config", str(path), f"valid TOML ({str(exc).splitlines()[0][:120]})")
+    if "name" not in data and not NAME_PATTERN.fullmatch(path.stem):
+        _fail("name", path.stem, f"{NAME_RULE}; it is the file's name unless the file sets "
+              "name = \"...\"")
     data.setdefault("name", path.stem)
     return scenario_from_dict(data)

@@ -1,10 +1,54 @@
-"""Atomic file output: every file the project writes goes through a temp file and a rename."""
+"""File output and input, guarded.
+
+* Atomic output: every file the project writes goes through a temp file and a rename.
+* File-system errors on a path the user gave become one-line :class:`PathError` s naming
+  the path and the reason (the CLI prints them and exits with status 2).
+* Bounded input: files read from the user (scenarios, policies, checkpoints) are regular
+  files of limited size, and JSON is parsed strictly: no NaN / Infinity, no number of more
+  than 40 digits, no nesting deeper than the parser allows.
+* Locked folders (:class:`LockedFolder`, :class:`Staging`): a run is produced in a private
+  folder beside its run directory, locked while its process lives, so that the next run
+  on the same ``--out`` can tell a killed run's leftovers from a live one's and remove
+  them; the environment's temporary folders work the same way.
+"""
 
 from __future__ import annotations
 
+import json
 import os
+import shutil
+import stat
 import tempfile
 from pathlib import Path
+from typing import Any
+
+from avsignal.config import ConfigError, short
+
+try:
+    import fcntl
+except ImportError:  # Windows: no advisory locks; stale staging folders are then kept
+    fcntl = None  # type: ignore[assignment]
+
+
+class PathError(ConfigError):
+    """A file-system operation failed on a path the user gave; the message is one line."""
+
+
+def reason(exc: OSError) -> str:
+    """Why an OS call failed, with the path it failed on: 'Permission denied: /x'."""
+    why = exc.strerror or str(exc) or type(exc).__name__
+    return f"{why}: {exc.filename}" if exc.filename else why
+
+
+def quoted(path: Any) -> str:
+    """A path as it appears in a message: quoted in full (shortened only past 500 chars)."""
+    text = os.fspath(path) if isinstance(path, os.PathLike) else str(path)
+    return repr(text) if len(text) <= 500 else short(text)
+
+
+def path_error(where: str, path: Any, allowed: str, exc: OSError) -> PathError:
+    """``where=path: must be allowed (reason)`` as a PathError."""
+    return PathError(f"{where}={quoted(path)}: must be {allowed} ({reason(exc)})")
 
 
 def atomic_write(path: str | os.PathLike[str], data: str | bytes) -> None:
@@ -20,3 +64,229 @@ def atomic_write(path: str | os.PathLike[str], data: str | bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def remove_temp_files(folder: Path) -> None:
+    """Remove the temp files :func:`atomic_write` leaves when killed mid-write
+    (``.<name>.<random>.tmp``); call it only where no other process writes."""
+    try:
+        entries = list(Path(folder).iterdir())
+    except FileNotFoundError:
+        return
+    for p in entries:
+        if p.name.startswith(".") and p.name.endswith(".tmp") and p.is_file():
+            p.unlink(missing_ok=True)
+
+
+def out_path(value: str | os.PathLike[str], where: str = "--out") -> Path:
+    """``value`` as a run directory path; a ConfigError for '', '.', '..', '/', the current
+    directory or one of its parents (a run directory is replaced as a whole)."""
+    text = os.fspath(value)
+    if "\0" in text:
+        raise ConfigError(f"{where}={quoted(text)}: must be a path without NUL bytes")
+    path = Path(text)
+    if not text.strip() or path.name in ("", ".."):
+        raise ConfigError(f"{where}={quoted(text)}: must name a run directory (a new or "
+                          "existing folder, not '', '.', '..' or '/')")
+    try:
+        cwd, full = Path.cwd().resolve(), path.resolve()
+    except OSError:  # no current directory: nothing to protect
+        return path
+    if full == cwd or full in cwd.parents:
+        raise ConfigError(f"{where}={quoted(text)}: must not be the current directory or "
+                          "one of its parents (a run directory is replaced as a whole)")
+    return path
+
+
+# --- bounded input -----------------------------------------------------------------------
+def read_limited(path: Path, where: str, max_bytes: int, what: str) -> bytes:
+    """The bytes of the regular file ``path``, at most ``max_bytes`` of them, else a
+    ConfigError ``where='path': must be <what> (...)``."""
+    shown = f"{where}={quoted(path)}: must be {what}"
+    raw = b""
+    try:
+        st = os.stat(path)
+        if stat.S_ISREG(st.st_mode) and st.st_size <= max_bytes:
+            with open(path, "rb") as f:
+                raw = f.read(max_bytes + 1)
+    except OSError as exc:
+        raise path_error(where, path, what, exc) from None
+    except ValueError as exc:  # an embedded NUL byte in the path
+        raise ConfigError(f"{shown} ({exc})") from None
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a directory" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+        raise ConfigError(f"{shown} (it is {kind})")
+    if st.st_size > max_bytes or len(raw) > max_bytes:
+        raise ConfigError(f"{shown} of at most {max_bytes} bytes (it has "
+                          f"{max(st.st_size, len(raw))})")
+    return raw
+
+
+MAX_DIGITS = 40  # a JSON integer's digits: 39 hold the 128-bit state of numpy's PCG64
+
+
+class _Refused(ValueError):
+    pass
+
+
+def _parse_int(s: str) -> int:
+    if len(s.lstrip("-")) > MAX_DIGITS:
+        raise _Refused(f"an integer of {len(s.lstrip('-'))} digits (at most {MAX_DIGITS})")
+    return int(s)
+
+
+def _parse_float(s: str) -> float:
+    if len(s) > MAX_DIGITS + 10:
+        raise _Refused(f"a number written with {len(s)} characters")
+    x = float(s)
+    if x in (float("inf"), float("-inf")):
+        raise _Refused(f"{short(s)}, beyond the range of a float")
+    return x
+
+
+def _parse_constant(s: str) -> Any:
+    raise _Refused(f"{s}, not a finite number")
+
+
+def read_json(path: Path, where: str, max_bytes: int, what: str) -> Any:
+    """JSON from ``path``, read with :func:`read_limited` and parsed strictly."""
+    raw = read_limited(path, where, max_bytes, what)
+    try:
+        return json.loads(raw.decode("utf-8"), parse_int=_parse_int, parse_float=_parse_float,
+                          parse_constant=_parse_constant)
+    except _Refused as exc:
+        detail = f"it holds {exc}"
+    except json.JSONDecodeError as exc:
+        detail = str(exc)
+    except UnicodeDecodeError as exc:
+        detail = f"not UTF-8: {exc.reason} at byte {exc.start}"
+    except RecursionError:
+        detail = "nested deeper than any policy"
+    except ValueError as exc:
+        detail = str(exc).splitlines()[0][:120]
+    raise ConfigError(f"{where}={quoted(path)}: must be {what} ({detail})")
+
+
+# --- locked folders ----------------------------------------------------------------------
+class LockedFolder:
+    """A private folder ``<parent>/<prefix><token>``, locked while this process lives.
+
+    Beside the folder sits its lock ``<prefix><token>.lock``, an flock held open until
+    :meth:`release`. A lock nobody holds means its process died (``kill -9`` included):
+    :meth:`clean_stale` then removes the folder (:meth:`_stale` says how).
+    """
+
+    def __init__(self, parent: Path, prefix: str) -> None:
+        fd, lock = tempfile.mkstemp(prefix=prefix, suffix=".lock", dir=parent)
+        self._fd: int | None = fd
+        if fcntl is not None:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        self.lock = Path(lock)
+        self.path = self.lock.with_name(self.lock.name[: -len(".lock")])
+        self.path.mkdir(mode=0o700)
+
+    @classmethod
+    def clean_stale(cls, parent: Path, prefix: str, lockless: bool = False,
+                    **kw: Any) -> list[Path]:
+        """Remove the folders ``<prefix>*`` in ``parent`` whose lock no live process holds
+        (``lockless``: also folders with no lock at all); returns the folders removed."""
+        try:
+            entries = [p for p in Path(parent).iterdir() if p.name.startswith(prefix)]
+        except (FileNotFoundError, NotADirectoryError):
+            return []
+        removed = []
+        names = {p.name for p in entries}
+        for p in entries:
+            if p.name.endswith(".lock"):
+                fd = _take(p)
+                if fd is None:  # its process lives (or it is gone already)
+                    continue
+                try:
+                    folder = p.with_name(p.name[: -len(".lock")])
+                    cls._stale(folder, **kw)
+                    if folder.is_dir():
+                        shutil.rmtree(folder, ignore_errors=True)
+                        removed.append(folder)
+                    p.unlink(missing_ok=True)
+                finally:
+                    os.close(fd)
+            elif (lockless and p.is_dir() and not p.name.endswith(".old")
+                  and f"{p.name}.lock" not in names):
+                shutil.rmtree(p, ignore_errors=True)
+                removed.append(p)
+        return removed
+
+    @classmethod
+    def _stale(cls, folder: Path, **kw: Any) -> None:
+        """What else to tidy for a stale ``folder`` before it is removed."""
+
+    def release(self) -> None:
+        """Remove the folder (unless moved away) and the lock, and let go of it."""
+        shutil.rmtree(self.path, ignore_errors=True)
+        self.lock.unlink(missing_ok=True)
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
+class Staging(LockedFolder):
+    """The locked folder beside a run directory ``out`` that a run is built in.
+
+    For a token T: ``.<out>.staging-T`` with its lock, and, while ``out`` is replaced,
+    ``.<out>.staging-T.old`` (the previous run). The next run on the same ``out`` removes a
+    killed run's leftovers (:meth:`clean`): its folder, and its ``.old``, which is put back
+    as ``out`` if the kill fell between the two renames of :meth:`swap_into`.
+    """
+
+    def __init__(self, out: Path) -> None:
+        self.out = Path(out)
+        super().__init__(self.out.parent, self.prefix(self.out))
+
+    @staticmethod
+    def prefix(out: Path) -> str:
+        return f".{Path(out).name}.staging-"
+
+    @classmethod
+    def clean(cls, out: Path) -> list[Path]:
+        """Remove what killed runs into ``out`` left beside it (folders an older avsignal
+        made without a lock too); returns the folders removed."""
+        out = Path(out)
+        return cls.clean_stale(out.parent, cls.prefix(out), lockless=True, out=out)
+
+    @classmethod
+    def _stale(cls, folder: Path, out: Path | None = None, **kw: Any) -> None:
+        backup = folder.with_name(folder.name + ".old")
+        if out is not None and backup.is_dir():
+            if out.exists():
+                shutil.rmtree(backup, ignore_errors=True)
+            else:  # killed between the two renames: the previous run comes back
+                os.replace(backup, out)
+
+    def swap_into(self) -> None:
+        """Make the staging folder ``out``: an existing ``out`` is renamed aside first and
+        removed only once the new run is in place, so no run is ever a mix of two."""
+        self.path.chmod(0o755)  # made private
+        backup = None
+        if self.out.exists():
+            backup = self.path.with_name(self.path.name + ".old")
+            os.replace(self.out, backup)
+        os.replace(self.path, self.out)
+        if backup is not None:
+            shutil.rmtree(backup)
+
+
+def _take(lock: Path) -> int | None:
+    """An open descriptor holding ``lock`` if no live process holds it, else None (also
+    when it cannot be opened, or without fcntl: then every lock counts as held)."""
+    if fcntl is None:
+        return None
+    try:
+        fd = os.open(lock, os.O_RDWR)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return None
+    return fd
