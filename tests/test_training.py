@@ -1,6 +1,7 @@
 """Training runs against the real SUMO: identical twice, exact resume, clear refusals."""
 
 import json
+import shutil
 import subprocess
 import sys
 from dataclasses import replace
@@ -56,7 +57,11 @@ def test_resume_continues_exactly_from_the_last_checkpoint(trained, tmp_path):
     (out / "policy.json").unlink()
     log = (out / "training.csv").read_text().splitlines(keepends=True)
     (out / "training.csv").write_text("".join(log[:30]))  # rows past the checkpoint too
+    # a write the kill interrupted leaves its temp file; resume removes it
+    (out / ".training.csv.x1y2.tmp").write_text("half")
+    (out / "checkpoints" / ".block0000040.json.a1b2.tmp").write_text("{")
     train(small(), 1, out, resume=True, progress=False)
+    assert not list(out.glob(".*.tmp")) and not list((out / "checkpoints").glob(".*.tmp"))
     for name in ("policy.json", "training.csv"):
         assert (out / name).read_bytes() == (trained / name).read_bytes()
 
@@ -103,3 +108,59 @@ def test_simulate_evaluates_a_policy_and_rejects_bad_ones(trained, tmp_path):
     other = cli("--config", str(toml), "--controller", "qlearning", "--policy",
                 str(trained / "policy.json"), "--duration", "60", "--out", str(tmp_path / "z"))
     assert other.returncode == 2 and "delay_blocks=2, not 3" in other.stderr
+
+
+@pytest.mark.parametrize("key,value,message", [
+    ("episode_actions", "float", "must be a consistent checkpoint"),
+    ("episode_actions", "short", "must be a consistent checkpoint"),
+    ("block", 20.0, "was made with another configuration or seed"),
+    ("block", 10**30, "was made with another configuration or seed"),
+    ("seed", True, "was made with another configuration or seed"),
+    ("cumulative_reward", "1.5", "must be a consistent checkpoint"),
+    ("agent.steps", 21, "must be a consistent checkpoint"),
+    ("agent.rng", {"bit_generator": "PCG64", "state": {"state": -1, "inc": 1}},
+     "agent.rng must be the state of numpy's PCG64 generator"),
+    ("agent.rng", [1, 2], "agent.rng must be the state of numpy's PCG64 generator"),
+    ("agent.q", [[[0, 0, 0, 0, 0, 1.0], 1.0, 2.0]], r"q\[0\]=.*\(integers\)"),
+    ("agent.q", [[[0, 0, 0, 0, 0, 1], "1.0", 2.0]], r"Q-values must be finite numbers"),
+    ("scenario.demand.rate", 1e9, r"scenario.demand.rate=1000000000.0: must be a finite"),
+    ("schema_version", 1.0, r"must be an avsignal checkpoint, version 1"),
+])
+def test_resume_checks_the_checkpoint_before_using_it(trained, tmp_path, key, value, message):
+    out = tmp_path / "r"
+    shutil.copytree(trained, out)
+    (out / "checkpoints" / "block0000040.json").unlink()
+    path = out / "checkpoints" / "block0000020.json"
+    data = json.loads(path.read_text())
+    if value == "float":
+        value = [float(a) for a in data["episode_actions"]]
+    elif value == "short":
+        value = data["episode_actions"][:-1]
+    *parents, last = key.split(".")
+    node = data
+    for k in parents:
+        node = node[k]
+    node[last] = value
+    path.write_text(json.dumps(data))
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    with pytest.raises(ConfigError, match=message) as exc:
+        train(small(), 1, out, resume=True, progress=False)
+    assert "\n" not in str(exc.value) and len(str(exc.value)) < 400
+    assert str(exc.value).startswith("--resume=")
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+
+
+def test_resume_refuses_a_checkpoint_of_hostile_size_or_numbers(trained, tmp_path):
+    out = tmp_path / "r"
+    shutil.copytree(trained, out)
+    last = out / "checkpoints" / "block0000040.json"
+    text = last.read_text()
+    last.write_text(text.replace('"cumulative_reward": ', '"cumulative_reward": ' + "9" * 5000
+                                 + ", \"x\": ", 1))
+    with pytest.raises(ConfigError, match=r"must be a complete checkpoint \(it holds an integer "
+                                          r"of 5000 digits"):
+        train(small(), 1, out, resume=True, progress=False)
+    with open(last, "wb") as f:
+        f.truncate((64 << 20) + 1)
+    with pytest.raises(ConfigError, match=r"must be a complete checkpoint of at most 67108864"):
+        train(small(), 1, out, resume=True, progress=False)

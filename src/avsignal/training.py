@@ -16,6 +16,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import shutil
 import time
 from dataclasses import dataclass, replace
@@ -24,10 +25,23 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from avsignal.config import ConfigError, Scenario, scenario_from_dict
-from avsignal.controllers.qlearning import QLearningAgent, QTable, save_policy
+from avsignal.config import ConfigError, Scenario, check_seed, run_blocks, scenario_from_dict
+from avsignal.controllers.qlearning import (
+    MAX_POLICY_BYTES,
+    MAX_Q,
+    QLearningAgent,
+    QTable,
+    save_policy,
+)
 from avsignal.env import AVSignalEnv, episode_seed
-from avsignal.files import atomic_write
+from avsignal.files import (
+    PathError,
+    atomic_write,
+    out_path,
+    read_json,
+    reason,
+    remove_temp_files,
+)
 from avsignal.loop import ARMS, rng_streams
 from avsignal.metrics import write_json
 from avsignal.sumo import sumo_version
@@ -67,27 +81,55 @@ def _checkpoint(path: Path, sc: Scenario, seed: int, st: TrainState,
     atomic_write(path, json.dumps(data) + "\n")
 
 
+def _int_in(value, lo: int, hi: int) -> bool:
+    return type(value) is int and lo <= value <= hi
+
+
 def _load_checkpoint(run_dir: Path, sc: Scenario, seed: int):
+    """The last checkpoint, checked before anything is built from it (size, strict JSON,
+    schema, configuration and seed, every count, action, Q-value and the generator)."""
     files = sorted((run_dir / "checkpoints").glob("block*.json"))
     if not files:
         raise ConfigError(f"--resume: {str(run_dir)!r} has no checkpoints to resume from")
     where = f"--resume={str(files[-1])!r}"
-    try:
-        data = json.loads(files[-1].read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"{where}: must be a complete checkpoint ({exc})") from None
-    if data.get("schema") != CHECKPOINT_SCHEMA or data.get("schema_version") != \
-            CHECKPOINT_VERSION:
+    data = read_json(files[-1], "--resume", MAX_POLICY_BYTES, "a complete checkpoint")
+    if not isinstance(data, dict) or data.get("schema") != CHECKPOINT_SCHEMA or \
+            type(data.get("schema_version")) is not int or \
+            data["schema_version"] != CHECKPOINT_VERSION:
         raise ConfigError(f"{where}: must be an avsignal checkpoint, version "
                           f"{CHECKPOINT_VERSION}")
-    made = scenario_from_dict(data["scenario"], base=Scenario())
+    try:
+        made = scenario_from_dict(data.get("scenario"), base=Scenario())
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: scenario.{exc}") from None
     # the budget may grow on resume (an infinite-horizon run goes on); nothing else may
     same = replace(made, training=replace(made.training, blocks=sc.training.blocks)) == sc
-    if not same or data["seed"] != seed or sc.training.blocks < data["block"]:
+    block = data.get("block")
+    if not same or type(data.get("seed")) is not int or data["seed"] != seed or \
+            not _int_in(block, 1, sc.training.blocks):
         raise ConfigError(f"{where}: was made with another configuration or seed")
-    st = TrainState(data["block"], data["episode"], data["episode_start"],
-                    data["cumulative_reward"])
-    return st, data["agent"], list(data["episode_actions"])
+    start, episode, agent = data.get("episode_start"), data.get("episode"), data.get("agent")
+    actions = data.get("episode_actions")
+    reward = data.get("cumulative_reward")
+    ok = (_int_in(start, 0, block) and _int_in(episode, 0, block)
+          and isinstance(actions, list) and len(actions) == block - start
+          and all(a in (0, 1) and type(a) is int for a in actions)
+          and type(reward) in (int, float) and math.isfinite(reward)
+          and abs(reward) <= MAX_Q * block
+          and isinstance(agent, dict) and _int_in(agent.get("steps"), block, block))
+    if not ok:
+        raise ConfigError(f"{where}: must be a consistent checkpoint (block, episode, "
+                          "episode_start, episode_actions, cumulative_reward, agent.steps)")
+    d, n_bins = sc.timing.delay_blocks, len(sc.qlearning.count_edges)
+    table = QTable.from_json(agent.get("q"), where, n_bins, d)
+    rng = np.random.default_rng()
+    try:
+        rng.bit_generator.state = agent.get("rng")
+    except (TypeError, ValueError, KeyError, OverflowError):
+        raise ConfigError(f"{where}: agent.rng must be the state of numpy's "
+                          f"{type(rng.bit_generator).__name__} generator") from None
+    st = TrainState(block, episode, start, float(reward))
+    return st, rng, table, agent["steps"], list(actions)
 
 
 def _row(st: TrainState, action: int, reward: float, rec, epsilon: float, td: float) -> dict:
@@ -112,23 +154,41 @@ def _csv_rows(rows: list[dict]) -> str:
 def train(sc: Scenario, seed: int, out: Path, resume: bool = False, overwrite: bool = False,
           progress: bool = True) -> dict:
     """Train on ``sc`` with ``seed`` into ``out``; returns the training summary."""
-    out = Path(out)
+    out = out_path(out)
+    check_seed(seed)
+    # the longest single run (an episode, or the whole budget) within the run limits
+    t = sc.training
+    key, n = ("episode_blocks", t.episode_blocks) if t.episode_blocks else ("blocks", t.blocks)
+    try:
+        run_blocks(sc, n * sc.timing.block)
+    except ConfigError as exc:
+        detail = str(exc).split(": must be ", 1)[-1]
+        raise ConfigError(f"training.{key}={n}: must keep one run ({n} x timing.block = "
+                          f"{n * sc.timing.block:g} s) {detail}") from None
+    try:
+        return _train(sc, seed, out, resume, overwrite, progress)
+    except OSError as exc:
+        raise PathError(f"--out={str(out)!r}: the training could not be written "
+                        f"({reason(exc)})") from None
+
+
+def _train(sc: Scenario, seed: int, out: Path, resume: bool, overwrite: bool,
+           progress: bool) -> dict:
+    where = f"--out={str(out)!r}"
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{where}: must be a directory, not a file")
     if out.exists() and any(out.iterdir()):
         if not (out / "training.csv").exists() and not (out / "checkpoints").is_dir():
-            raise ConfigError(f"--out={str(out)!r}: must be a new, empty or training run "
-                              "directory")
+            raise ConfigError(f"{where}: must be a new, empty or training run directory")
         if not (resume or overwrite):
-            raise ConfigError(f"--out={str(out)!r}: holds a training run; pass --resume to "
-                              "continue it or --overwrite to start again")
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
-        raise ConfigError(f"--seed={seed!r}: must be an integer in [0, 2^31 - 1]")
+            raise ConfigError(f"{where}: holds a training run; pass --resume to continue it "
+                              "or --overwrite to start again")
+        # temp files of writes a kill interrupted (the run itself is never half-written)
+        remove_temp_files(out)
+        remove_temp_files(out / "checkpoints")
     if resume:
-        st, agent_data, actions = _load_checkpoint(out, sc, seed)
-        rng = np.random.default_rng()
-        rng.bit_generator.state = agent_data["rng"]
-        agent = QLearningAgent(sc.qlearning, sc.timing.delay_blocks, rng,
-                               QTable.from_json(agent_data["q"], "checkpoint"),
-                               agent_data["steps"])
+        st, rng, table, steps, actions = _load_checkpoint(out, sc, seed)
+        agent = QLearningAgent(sc.qlearning, sc.timing.delay_blocks, rng, table, steps)
         csv_path = out / "training.csv"
         lines = csv_path.read_text().splitlines(keepends=True) if csv_path.exists() else []
         head, rows_text = (lines[0] if lines else ",".join(COLUMNS) + "\n"), lines[1:st.block + 1]

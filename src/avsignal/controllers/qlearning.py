@@ -11,6 +11,7 @@ Policies are JSON with a schema version, never pickle.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,8 +19,16 @@ from typing import Any
 import numpy as np
 
 import avsignal
-from avsignal.config import ConfigError, Pair, QLearning, Scenario, scenario_from_dict
-from avsignal.files import atomic_write
+from avsignal.config import (
+    MAX_TRAINING_BLOCKS,
+    ConfigError,
+    Pair,
+    QLearning,
+    Scenario,
+    scenario_from_dict,
+    short,
+)
+from avsignal.files import atomic_write, read_json
 
 ACTIONS = (Pair.P13, Pair.P24)  # action index -> pair (gymnasium Discrete(2))
 POLICY_SCHEMA = "avsignal.policy"
@@ -65,13 +74,35 @@ class QTable:
         return [[list(s), *map(float, q)] for s, q in sorted(self.values.items())]
 
     @classmethod
-    def from_json(cls, rows: list[list[Any]], where: str) -> QTable:
-        values = {}
+    def from_json(cls, rows: Any, where: str, n_bins: int, delay_blocks: int) -> QTable:
+        """A table from its JSON rows [state, q(13), q(24)], checked strictly: a state is
+        4 bin indices in [0, n_bins) and ``delay_blocks`` actions 0 / 1, all integers (no
+        float is truncated); a Q-value is a finite number with |q| <= MAX_Q; no state twice."""
+        if not isinstance(rows, list):
+            raise ConfigError(f"{where}: q={short(rows)}: must be a list of "
+                              "[state, q(13), q(24)] rows")
+        values: dict[State, np.ndarray] = {}
+        width = 4 + delay_blocks
         for i, row in enumerate(rows):
-            if (not isinstance(row, list) or len(row) != 1 + len(ACTIONS)
-                    or not isinstance(row[0], list)):
-                raise ConfigError(f"{where}.q[{i}]={row!r}: must be [state, q(13), q(24)]")
-            values[tuple(int(x) for x in row[0])] = np.array(row[1:], dtype=float)
+            ok = (isinstance(row, list) and len(row) == 1 + len(ACTIONS)
+                  and isinstance(row[0], list) and len(row[0]) == width
+                  and all(type(x) is int for x in row[0])
+                  and all(0 <= b < n_bins for b in row[0][:4])
+                  and all(a in (0, 1) for a in row[0][4:]))
+            if not ok:
+                raise ConfigError(
+                    f"{where}: q[{i}]={short(row)}: must be [state, q(13), q(24)] with a state "
+                    f"of 4 bins in [0, {n_bins - 1}] and {delay_blocks} actions 0 / 1 "
+                    "(integers)")
+            q = row[1:]
+            if not all(type(x) in (int, float) and math.isfinite(x) and abs(x) <= MAX_Q
+                       for x in q):
+                raise ConfigError(f"{where}: q[{i}]={short(row)}: its Q-values must be "
+                                  f"finite numbers in [-{MAX_Q:g}, {MAX_Q:g}]")
+            state = tuple(row[0])
+            if state in values:
+                raise ConfigError(f"{where}: q[{i}]: state {list(state)} is listed twice")
+            values[state] = np.array(q, dtype=float)
         return cls(values)
 
 
@@ -146,39 +177,70 @@ def save_policy(path: Path, table: QTable, scenario: Scenario, training: dict,
     atomic_write(path, json.dumps(policy_json(table, scenario, training, sumo), indent=1) + "\n")
 
 
+# [bytes] the largest policy or checkpoint read: a table holds at most one row per
+# training block (<= MAX_TRAINING_BLOCKS = 200,000 rows of < 250 bytes with indent=1), so
+# 64 MiB is never reached by a real file and keeps the parse under ~1 GB of memory
+MAX_POLICY_BYTES = 64 << 20
+# the largest |Q| read: |g| <= sum(W) N_max <= 4 x 100 x 10^4 and 1 / (1 - gamma) <= 1000
+# (the config's bounds) give |Q| <= 4e9
+MAX_Q = 1e10
+_TRAINING_KEYS = {"seed": int, "blocks": int, "episode_blocks": int, "episodes": int,
+                  "episode_seeds": list, "simulated_hours": float}
+
+
+def check_training_info(training: Any, where: str) -> dict:
+    """policy.json's ``training`` entry: known keys with values of their type (the seeds
+    in [0, 2^31 - 1]; ``seed`` is what replay runs with)."""
+    if not isinstance(training, dict):
+        raise ConfigError(f"{where}: training={short(training)}: must be a table")
+    for key, value in training.items():
+        kind = _TRAINING_KEYS.get(key)
+        if kind is None:
+            raise ConfigError(f"{where}: training.{short(key)}: must be a known key; known: "
+                              f"{', '.join(_TRAINING_KEYS)}")
+        if kind is float:
+            ok = type(value) in (int, float) and math.isfinite(value) and 0 <= value <= 1e7
+        elif kind is int:
+            ok = type(value) is int and 0 <= value < 2**31
+        else:
+            ok = (isinstance(value, list) and len(value) <= MAX_TRAINING_BLOCKS
+                  and all(type(x) is int and 0 <= x < 2**31 for x in value))
+        if not ok:
+            raise ConfigError(f"{where}: training.{key}={short(value)}: must be "
+                              + ("a number in [0, 1e7]" if kind is float else
+                                 "an integer in [0, 2^31 - 1]" if kind is int else
+                                 "a list of integers in [0, 2^31 - 1]"))
+    return dict(training)
+
+
 def load_policy(path: str | Path) -> Policy:
-    """A policy file, checked; a one-line ConfigError for a truncated or foreign file."""
+    """A policy file, checked before anything is built from it: a regular file of at most
+    MAX_POLICY_BYTES, strict JSON, the schema and version, a valid scenario, and every
+    state and Q-value (:meth:`QTable.from_json`); else a one-line ConfigError."""
     where = f"--policy={str(path)!r}"
-    try:
-        data = json.loads(Path(path).read_text())
-    except OSError as exc:
-        raise ConfigError(f"{where}: must be a readable policy file ({exc.strerror})") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{where}: must be a complete JSON policy file ({exc})") from None
+    data = read_json(Path(path), "--policy", MAX_POLICY_BYTES, "a complete JSON policy file")
     if not isinstance(data, dict) or data.get("schema") != POLICY_SCHEMA:
         raise ConfigError(f"{where}: must be an avsignal policy (schema {POLICY_SCHEMA!r})")
-    if data.get("schema_version") != POLICY_VERSION:
-        raise ConfigError(f"{where}: schema_version={data.get('schema_version')!r}: "
+    version = data.get("schema_version")
+    if type(version) is not int or version != POLICY_VERSION:
+        raise ConfigError(f"{where}: schema_version={short(version)}: "
                           f"must be {POLICY_VERSION}")
+    missing = [k for k in ("scenario", "q", "training", "discretisation", "delay_blocks")
+               if k not in data]
+    if missing:
+        raise ConfigError(f"{where}: must hold {missing[0]!r}")
     try:
         sc = scenario_from_dict(data["scenario"], base=Scenario())
-        table = QTable.from_json(data["q"], where)
-        training = dict(data["training"])
-        edges = data["discretisation"]["count_edges"]
-    except KeyError as exc:
-        raise ConfigError(f"{where}: must hold {exc.args[0]!r}") from None
-    except (TypeError, ValueError, AttributeError) as exc:
-        raise ConfigError(f"{where}: must be a well-formed policy ({exc})") from None
-    if data.get("delay_blocks") != sc.timing.delay_blocks or edges != list(
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: scenario.{exc}") from None
+    disc = data["discretisation"]
+    edges = disc.get("count_edges") if isinstance(disc, dict) else None
+    d = data["delay_blocks"]
+    if type(d) is not int or d != sc.timing.delay_blocks or edges != list(
             sc.qlearning.count_edges):
         raise ConfigError(f"{where}: its delay_blocks / count_edges disagree with its scenario")
-    d, n_bins = sc.timing.delay_blocks, len(sc.qlearning.count_edges)
-    for s, q in table.values.items():
-        if (len(s) != 4 + d or any(not 0 <= b < n_bins for b in s[:4])
-                or any(a not in (0, 1) for a in s[4:])):
-            raise ConfigError(f"{where}: state {list(s)} does not fit its discretisation")
-        if not np.all(np.isfinite(q)):
-            raise ConfigError(f"{where}: Q-values {q.tolist()} of state {list(s)} not finite")
+    table = QTable.from_json(data["q"], where, len(sc.qlearning.count_edges), d)
+    training = check_training_info(data["training"], where)
     return Policy(table, sc, training)
 
 
