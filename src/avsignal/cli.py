@@ -1,4 +1,4 @@
-"""The ``avsignal`` command: ``simulate`` and ``net`` (later: train, replay, report)."""
+"""The ``avsignal`` command: ``simulate``, ``train``, ``replay`` and ``net``."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from avsignal.config import SCENARIOS, ConfigError, load_toml, scenario
+from avsignal.files import out_path, path_error, reason
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -24,7 +25,7 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--seed", type=int, default=1, help="drives SUMO and the demand")
     sim.add_argument("--duration", type=float, default=3600.0,
                      help="[s] simulated time, a whole number of blocks")
-    sim.add_argument("--out", type=Path, required=True, help="run directory to write")
+    sim.add_argument("--out", required=True, help="run directory to write")
     sim.add_argument("--overwrite", action="store_true", help="replace an existing run")
     sim.add_argument("--progress", action="store_true", help="show a progress bar")
     sim.add_argument("--policy", type=Path, help="policy.json for --controller qlearning")
@@ -35,7 +36,7 @@ def _parser() -> argparse.ArgumentParser:
     tsrc.add_argument("--config", type=Path, help="TOML file mapping onto the config")
     tr.add_argument("--seed", type=int, default=1, help="drives SUMO, demand and agent")
     tr.add_argument("--blocks", type=int, help="budget in blocks (default: training.blocks)")
-    tr.add_argument("--out", type=Path, help="run directory (default runs/<scenario>/seed<N>)")
+    tr.add_argument("--out", help="run directory (default runs/<scenario>/seed<N>)")
     tr.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
     tr.add_argument("--overwrite", action="store_true", help="discard an existing run")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -53,7 +54,7 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--delay", type=int, default=20, help="[ms] sumo-gui delay per step")
 
     net = sub.add_parser("net", help="write the plain-XML sources and build the SUMO net")
-    net.add_argument("--out", type=Path, default=Path("sumo_net"))
+    net.add_argument("--out", default="sumo_net")
     net.add_argument("--config", type=Path, help="TOML file whose geometry to build")
     return p
 
@@ -81,11 +82,12 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "simulate":
             from avsignal.runs import simulate
 
+            out = out_path(args.out)
             sc = load_toml(args.config) if args.config else scenario(args.scenario)
-            result = simulate(sc, args.controller, args.seed, args.duration, args.out,
+            result = simulate(sc, args.controller, args.seed, args.duration, out,
                               overwrite=args.overwrite, progress=args.progress,
                               policy=args.policy)
-            print(f"wrote {args.out} ({result.steps} steps in {result.wall_seconds:.1f} s)")
+            print(f"wrote {out} ({result.steps} steps in {result.wall_seconds:.1f} s)")
             for problem in safety_problems(result):
                 print(f"avsignal: warning: {problem} (see summary.json: safety)",
                       file=sys.stderr)
@@ -97,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
             sc = load_toml(args.config) if args.config else scenario(args.scenario)
             if args.blocks is not None:
                 sc = replace(sc, training=replace(sc.training, blocks=args.blocks))
-            out = args.out or Path("runs") / sc.name / f"seed{args.seed}"
+            out = out_path(args.out) if args.out is not None else (
+                Path("runs") / sc.name / f"seed{args.seed}")
             summary = train(sc, args.seed, out, resume=args.resume, overwrite=args.overwrite,
                             progress=not args.no_progress)
             first, last = summary["first_10pct"], summary["last_10pct"]
@@ -106,8 +109,9 @@ def main(argv: list[str] | None = None) -> int:
                   "(first -> last 10 % of training)")
         elif args.command == "replay":
             from avsignal.controllers.qlearning import load_policy
-            from avsignal.runs import replay
+            from avsignal.runs import check_display, replay
 
+            check_display()  # first: without one, nothing else matters
             policy = load_policy(args.policy) if args.policy else None
             if args.config:
                 sc = load_toml(args.config)
@@ -126,10 +130,18 @@ def main(argv: list[str] | None = None) -> int:
         elif args.command == "net":
             from avsignal.network import build_net
 
+            out = out_path(args.out)
             sc = load_toml(args.config) if args.config else scenario("50av")
-            print(f"wrote {build_net(sc.geometry, args.out)}")
+            try:
+                net = build_net(sc.geometry, out)
+            except OSError as exc:
+                raise path_error("--out", out, "a writable directory", exc) from None
+            print(f"wrote {net}")
     except ConfigError as exc:
         print(f"avsignal: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file-system error no check above foresaw: still one line
+        print(f"avsignal: error: {reason(exc)}", file=sys.stderr)
         return 2
     return 0
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import shutil
 import tempfile
+import weakref
 from pathlib import Path
 
 import gymnasium as gym
@@ -22,7 +23,10 @@ import numpy as np
 
 from avsignal.config import Scenario
 from avsignal.controllers.qlearning import ACTIONS, action_of
+from avsignal.files import LockedFolder
 from avsignal.loop import ControlLoop, Observation
+
+TEMP_PREFIX = "avsignal-env-"  # the environment's own temporary folders
 
 
 def episode_seed(seed: int, episode: int) -> int:
@@ -44,8 +48,16 @@ class AVSignalEnv(gym.Env):
         self.scenario, self.base_seed, self.episode_blocks = scenario, seed, episode_blocks
         self.outputs = outputs
         self._own_dir = work_dir is None
-        self.work_dir = Path(tempfile.mkdtemp(prefix="avsignal-env-")) if work_dir is None \
-            else Path(work_dir)
+        self._cleanup = None
+        if work_dir is None:
+            # a locked temporary folder: it goes at close(), else when the env is collected
+            # or the interpreter exits; a killed process's is removed by the next env
+            tmp = Path(tempfile.gettempdir())
+            LockedFolder.clean_stale(tmp, TEMP_PREFIX)
+            folder = LockedFolder(tmp, TEMP_PREFIX)
+            self._cleanup = weakref.finalize(self, folder.release)
+            work_dir = folder.path
+        self.work_dir = Path(work_dir)
         d_a, n_max = scenario.timing.delay_blocks, scenario.demand.n_max
         self.action_space = gym.spaces.Discrete(len(ACTIONS))
         self.observation_space = gym.spaces.MultiDiscrete([n_max + 1] * 4 + [2] * d_a)
@@ -87,5 +99,5 @@ class AVSignalEnv(gym.Env):
         if self.loop is not None:
             self.loop.close()
             self.loop = None
-        if self._own_dir:
-            shutil.rmtree(self.work_dir, ignore_errors=True)
+        if self._cleanup is not None:
+            self._cleanup()  # removes the folder once; later calls do nothing

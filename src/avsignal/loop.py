@@ -7,6 +7,7 @@ gymnasium environment drive the very same code. Time is an integer step count.
 from __future__ import annotations
 
 import math
+import shutil
 import time
 from collections import defaultdict
 from collections.abc import Callable
@@ -19,7 +20,7 @@ import numpy as np
 from avsignal import demand as demand_mod
 from avsignal import frame as frame_mod
 from avsignal import network
-from avsignal.config import AVMode, ConfigError, Integration, Pair, Scenario, whole_steps
+from avsignal.config import AVMode, Integration, Pair, Scenario, check_seed, run_blocks
 from avsignal.files import atomic_write
 from avsignal.fleet import AVReading, Fleet
 from avsignal.paper_driver import AmberRule, PaperIDM
@@ -154,10 +155,8 @@ class ControlLoop:
         sumo-gui replay uses it to paint the lights). ``program``: SUMO runs this program
         of its own (the actuated baseline); no decision is committed, AVs get no
         announcement, and blocks.csv's ``decided`` is 0."""
-        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
-            raise ConfigError(f"--seed={seed!r}: must be an integer in [0, 2^31 - 1]")
-        t = scenario.timing
-        self.n_blocks = whole_steps("--duration", duration, t.block, "timing.block")
+        check_seed(seed)
+        self.n_blocks = run_blocks(scenario, duration)  # whole blocks, bounded run and demand
         self.scenario = scenario
         self.seed = seed
         self.duration = duration
@@ -177,6 +176,10 @@ class ControlLoop:
         sc, t = self.scenario, self.scenario.timing
         self.work_dir.mkdir(parents=True, exist_ok=True)
         net_path = network.net_for(sc.geometry, self.work_dir)
+        if self.outputs and net_path.parent.resolve() != self.work_dir.resolve():
+            # the committed net: a copy makes the run directory self-contained
+            shutil.copyfile(net_path, self.work_dir / net_path.name)
+            net_path = self.work_dir / net_path.name
         self.net = network.read_net(net_path)
         rngs = rng_streams(self.seed)
         self.arrivals = (self._scripted_arrivals if self._scripted_arrivals is not None
@@ -191,7 +194,8 @@ class ControlLoop:
             additional,
             "<additional>\n"
             f'    <timedEvent type="SaveTLSSwitchStates" source="{self.net.tl_id}" '
-            f'dest="{self.tls_path.resolve()}"/>\n'
+            # relative: SUMO resolves it from the additional file's folder
+            f'dest="{self.tls_path.name}"/>\n'
             "</additional>\n")
         self.tripinfo_path = self.work_dir / "tripinfo.xml"
         own = ()

@@ -1,7 +1,10 @@
-"""One simulation run into a run directory, written atomically.
+"""One simulation run into a run directory, written atomically; the sumo-gui replay.
 
 Everything is produced in a staging folder beside the run directory and moved in only
-when the run has finished, so a failed or interrupted run overwrites nothing.
+when the run has finished, so a failed or interrupted run overwrites nothing; the staging
+folders of killed runs are removed by the next run on the same ``--out``. A run directory
+is self-contained: every path in its files is relative to it (``config.json``'s
+``sumo_command`` runs from inside it with SUMO on PATH).
 """
 
 from __future__ import annotations
@@ -10,32 +13,62 @@ import hashlib
 import json
 import os
 import shutil
+import socket
+import sys
 import tempfile
 from pathlib import Path
 
 import avsignal
 from avsignal import metrics
-from avsignal.config import ConfigError, Scenario
+from avsignal.config import ConfigError, Scenario, check_seed, run_blocks, short
 from avsignal.controllers import make_controller
+from avsignal.files import PathError, Staging, out_path, path_error, reason
 from avsignal.loop import ControlLoop, RunResult, run
 from avsignal.sumo import sumo_version
 
 RUN_FILES = ("config.json", "blocks.csv", "vehicles.csv", "summary.json", "tripinfo.xml",
-             "tls_states.xml", "statistics.xml", "routes.rou.xml", "tls_output.add.xml")
+             "tls_states.xml", "statistics.xml", "routes.rou.xml", "tls_output.add.xml",
+             "avsignal.net.xml")
+SUMO_OUTPUTS = ("tripinfo.xml", "tls_states.xml", "statistics.xml")
 
 
 def check_out_dir(out: Path, overwrite: bool) -> None:
     """A ConfigError unless ``out`` is new, empty, or may be overwritten."""
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out={str(out)!r}: must be a directory, not a file")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise ConfigError(f"--out={str(out)!r}: must be a new or empty directory "
-                          "(or pass --overwrite)")
+    out = out_path(out)
+    where = f"--out={str(out)!r}"
+    try:
+        if out.exists() and not out.is_dir():
+            raise ConfigError(f"{where}: must be a directory, not a file")
+        if out.is_dir():
+            if os.path.ismount(out):
+                raise ConfigError(f"{where}: must not be a mount point (a run directory is "
+                                  "replaced as a whole; use a folder inside it)")
+            if any(out.iterdir()) and not overwrite:
+                raise ConfigError(f"{where}: must be a new or empty directory "
+                                  "(or pass --overwrite)")
+    except OSError as exc:
+        raise path_error("--out", out, "a readable directory", exc) from None
+    parent = out.parent
+    for p in (parent, *parent.parents):  # the nearest existing ancestor must be writable
+        if p.exists():
+            if not p.is_dir():
+                raise ConfigError(f"{where}: must be inside a directory ({str(p)!r} is a file)")
+            if not os.access(p, os.W_OK | os.X_OK):
+                raise ConfigError(f"{where}: must be in a writable directory ({str(p)!r} "
+                                  "is not writable)")
+            break
+
+
+def _policy_ref(policy: Path, out: Path) -> str:
+    """The policy's path relative to the run directory (which it is read from later)."""
+    return os.path.relpath(Path(policy).resolve(), Path(out).resolve())
 
 
 def run_config(scenario: Scenario, controller: str, seed: int, duration: float,
-               sumo_command: list[str], policy: Path | None = None) -> dict:
-    """config.json: the whole resolved configuration and the versions that produced it."""
+               sumo_command: list[str], policy: Path | None = None,
+               out: Path | None = None) -> dict:
+    """config.json: the whole resolved configuration and the versions that produced it
+    (``policy.path`` relative to ``out``, the run directory)."""
     return {
         "schema_version": 1,
         "scenario": scenario.to_dict(),
@@ -43,10 +76,18 @@ def run_config(scenario: Scenario, controller: str, seed: int, duration: float,
         "seed": seed,
         "duration": duration,
         "policy": None if policy is None else {
-            "path": str(policy), "sha256": hashlib.sha256(Path(policy).read_bytes()).hexdigest()},
+            "path": _policy_ref(policy, out) if out is not None else str(policy),
+            "sha256": _sha256(policy)},
         "versions": {"avsignal": avsignal.__version__, "sumo": sumo_version()},
         "sumo_command": sumo_command,
     }
+
+
+def _sha256(path: Path) -> str:
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError as exc:
+        raise path_error("--policy", path, "a readable policy file", exc) from None
 
 
 def run_is_complete(out: Path, scenario: Scenario, controller: str, seed: int,
@@ -56,63 +97,108 @@ def run_is_complete(out: Path, scenario: Scenario, controller: str, seed: int,
     (The source itself is not compared: after changing the simulation code, clear the runs.)"""
     try:
         cfg = json.loads((Path(out) / "config.json").read_text())
-    except (OSError, json.JSONDecodeError):
+    except (OSError, ValueError):
         return False
     want = run_config(scenario, controller, seed, duration, [], policy)
     keys = ("scenario", "controller", "seed", "duration", "versions")
-    return (all(cfg.get(k) == want[k] for k in keys)
+    return (isinstance(cfg, dict) and all(cfg.get(k) == want[k] for k in keys)
             and (cfg.get("policy") or {}).get("sha256") == (want["policy"] or {}).get("sha256")
             and (Path(out) / "summary.json").exists())
 
 
 def _relative_command(command: list[str], staging: Path) -> list[str]:
-    """SUMO's command with the staging folder's paths relative to the run directory."""
+    """SUMO's command with the staging folder's paths relative to the run directory, and
+    the program by its name (``sumo``: the one on PATH, SUMO of ``versions.sumo``)."""
     prefix = str(staging.resolve()) + os.sep
-    return [arg.replace(prefix, "") for arg in command]
+    return [Path(command[0]).name] + [arg.replace(prefix, "") for arg in command[1:]]
 
 
-def write_run_dir(result: RunResult, loop: ControlLoop, staging: Path, out: Path,
+def _relative_header(path: Path, staging: Path) -> None:
+    """SUMO's XML output opens with a comment holding its options, the staging folder's
+    absolute paths among them: rewrite that comment with the paths relative to the run
+    directory (the data after it is copied unchanged)."""
+    prefix = (str(staging.resolve()) + os.sep).encode()
+    if not path.exists():
+        return
+    with open(path, "rb") as src:
+        head = src.read(1 << 16)
+        end = head.find(b"-->")
+        if end < 0 or prefix not in head[:end]:
+            return
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as dst:
+                dst.write(head[:end].replace(prefix, b"") + head[end:])
+                shutil.copyfileobj(src, dst, 1 << 20)
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+
+def write_run_dir(result: RunResult, loop: ControlLoop, staging: Staging,
                   policy: Path | None = None) -> None:
-    """Tables and summary into ``staging``, then ``staging`` swapped in as ``out``.
-
-    An existing ``out`` (``--overwrite``) is renamed aside first and removed only once the
-    new run is in place, so no run is ever a mix of two.
-    """
+    """Tables and summary into the staging folder, then the folder swapped in as ``out``
+    (:meth:`Staging.swap_into`: no run is ever a mix of two)."""
+    folder = staging.path
     blocks = metrics.blocks_frame(result)
     vehicles = metrics.vehicles_frame(result)
-    metrics.write_csv(staging / "blocks.csv", blocks)
-    metrics.write_csv(staging / "vehicles.csv", vehicles)
-    metrics.write_json(staging / "summary.json", metrics.summary(result, blocks, vehicles))
-    metrics.write_json(staging / "config.json", run_config(
+    metrics.write_csv(folder / "blocks.csv", blocks)
+    metrics.write_csv(folder / "vehicles.csv", vehicles)
+    metrics.write_json(folder / "summary.json", metrics.summary(result, blocks, vehicles))
+    metrics.write_json(folder / "config.json", run_config(
         result.scenario, result.controller, result.seed, result.duration,
-        _relative_command(loop.sumo_run.command(), staging), policy))
-    staging.chmod(0o755)  # mkdtemp makes it private
-    backup = None
-    if out.exists():
-        backup = out.with_name(f".{out.name}.old-{os.getpid()}")
-        os.replace(out, backup)
-    os.replace(staging, out)
-    if backup is not None:
-        shutil.rmtree(backup)
+        _relative_command(loop.sumo_run.command(), folder), policy, staging.out))
+    for name in SUMO_OUTPUTS:
+        _relative_header(folder / name, folder)
+    staging.swap_into()
+
+
+def _staging(out: Path) -> Staging:
+    """The staging folder of a run into ``out`` (its parents made as needed)."""
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise path_error("--out", out, "in a writable directory", exc) from None
+    try:
+        return Staging(out)
+    except OSError as exc:
+        raise PathError(f"--out={str(out)!r}: must be in a writable directory (cannot create "
+                        f"files in {str(out.parent)!r}: {exc.strerror})") from None
 
 
 def simulate(scenario: Scenario, controller_name: str, seed: int, duration: float, out: Path,
              overwrite: bool = False, progress: bool = False,
              policy: Path | None = None) -> RunResult:
-    """Run ``controller_name`` on ``scenario`` headless and write the run directory ``out``."""
-    out = Path(out)
+    """Run ``controller_name`` on ``scenario`` headless and write the run directory ``out``.
+
+    Every bad input, including an unwritable ``out``, is a ConfigError before SUMO starts;
+    a file-system error during the run is a :class:`PathError` naming the path."""
+    out = out_path(out)
+    try:  # first: a killed run's previous run, put aside by --overwrite, comes back here
+        Staging.clean(out)
+    except OSError:
+        pass  # an unreadable folder: check_out_dir says what is wrong with it
     check_out_dir(out, overwrite)
+    if policy is not None and controller_name != "qlearning":
+        raise ConfigError(f"--policy={str(policy)!r}: is read only by --controller qlearning, "
+                          f"not {controller_name} (leave it out)")
+    check_seed(seed)
+    run_blocks(scenario, duration)
     controller = make_controller(controller_name, scenario, policy=policy)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.staging-", dir=out.parent))
+    staging = _staging(out)
     try:
-        loop = ControlLoop(scenario, seed, duration, staging,
+        loop = ControlLoop(scenario, seed, duration, staging.path,
                            program=getattr(controller, "program", None))
         result = run(loop, controller, progress=progress)
-        write_run_dir(result, loop, staging, out, policy)
+        write_run_dir(result, loop, staging, policy)
         return result
+    except OSError as exc:
+        raise PathError(f"--out={str(out)!r}: the run could not be written ({reason(exc)})"
+                        ) from None
     finally:
-        shutil.rmtree(staging, ignore_errors=True)
+        staging.release()
 
 
 GUI_SETTINGS = """<viewsettings>
@@ -156,11 +242,74 @@ class _LightPainter:
         self.last = state
 
 
+XVFB_HINT = "headless, run it under a virtual display: xvfb-run -a avsignal replay ..."
+
+
+def _x_server_answers(display: str, timeout: float) -> bool:
+    """Whether an X server accepts a connection for ``display`` ('[host]:N[.screen]')."""
+    host, _, rest = display.rpartition(":")
+    number = rest.split(".")[0]
+    if not number.isdigit() or host.startswith("/"):
+        return True  # a form this check does not know (e.g. a launchd socket path): let it be
+    n = int(number)
+    if host in ("", "unix"):
+        addresses = [(socket.AF_UNIX, f"\0/tmp/.X11-unix/X{n}"),  # Linux's abstract socket
+                     (socket.AF_UNIX, f"/tmp/.X11-unix/X{n}")]
+    else:
+        addresses = [(socket.AF_INET6 if ":" in host else socket.AF_INET, (host, 6000 + n))]
+    for family, address in addresses:
+        try:
+            with socket.socket(family, socket.SOCK_STREAM) as sock:
+                sock.settimeout(timeout)
+                sock.connect(address)
+                return True
+        except OSError:
+            continue
+    return False
+
+
+def check_display(environ: dict[str, str] | None = None, timeout: float = 2.0) -> None:
+    """A ConfigError, within ``timeout`` seconds, unless sumo-gui can open its window: on
+    X11 systems ``DISPLAY`` must name an X server that answers (Windows needs nothing)."""
+    if sys.platform == "win32":
+        return
+    env = os.environ if environ is None else environ
+    display = env.get("DISPLAY", "")
+    if not display:
+        raise ConfigError(f"DISPLAY='': must name a display for sumo-gui (none is set); "
+                          f"{XVFB_HINT}")
+    if sys.platform != "darwin" and not _x_server_answers(display, timeout):
+        raise ConfigError(f"DISPLAY={display!r}: must name a display for sumo-gui (no X "
+                          f"server answers there); {XVFB_HINT}")
+
+
+MAX_GUI_DELAY = 10_000  # [ms] sumo-gui's delay per step: 10 s a step is already a slide show
+
+
 def replay(scenario: Scenario, controller_name: str, seed: int, duration: float,
            policy: Path | None = None, screenshot: Path | None = None,
            delay_ms: int = 20) -> RunResult:
     """The same run in sumo-gui, driven through traci: the lights, the AVs (blue) and the
-    HDVs (yellow) around the junction. ``screenshot`` saves the view at the end."""
+    HDVs (yellow) around the junction. ``screenshot`` saves the view at the end.
+
+    Checks the display first (:func:`check_display`), then every argument, before
+    sumo-gui starts."""
+    check_display()
+    if policy is not None and controller_name != "qlearning":
+        raise ConfigError(f"--policy={str(policy)!r}: is read only by --controller qlearning, "
+                          f"not {controller_name} (leave it out)")
+    if isinstance(delay_ms, bool) or not isinstance(delay_ms, int) or not (
+            0 <= delay_ms <= MAX_GUI_DELAY):
+        raise ConfigError(f"--delay={short(delay_ms)}: must be an integer in "
+                          f"[0, {MAX_GUI_DELAY}] ms")
+    if screenshot is not None:
+        shot = Path(screenshot)
+        folder = shot.resolve().parent
+        if shot.name in ("", "..") or not folder.is_dir() or not os.access(folder, os.W_OK):
+            raise ConfigError(f"--screenshot={str(shot)!r}: must be a file name in a "
+                              "writable directory")
+    check_seed(seed)
+    run_blocks(scenario, duration)
     controller = make_controller(controller_name, scenario, policy=policy)
     with tempfile.TemporaryDirectory(prefix="avsignal-replay-") as tmp:
         settings = Path(tmp) / "view.xml"
