@@ -256,14 +256,17 @@ class Plan:
         if t > times[-1]:
             return self.v_after
         if t <= times[0]:
-            return v[0]
+            return max(0.0, v[0])
         k = min(bisect.bisect_right(times, t) - 1, len(u) - 1)
-        return v[k] + u[k] * (t - times[k])
+        return max(0.0, v[k] + u[k] * (t - times[k]))
 
     def speed_at(self, t: Any) -> Any:
-        """v(t) [m/s], exact for the piecewise-constant acceleration."""
+        """v(t) [m/s], exact for the piecewise-constant acceleration, and never below 0:
+        a RELAXED plan's nodes may dip below 0 by its K_vmin slack (at most mm/s, the price
+        of stopping at the line), which is cut here, as the AV is commanded."""
         t, k, tau = self._locate(t)
-        out = np.where(t > self.times[-1], self.v_after, self.v[k] + self.u[k] * tau)
+        out = np.where(t > self.times[-1], self.v_after,
+                       np.maximum(0.0, self.v[k] + self.u[k] * tau))
         return float(out) if out.ndim == 0 else out
 
     def position_at(self, t: Any) -> Any:
