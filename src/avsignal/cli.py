@@ -131,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
             from avsignal.network import build_net
 
             out = out_path(args.out)
+            if out.exists() and not out.is_dir():
+                raise ConfigError(f"--out={str(out)!r}: must be a directory, not a file")
             sc = load_toml(args.config) if args.config else scenario("50av")
             try:
                 net = build_net(sc.geometry, out)

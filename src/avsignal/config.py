@@ -823,7 +823,8 @@ def load_toml(path: str | Path) -> Scenario:
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError, ValueError, RecursionError) as exc:
-        _fail("--config", str(path), f"valid TOML ({str(exc).splitlines()[0][:120]})")
+        why = str(exc).splitlines()[0].split("; use sys.")[0][:160]
+        _fail("--config", str(path), f"valid TOML ({why})")
     if "name" not in data and not NAME_PATTERN.fullmatch(path.stem):
         _fail("name", path.stem, f"{NAME_RULE}; it is the file's name unless the file sets "
               "name = \"...\"")
