@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from avsignal.frame import BOX, CZ, EZ, LaneMap, build
+from avsignal.frame import BOX, CZ, EZ, Frame, Frames, LaneMap, build
 from avsignal.sumo import Snapshot
 from avsignal.tally import Tally
 
@@ -55,3 +55,43 @@ def test_tally_splits_the_control_zone_from_the_trip():
     assert t.emergency_steps[0] == 1 and t.emergency_events[0] == 1 and t.hard_steps[0] == 1
     s = t.summary()["hdv"]
     assert s["peak_decel"] == 10.0 and s["steps_beyond_emergency_decel"] == 1
+
+
+def test_frames_reuse_the_layout_only_for_the_same_vehicle_list():
+    first = snap([("a", "in1_0", 100.0, 9.0, 0.0), ("b", "in1_0", 150.0, 8.0, 0.0)])
+    moved = Snapshot(first.ids, first.lane, first.pos + 1.0, first.speed, first.accel)
+    frames = Frames(LANES, length=5.0)
+    f1, f2 = frames.build(first), frames.build(moved)
+    assert f2.layout is f1.layout  # the same list and lanes: nobody came, left or moved on
+    expected = build(moved, LANES, 5.0)
+    for name in ("arm", "zone", "x", "gap", "v_leader", "to_line"):
+        assert np.array_equal(getattr(f2, name), getattr(expected, name)), name
+    other = Snapshot(list(first.ids), first.lane, first.pos, first.speed, first.accel)
+    assert frames.build(other).layout is not f1.layout  # an equal list is not the same one
+
+
+def test_tally_of_held_lanes_matches_the_full_accounting():
+    """Steps given the same rows and zone objects skip the zone bookkeeping; the sums and
+    records are those of steps given fresh copies."""
+    rng = np.random.default_rng(1)
+    ids = ["a", "b", "c"]
+    lanes = ["in1_0", "in1_0", ":C_0"]
+    fast, full = (Tally(ids, ["hdv", "av", "hdv"], 0.1, 4.5, 9.0) for _ in range(2))
+    frames = Frames(LANES, 5.0)
+    lane = np.array([LANES.lanes.index(ln) for ln in lanes])
+    red = np.array([False, True, False, False, False])
+    for k in range(1, 30):
+        if k == 15:  # c leaves the box
+            lanes[2] = "out1_0"
+            lane = np.array([LANES.lanes.index(ln) for ln in lanes])
+        s = Snapshot(ids, lane, np.array([10.0, 20.0, 1.0]) + k, np.zeros(3),
+                     rng.normal(0, 4, 3))
+        f = frames.build(s)
+        fast.step(k, k * 0.1, f, fast.rows(ids), red)
+        copy = Frame(list(ids), f.arm.copy(), f.zone.copy(), f.x, f.speed, f.accel, f.gap,
+                     f.layout)
+        full.step(k, k * 0.1, copy, full.rows(list(ids)).copy(), red)
+    for name in ("u2", "u2_cz", "hard_steps", "emergency_steps", "box_enter", "box_exit"):
+        assert np.array_equal(getattr(fast, name), getattr(full, name), equal_nan=True), name
+    assert fast.summary() == full.summary()
+    assert fast.box_exit[2] == pytest.approx(1.5)

@@ -117,3 +117,15 @@ def test_monitor_catches_each_violation():
     for s in ["GrGr", "yryr", "yryr", "rGrG"]:
         mon.observe(s, "GrGr")
     assert mon.amber_violations == 0 and mon.mismatch_steps == 3 and not mon.ok
+
+
+def test_monitor_counts_held_states_like_changing_ones():
+    # a light held for several steps takes the monitor's short path: runs still count
+    mon = SignalMonitor(amber_steps=2)
+    for s in ["GrGr", "yryr", "yryr", "yryr", "rGrG"]:  # three steps of amber, not two
+        mon.observe(s)
+    assert mon.amber_violations == 2 and mon.steps == 5
+    mon = SignalMonitor(amber_steps=2)
+    for s in ["GrGr", "GGGr", "GGGr", "GGGr"]:
+        mon.observe(s, "GrGr")
+    assert mon.conflict_steps == 3 and mon.mismatch_steps == 3

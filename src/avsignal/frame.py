@@ -6,13 +6,16 @@ vehicle's position along its route is its lane's offset plus its lane position, 
 leader is the next vehicle ahead on the same arm. The snapshot lists the lanes arm by arm
 in route order (``LaneMap.lanes``), each from the back to the front, so a vehicle's leader
 is simply the next vehicle of the snapshot when it is on the same arm: no SUMO call per
-vehicle, no sort.
+vehicle, no sort. Who is on which lane, and so each vehicle's arm, zone and leader, changes
+only when a vehicle enters, leaves or changes lanes (one step in ~6 in the default
+scenarios): :class:`Frames` derives that :class:`Layout` again only then.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -54,38 +57,99 @@ class LaneMap:
         return cls(arm, zone, offset, dict(net.cz_length))
 
 
+class Layout:
+    """What a snapshot's vehicle list fixes: each vehicle's arm, zone, route offset and stop
+    line, and who follows whom. Keeps the list and lane array it was made from."""
+
+    def __init__(self, snapshot, lanes: LaneMap) -> None:
+        self.ids, self.lane = snapshot.ids, snapshot.lane
+        n = len(self.ids)
+        k = snapshot.lane  # the rows of LaneMap.lanes
+        self.arm, self.zone, self.offset = lanes._arm[k], lanes._zone[k], lanes._offset[k]
+        # [m] the stop line's route position while in the CZ; inf past it (and so to_line)
+        self.line = np.where(self.zone == CZ, lanes._line[self.arm], math.inf)
+        # ordered by arm, then from the back to the front: the leader is the next one
+        led = np.zeros(n, dtype=bool)
+        led[:-1] = self.arm[:-1] == self.arm[1:]
+        self.follower = np.flatnonzero(led)
+        self.alone = np.flatnonzero(~led)  # no leader on its arm
+        self.ahead = np.minimum(np.arange(1, n + 1), max(n - 1, 0))  # the next row
+
+    def is_of(self, snapshot) -> bool:
+        """``snapshot`` lists the very vehicle list and lanes this layout was made from."""
+        return snapshot.ids is self.ids and snapshot.lane is self.lane
+
+    @cached_property
+    def index(self) -> dict[str, int]:
+        """Vehicle -> its row."""
+        return {vid: i for i, vid in enumerate(self.ids)}
+
+    def frame(self, snapshot, length: float) -> Frame:
+        """The frame of ``snapshot`` (of this layout's vehicles); ``length`` [m] as in
+        :func:`build`."""
+        x = self.offset + snapshot.pos
+        gap = x[self.ahead]
+        gap -= length
+        gap -= x
+        gap[self.alone] = math.inf
+        return Frame(self.ids, self.arm, self.zone, x, snapshot.speed, snapshot.accel, gap,
+                     self)
+
+
 @dataclass(frozen=True)
 class Frame:
-    """Arrays aligned with ``ids`` (the snapshot's order)."""
+    """Arrays aligned with ``ids`` (the snapshot's order); none is ever modified.
+    ``v_leader`` and ``to_line`` are derived when first asked for (the paper's IDM reads
+    them, SUMO's world does not)."""
 
     ids: list[str]
     arm: np.ndarray  # 1..4: the vehicle's approach
     zone: np.ndarray  # CZ, BOX or EZ
     x: np.ndarray  # [m] front bumper along the route, from the CZ entry
-    speed: np.ndarray  # [m/s]
+    speed: np.ndarray  # [m/s] (zeros unless the snapshot read them)
     accel: np.ndarray  # [m/s^2] SUMO's, in the last step
     gap: np.ndarray  # [m] bumper-to-bumper gap to the vehicle ahead on its arm (inf: none)
-    v_leader: np.ndarray  # [m/s] that vehicle's speed (0 where none)
-    to_line: np.ndarray  # [m] front bumper to the stop line, in the CZ (inf elsewhere)
+    layout: Layout = field(repr=False, compare=False)
 
     def __len__(self) -> int:
         return len(self.ids)
+
+    @cached_property
+    def v_leader(self) -> np.ndarray:
+        """[m/s] the speed of the vehicle ahead on its arm (0 where none; as ``speed``)."""
+        f = self.layout.follower
+        v = np.zeros(len(self.ids))
+        v[f] = self.speed[f + 1]
+        return v
+
+    @cached_property
+    def to_line(self) -> np.ndarray:
+        """[m] front bumper to the stop line, in the CZ (inf elsewhere)."""
+        return self.layout.line - self.x
+
+    @property
+    def index(self) -> dict[str, int]:
+        """Vehicle -> its row (made once per layout)."""
+        return self.layout.index
 
 
 def build(snapshot, lanes: LaneMap, length: float) -> Frame:
     """The frame of ``snapshot`` (taken on ``lanes.lanes``); ``length`` [m] is every
     vehicle's length."""
-    n = len(snapshot.ids)
-    k = snapshot.lane  # the rows of LaneMap.lanes
-    arm, zone = lanes._arm[k], lanes._zone[k]
-    x = lanes._offset[k] + snapshot.pos
-    gap = np.full(n, math.inf)
-    v_leader = np.zeros(n)
-    if n > 1:
-        # ordered by arm, then from the back to the front: the leader is the next one
-        same = np.flatnonzero(arm[:-1] == arm[1:])
-        gap[same] = x[same + 1] - length - x[same]
-        v_leader[same] = snapshot.speed[same + 1]
-    to_line = np.where(zone == CZ, lanes._line[arm] - x, math.inf)
-    return Frame(list(snapshot.ids), arm, zone, x, snapshot.speed, snapshot.accel, gap,
-                 v_leader, to_line)
+    return Layout(snapshot, lanes).frame(snapshot, length)
+
+
+class Frames:
+    """:func:`build` step after step, deriving the layout again only when the snapshot's
+    vehicle list is a new one (:meth:`~avsignal.sumo.Sumo.snapshot` hands out the same list
+    while the lanes hold the same vehicles in the same order)."""
+
+    def __init__(self, lanes: LaneMap, length: float) -> None:
+        self.lanes, self.length = lanes, length
+        self._layout: Layout | None = None
+
+    def build(self, snapshot) -> Frame:
+        layout = self._layout
+        if layout is None or not layout.is_of(snapshot):
+            layout = self._layout = Layout(snapshot, self.lanes)
+        return layout.frame(snapshot, self.length)

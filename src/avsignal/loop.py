@@ -264,18 +264,20 @@ class ControlLoop:
 
     def _av_readings(self, vids: list[str]) -> list[AVReading]:
         """Plain readings of AVs for the fleet (position from the CZ entry), from the frame
-        of the last step."""
+        of the last step. SUMO's world reads no speeds at every step (only the paper's IDM
+        needs every vehicle's): the AVs' own are read here, unchanged since that step."""
         f = self._frame
         if not vids:
             return []
-        row = {vid: i for i, vid in enumerate(f.ids)}
-        out = []
-        for vid in vids:
-            i = row.get(vid)
-            if i is not None:
-                out.append(AVReading(vid, int(f.arm[i]), float(f.x[i]), float(f.speed[i]),
-                                     float(f.gap[i])))
-        return out
+        row = f.index
+        found = [(vid, row[vid]) for vid in vids if vid in row]
+        if self._paper is None:
+            speeds = self.sim.speeds([vid for vid, _ in found])
+        else:
+            speed = f.speed.tolist()
+            speeds = [speed[i] for _, i in found]
+        arm, x, gap = f.arm.tolist(), f.x.tolist(), f.gap.tolist()
+        return [AVReading(vid, arm[i], x[i], v, gap[i]) for (vid, i), v in zip(found, speeds)]
 
     def _broadcast(self, block: Block, t_k: float) -> None:
         """Block k's decision for block k + d_a, heard by the AVs that may plan."""
@@ -304,9 +306,10 @@ class ControlLoop:
         now_driven = set(self.fleet.driven)
         for vid in sorted(now_driven - moded):
             sim.set_speed_mode(vid, PLANNED_SPEED_MODE)
+        set_speed = sim.set_speed
         for vid, v in commands.items():
             if v >= 0.0:  # a hand-back (-1) is done below, with the speed mode
-                sim.set_speed(vid, v)
+                set_speed(vid, v)
         for vid in sorted(moded - now_driven):
             if vid in self._running_avs:
                 sim.set_speed(vid, -1.0)
@@ -324,7 +327,7 @@ class ControlLoop:
         v = self._paper.speeds(f.speed, f.gap, f.v_leader, f.to_line, stop,
                                self.scenario.timing.step)
         if commands:
-            row = {vid: i for i, vid in enumerate(f.ids)}
+            row = f.index
             for vid, cmd in commands.items():
                 if cmd >= 0.0 and vid in row:
                     v[row[vid]] = cmd
@@ -410,11 +413,14 @@ class ControlLoop:
         fleet, paper = self.fleet, self._paper is not None
         length = self.scenario.driver.length
         lane_ids = self._lanes.lanes
-        speeds = paper or fleet is not None  # what the paper's IDM and the fleet read
+        speeds = paper  # the paper's IDM reads every speed (the fleet: see _av_readings)
+        frames = frame_mod.Frames(self._lanes, length)
+        red_of: dict[str, np.ndarray] = {}  # per state: red[arm] for the tally
+        state = None  # the light as the last step left it (the block's program is new)
         for i in range(len(expected)):
             commands = self._fleet_commands((sim.steps + 1) * dt) if fleet is not None else {}
             if paper:
-                self._command_paper(commands, sim.tls_state(tl))
+                self._command_paper(commands, state if state is not None else sim.tls_state(tl))
             elif fleet is not None:
                 self._apply_fleet(commands)
             sim.step()
@@ -442,8 +448,7 @@ class ControlLoop:
                 if fleet is not None:
                     fleet.leave(vid)
                     self._running_avs.discard(vid)
-            f = self._frame = frame_mod.build(sim.snapshot(lane_ids, speeds), self._lanes,
-                                              length)
+            f = self._frame = frames.build(sim.snapshot(lane_ids, speeds))
             running = len(f)
             self.max_in_system = max(self.max_in_system, running)
             # Arrivals due but not inserted; those waiting while N_max vehicles are inside
@@ -457,7 +462,9 @@ class ControlLoop:
                 waiting.clear()
             for c in sim.collisions():
                 self.collisions.add(c)
-            red = np.array([False] + [state[j - 1] == "r" for j in ARMS])
+            red = red_of.get(state)
+            if red is None:
+                red = red_of[state] = np.array([False] + [state[j - 1] == "r" for j in ARMS])
             for r in tally.step(step, now, f, tally.rows(f.ids), red):
                 v = records[r]
                 outflow += 1

@@ -168,17 +168,30 @@ class SignalMonitor:
     def __post_init__(self) -> None:
         self._last: str | None = None
         self._amber_run = [0] * N_LINKS
+        self._conflict = False  # the last state opened conflicting arms
+        self._amber_links: list[int] = []  # the links amber in the last state
 
     def observe(self, state: str, expected: str | None = None) -> None:
         """Feed the state of one step (and the plan's state for that step, if known)."""
+        if state == self._last:  # the light held (most steps): no switch to check
+            self.steps += 1
+            if expected is not None and state != expected:
+                self.mismatch_steps += 1
+            if self._conflict:
+                self.conflict_steps += 1
+            for i in self._amber_links:
+                self._amber_run[i] += 1
+            return
         assert len(state) == N_LINKS, state
         self.steps += 1
         if expected is not None and state != expected:
             self.mismatch_steps += 1
         open13 = any(state[i] != "r" for i in (0, 2))
         open24 = any(state[i] != "r" for i in (1, 3))
-        if open13 and open24:
+        self._conflict = open13 and open24
+        if self._conflict:
             self.conflict_steps += 1
+        self._amber_links = [i for i, c in enumerate(state) if c in "yY"]
         last = self._last
         for i, c in enumerate(state):
             prev = last[i] if last is not None else None

@@ -7,8 +7,9 @@ needs them) with :meth:`Sumo.snapshot`: the lanes' vehicle lists (one call a lan
 position order) and one getter per vehicle and variable. Measured against subscriptions
 (hdv, 1800 s, 0.1 s steps): subscribing every vehicle to lane, position, speed and
 acceleration made SUMO's own step 2x slower (3.99 s against ~2.0 s: SUMO builds every
-result at every step) and reading them back cost another 1.1 s; the getters cost ~0.2 us
-a call.
+result at every step) and reading them back cost another 1.1 s. The per-step calls go
+straight to libsumo's compiled functions (``_libsumo.vehicle_getSpeed`` ...): libsumo's
+Python wrappers only forward to them and cost as much again (0.13 against 0.26 us a call).
 """
 
 from __future__ import annotations
@@ -41,7 +42,10 @@ COMMANDED_SPEED_MODE = 0
 @dataclass(frozen=True)
 class Snapshot:
     """The vehicles on the given lanes after the last step, lane by lane and on each lane
-    from the back to the front (plain data)."""
+    from the back to the front (plain data). :meth:`Sumo.snapshot` hands out the very same
+    ``ids`` list and ``lane`` array while the lanes hold the same vehicles in the same
+    order, so whoever derives something from them may keep it while they are the same
+    objects (none of them is ever modified)."""
 
     ids: list[str]
     lane: np.ndarray  # index into the lanes asked for
@@ -130,6 +134,23 @@ class Sumo:
         self.steps = 0  # integer clock: SUMO time is steps * run.step
         api.start(run.command())
         self._open = True
+        # the calls made every step, without libsumo's forwarding wrappers (traci: its own)
+        raw = getattr(api, "_libsumo", None)
+
+        def call(domain: str, name: str):
+            f = getattr(raw, f"{domain}_{name}", None) if raw is not None else None
+            return f if f is not None else getattr(getattr(api, domain), name)
+
+        self._lane_ids = call("lane", "getLastStepVehicleIDs")
+        self._pos = call("vehicle", "getLanePosition")
+        self._speed = call("vehicle", "getSpeed")
+        self._accel = call("vehicle", "getAcceleration")
+        self._set_speed = call("vehicle", "setSpeed")
+        self._departed = call("simulation", "getDepartedIDList")
+        self._arrived = call("simulation", "getArrivedIDList")
+        self._collisions = call("simulation", "getCollisions")
+        self._tls_state = call("trafficlight", "getRedYellowGreenState")
+        self._listed: tuple = ((), [], [], np.empty(0, dtype=np.int64))  # lanes, lists, ids, lane
 
     # --- stepping -------------------------------------------------------------------------
     def step(self) -> None:
@@ -139,37 +160,40 @@ class Sumo:
 
     def departed(self) -> Sequence[str]:
         """Vehicles inserted in the last step."""
-        return self._api.simulation.getDepartedIDList()
+        return self._departed()
 
     def arrived(self) -> Sequence[str]:
         """Vehicles that left the network in the last step."""
-        return self._api.simulation.getArrivedIDList()
+        return self._arrived()
 
     def snapshot(self, lanes: Sequence[str], speeds: bool = True) -> Snapshot:
         """Every vehicle on ``lanes``: its lane, position, acceleration and, if ``speeds``,
         its speed. SUMO lists a lane's vehicles from the back to the front."""
-        api = self._api
-        per_lane = [api.lane.getLastStepVehicleIDs(ln) for ln in lanes]
-        counts = [len(p) for p in per_lane]
-        ids = [v for p in per_lane for v in p]
+        per_lane = list(map(self._lane_ids, lanes))
+        asked, listed, ids, lane = self._listed
+        if per_lane != listed or tuple(lanes) != asked:  # a vehicle came, left, changed lanes
+            ids = [v for p in per_lane for v in p]
+            lane = np.repeat(np.arange(len(lanes)), [len(p) for p in per_lane])
+            self._listed = (tuple(lanes), per_lane, ids, lane)
         n = len(ids)
-        vehicle = api.vehicle
-        pos, acc = vehicle.getLanePosition, vehicle.getAcceleration
-        speed = (np.fromiter(map(vehicle.getSpeed, ids), float, n) if speeds else np.zeros(n))
-        return Snapshot(ids=ids, lane=np.repeat(np.arange(len(lanes)), counts),
-                        pos=np.fromiter(map(pos, ids), float, n), speed=speed,
-                        accel=np.fromiter(map(acc, ids), float, n))
+        speed = (np.fromiter(map(self._speed, ids), float, n) if speeds else np.zeros(n))
+        return Snapshot(ids=ids, lane=lane, pos=np.fromiter(map(self._pos, ids), float, n),
+                        speed=speed, accel=np.fromiter(map(self._accel, ids), float, n))
+
+    def speeds(self, vids: Iterable[str]) -> list[float]:
+        """[m/s] the vehicles' speeds after the last step."""
+        return list(map(self._speed, vids))
 
     def set_speeds(self, vids: Iterable[str], speeds: Iterable[float]) -> None:
         """:meth:`set_speed` for many vehicles."""
-        set_speed = self._api.vehicle.setSpeed
+        set_speed = self._set_speed
         for vid, v in zip(vids, speeds):
             set_speed(vid, v)
 
     def set_speed(self, vid: str, speed: float) -> None:
         """Command ``speed`` [m/s] from the next step on (-1 hands the vehicle back to its
         car-following model); the vehicle's speed mode says which checks still cap it."""
-        self._api.vehicle.setSpeed(vid, speed)
+        self._set_speed(vid, speed)
 
     def set_speed_mode(self, vid: str, mode: int) -> None:
         """SUMO's speed mode bits for commanded speeds (see ``PLANNED_SPEED_MODE``)."""
@@ -181,7 +205,7 @@ class Sumo:
 
     def collisions(self) -> list[tuple[str, str]]:
         """(collider, victim) pairs SUMO detected in the last step."""
-        return [(c.collider, c.victim) for c in self._api.simulation.getCollisions()]
+        return [(c.collider, c.victim) for c in self._collisions()]
 
     # --- lanes ----------------------------------------------------------------------------
     def lane_vehicles(self, lanes: Sequence[str]) -> list[tuple[str, ...]]:
@@ -197,7 +221,7 @@ class Sumo:
     # --- traffic light --------------------------------------------------------------------
     def tls_state(self, tl: str) -> str:
         """The light's state string in the last step."""
-        return self._api.trafficlight.getRedYellowGreenState(tl)
+        return self._tls_state(tl)
 
     def next_switch(self, tl: str) -> float:
         """SUMO's time [s] of the light's next phase switch."""

@@ -8,7 +8,9 @@ Pure (numpy, no SUMO): the loop hands in each step's :class:`~avsignal.frame.Fra
   warns about) and their runs ("events").
 - Box entry and exit times, and whether the light was red at entry.
 - Plausibility per vtype: peak deceleration, vehicle-steps beyond emergencyDecel, the
-  smallest bumper gap to a leader (a physical car cannot brake beyond ~10 m/s^2).
+  smallest bumper gap to a leader (a physical car cannot brake beyond ~10 m/s^2). The peak
+  and the smallest gap are kept per vtype, not per vehicle: a step's records are looked
+  for only when its harshest braking or its smallest gap beats one.
 """
 
 from __future__ import annotations
@@ -44,15 +46,23 @@ class Tally:
         self.box_exit = np.full(n, math.nan)
         self.entered_on_red = np.zeros(n, dtype=bool)
         self._zone = np.full(n, -1, dtype=np.int64)  # zone after the last step (-1: not yet)
-        self.min_accel = np.zeros(n)  # [m/s^2] most negative realised acceleration
         self.beyond_steps = np.zeros(n, dtype=np.int64)  # steps braking beyond emergencyDecel
-        self.min_gap = np.full(n, math.inf)  # [m] smallest bumper gap to the vehicle ahead
+        # per vtype (of the vehicles scheduled): the most negative realised acceleration
+        # [m/s^2] (0 at most) and the smallest bumper gap to the vehicle ahead [m]
+        self.min_accel = [0.0] * len(VTYPES)
+        self.min_gap = [math.inf] * len(VTYPES)
+        self._vtypes = sorted({int(k) for k in self.vtype})
+        self._bars = [0.0, math.inf]  # a step below these may set a record (the mildest)
         self._ids: list[str] = []
         self._rows = np.empty(0, dtype=np.int64)
+        # the rows and zones of the last step, and while they stay the same objects (nobody
+        # changed zones) the rows still in the CZ
+        self._last: tuple = (None, None)
+        self._in_cz: tuple | None = None
 
     def rows(self, ids: list[str]) -> np.ndarray:
         """The rows of ``ids`` (reused while the running set and its order are unchanged)."""
-        if ids != self._ids:
+        if ids is not self._ids and ids != self._ids:
             index = self.index
             self._ids, self._rows = ids, np.fromiter((index[v] for v in ids), np.int64, len(ids))
         return self._rows
@@ -60,27 +70,45 @@ class Tally:
     def step(self, step: int, now: float, frame: Frame, rows: np.ndarray,
              red: np.ndarray) -> np.ndarray:
         """Account the step labelled ``now`` [s] (integer ``step``); ``red[arm]``: the light
-        is red for that arm. Returns the rows that left the box in this step."""
+        is red for that arm. Returns the rows that left the box in this step.
+
+        Given the very ``rows`` and ``frame.zone`` objects of the last step (the same
+        vehicles on the same lanes, see :class:`~avsignal.frame.Frames`), nobody has changed
+        zones since: no zone is read back and no entry or exit is looked for."""
         if len(frame) == 0:
             return rows
         a = frame.accel
         a2dt = a * a * self.dt
-        before = self._zone[rows]
+        lowest = np.minimum.reduce(a)
+        zone = frame.zone
+        same = rows is self._last[0] and zone is self._last[1]
+        if same:
+            if self._in_cz is None:
+                in_cz = zone == CZ
+                self._in_cz = (in_cz, rows[in_cz])
+            in_cz, cz_rows = self._in_cz
+        else:
+            before = self._zone[rows]
+            in_cz = (before == CZ) | (before == -1)
+            cz_rows = rows[in_cz]
         self.u2[rows] += a2dt
-        in_cz = (before == CZ) | (before == -1)
-        self.u2_cz[rows[in_cz]] += a2dt[in_cz]
-        hard = a < -self.decel
-        if hard.any():
+        self.u2_cz[cz_rows] += a2dt[in_cz]
+        if lowest < -self.decel:
+            hard = a < -self.decel
             self.hard_steps[rows[hard]] += 1
             em = rows[a <= -self.emergency]
             self.emergency_steps[em] += 1
             self.emergency_events[em[self._last_emergency[em] != step - 1]] += 1
             self._last_emergency[em] = step
             self.beyond_steps[rows[a < -self.beyond]] += 1
-        self.min_accel[rows] = np.minimum(self.min_accel[rows], a)
-        self.min_gap[rows] = np.minimum(self.min_gap[rows], frame.gap)
-        zone = frame.zone
-        entered = (zone != CZ) & ((before == CZ) | (before == -1))
+        if lowest < self._bars[0]:
+            self._bars[0] = self._records(self.min_accel, rows, a)
+        gap = frame.gap
+        if np.minimum.reduce(gap) < self._bars[1]:
+            self._bars[1] = self._records(self.min_gap, rows, gap)
+        if same:
+            return rows[:0]
+        entered = (zone != CZ) & in_cz
         if entered.any():
             r = rows[entered]
             self.box_enter[r] = now
@@ -88,15 +116,26 @@ class Tally:
         left = rows[(zone == EZ) & (before != EZ)]
         self.box_exit[left] = now
         self._zone[rows] = zone
+        self._last, self._in_cz = (rows, zone), None
         return left
+
+    def _records(self, record: list[float], rows: np.ndarray, values: np.ndarray) -> float:
+        """``record[vtype]`` lowered to the smallest of ``values`` of that vtype's rows;
+        returns the mildest record of the vtypes scheduled."""
+        vtype = self.vtype[rows]
+        for k in self._vtypes:
+            mine = values[vtype == k]
+            if len(mine):
+                record[k] = min(record[k], float(np.minimum.reduce(mine)))
+        return max(record[k] for k in self._vtypes)
 
     def summary(self) -> dict:
         """The plausibility counters, per vtype."""
         out = {}
         for k, t in enumerate(VTYPES):
             mine = self.vtype == k
-            gap = float(self.min_gap[mine].min()) if mine.any() else math.inf
-            out[t] = {"peak_decel": float(-self.min_accel[mine].min()) if mine.any() else 0.0,
+            gap = self.min_gap[k] if mine.any() else math.inf
+            out[t] = {"peak_decel": float(-self.min_accel[k]) if mine.any() else 0.0,
                       "steps_beyond_emergency_decel": int(self.beyond_steps[mine].sum()),
                       "min_gap": gap if math.isfinite(gap) else None}
         return out
