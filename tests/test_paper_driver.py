@@ -100,3 +100,27 @@ def test_amber_rule_latches_who_goes_at_onset():
     assert list(rule.stop_mask(amber, ids, arms, [0.5, 4.5, 3.0])) == [False, True, True]
     red = {1: "r", 2: "G", 3: "r", 4: "G"}
     assert list(rule.stop_mask(red, ids, arms, [0.5, 4.5, 3.0])) == [True, True, False]
+
+
+def test_amber_rule_matches_the_rule_vehicle_by_vehicle():
+    """The vectorised mask (and its reuse while nothing changes) against the rule written
+    out for one vehicle at a time, over random lights, vehicles and distances."""
+    rng = np.random.default_rng(5)
+    rule, go, previous = AmberRule(d_follow=5.0), {}, {}
+    ids, arms = [f"v{i}" for i in range(12)], np.array(rng.integers(1, 5, 12))
+    for _ in range(300):
+        if rng.random() < 0.2:  # vehicles come and go: new objects
+            ids, arms = [f"v{i}" for i in rng.permutation(12)], np.array(rng.integers(1, 5, 12))
+        if rng.random() < 0.3:
+            chars = rng.choice(["G", "y", "r"], 4)
+            light = {j: str(c) for j, c in zip(range(1, 5), chars)}
+        else:
+            light = dict(previous) or {1: "G", 2: "r", 3: "G", 4: "r"}
+        to_line = rng.uniform(0, 10, 12)
+        for arm, ch in light.items():
+            if ch == "y" and previous.get(arm) != "y":
+                go[arm] = {v for v, a, d in zip(ids, arms, to_line) if a == arm and d <= 5.0}
+        expected = [light[a] == "r" or (light[a] == "y" and v not in go[a])
+                    for v, a in zip(ids, arms)]
+        assert list(rule.stop_mask(light, ids, arms, to_line)) == expected
+        previous = dict(light)

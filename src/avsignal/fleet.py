@@ -28,6 +28,7 @@ import enum
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from avsignal.planner import Plan, Planner, PlanStatus
 
@@ -47,10 +48,11 @@ class Mode(enum.Enum):
 DRIVEN = (Mode.HOLD, Mode.GREEN, Mode.RED, Mode.REGAIN)  # the fleet sets their speed
 
 
-@dataclass(frozen=True)
-class AVReading:
+class AVReading(NamedTuple):
     """One AV as the loop reads it: lane 1..4, position [m] from the CZ entry (>= L_C once
-    past the stop line), speed [m/s], bumper gap [m] to the vehicle ahead (inf if none)."""
+    past the stop line), speed [m/s], bumper gap [m] to the vehicle ahead (inf if none).
+    (A named tuple: the loop makes one per driven AV per step, and it costs a third of a
+    frozen dataclass.)"""
 
     vehicle: str
     lane: int
@@ -90,6 +92,8 @@ class Fleet:
     avs: dict[str, AVState] = field(default_factory=dict)
     _driven: set[str] = field(default_factory=set)  # HOLD, GREEN, RED: speed set each step
     _listening: set[str] = field(default_factory=set)  # HOLD, FREE, RED: may plan at t_k
+    # ``driven`` sorted, until the next change of mode (it is asked for at every step)
+    _driven_sorted: list[str] | None = field(default=None, repr=False, compare=False)
 
     def _set(self, st: AVState, mode: Mode) -> None:
         st.mode = mode
@@ -98,11 +102,14 @@ class Fleet:
          else self._driven.discard)(vid)
         (self._listening.add if mode in (Mode.HOLD, Mode.FREE, Mode.RED)
          else self._listening.discard)(vid)
+        self._driven_sorted = None
 
     @property
     def driven(self) -> list[str]:
         """AVs whose speed the fleet sets every step (sorted: deterministic order)."""
-        return sorted(self._driven)
+        if self._driven_sorted is None:
+            self._driven_sorted = sorted(self._driven)
+        return list(self._driven_sorted)
 
     @property
     def listening(self) -> list[str]:

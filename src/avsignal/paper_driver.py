@@ -60,16 +60,14 @@ class PaperIDM:
                    tau=driver.tau, delta=driver.delta, epsilon=driver.epsilon,
                    d_follow=driver.d_follow, treiber=driver.delta_v is DeltaV.TREIBER)
 
-    def _interaction(self, v: np.ndarray, s: np.ndarray, v_obstacle: np.ndarray,
-                     sensed: np.ndarray) -> np.ndarray:
-        """s*^2 / (s^2 + eps^2) where ``sensed``, else 0 (Eq. 1's last term)."""
+    def _interaction(self, v: np.ndarray, s: np.ndarray, v_obstacle: np.ndarray) -> np.ndarray:
+        """s*^2 / (s^2 + eps^2) (Eq. 1's last term) for an obstacle at bumper distance ``s``
+        moving at ``v_obstacle``."""
         dv = (v - v_obstacle) if self.treiber else (v_obstacle - v)
         dynamic = np.maximum(0.0, self.tau * v + v * dv / (2.0 * math.sqrt(self.u_max
                                                                          * self.u_min)))
         s_star = self.s0 + dynamic
-        s_fin = np.where(sensed, s, 0.0)  # keeps inf out of the arithmetic
-        term = s_star * s_star / (s_fin * s_fin + self.epsilon ** 2)
-        return np.where(sensed, term, 0.0)
+        return s_star * s_star / (s * s + self.epsilon ** 2)
 
     def accelerations(self, v, gap, v_leader, to_line, stop) -> np.ndarray:
         """[m/s^2] each vehicle's acceleration.
@@ -83,11 +81,19 @@ class PaperIDM:
         gap = np.asarray(gap, dtype=float)
         to_line = np.asarray(to_line, dtype=float)
         free = 1.0 - (v / self.v_bar) ** self.delta
-        leader = self._interaction(v, gap, np.asarray(v_leader, dtype=float),
-                                   gap <= self.d_follow)
-        red = self._interaction(v, to_line, np.zeros_like(v),
-                                np.asarray(stop, dtype=bool) & (to_line <= self.d_follow))
-        return self.u_max * (free - np.maximum(leader, red))
+        # Who senses a leader, who a red line (a standing obstacle), both within d_follow:
+        # the terms of the few that do are computed together, for the leaders and then
+        # the lines; where both are sensed the nearer obstacle, the larger term, governs.
+        lead = (gap <= self.d_follow).nonzero()[0]
+        line = (np.asarray(stop, dtype=bool) & (to_line <= self.d_follow)).nonzero()[0]
+        interaction = np.zeros(v.shape)
+        if len(lead) or len(line):
+            term = self._interaction(
+                v[np.concatenate((lead, line))], np.concatenate((gap[lead], to_line[line])),
+                np.concatenate((np.asarray(v_leader, dtype=float)[lead], np.zeros(len(line)))))
+            interaction[lead] = term[:len(lead)]
+            interaction[line] = np.maximum(interaction[line], term[len(lead):])
+        return self.u_max * (free - interaction)
 
     def speeds(self, v, gap, v_leader, to_line, stop, dt: float) -> np.ndarray:
         """[m/s] the speeds to command for the next step of ``dt`` [s]: v + a dt, >= 0."""
@@ -104,10 +110,18 @@ class AmberRule:
         self.d_follow = d_follow
         self._previous: dict[int, str] = {}
         self._go: dict[int, frozenset[str]] = {}
+        self._last: tuple = (None, None, None)  # the last call's vehicles, arms and mask
 
     def stop_mask(self, state: dict[int, str], vehicles, arms, to_line) -> np.ndarray:
         """For each vehicle (ids, arm of its approach, distance to the line): True if its
-        light is red to it now. ``state`` maps each arm to its light: 'G'/'g', 'y' or 'r'."""
+        light is red to it now. ``state`` maps each arm to its light: 'G'/'g', 'y' or 'r'
+        (an arm it does not list is green). Called again with the same light and the very
+        same ``vehicles`` and ``arms`` objects (no light changed, no vehicle came or left),
+        the mask is the last one: no amber starts, and who goes through one is latched."""
+        last_vehicles, last_arms, last_stop = self._last
+        if state == self._previous and vehicles is last_vehicles and arms is last_arms:
+            return last_stop.copy()
+        given = arms
         arms = np.asarray(arms)
         to_line = np.asarray(to_line, dtype=float)
         for arm, ch in state.items():
@@ -118,7 +132,12 @@ class AmberRule:
                 self._go.pop(arm, None)
         self._previous = dict(state)
         stop = np.zeros(len(vehicles), dtype=bool)
-        for i, (vid, arm) in enumerate(zip(vehicles, arms)):
-            ch = state.get(int(arm), "G")
-            stop[i] = ch == "r" or (ch == "y" and vid not in self._go.get(int(arm), ()))
+        for arm, ch in state.items():
+            if ch == "r":
+                stop |= arms == arm
+            elif ch == "y":
+                mine = np.flatnonzero(arms == arm)
+                go = self._go.get(arm, frozenset())
+                stop[[i for i in mine.tolist() if vehicles[i] not in go]] = True
+        self._last = (vehicles, given, stop.copy())
         return stop
