@@ -166,26 +166,29 @@ class Fleet:
         every AV that stops being driven). ``light(lane, time)`` is the committed signal
         plan's state character for the lane at that time (for the red guard)."""
         out: dict[str, float] = {}
+        avs, line, d_follow = self.avs, self.control_zone, self.d_follow
         for vid, r in readings.items():
-            st = self.avs[vid]
-            if st.mode not in DRIVEN:
+            st = avs[vid]
+            mode = st.mode
+            if mode not in DRIVEN:
                 continue
-            if r.pos >= self.control_zone and st.mode is not Mode.REGAIN:
+            if r.pos >= line and mode is not Mode.REGAIN:
                 self._set(st, Mode.REGAIN)
-            if st.mode is Mode.REGAIN:
+                mode = Mode.REGAIN
+            if mode is Mode.REGAIN:
                 if (self.regain_accel == 0.0 or r.speed >= self.v_max - 1e-6
-                        or r.gap <= self.d_follow):
+                        or r.gap <= d_follow):
                     self._set(st, Mode.CROSSED)  # SUMO's IDM from here on
                     out[vid] = -1.0
                 else:
                     out[vid] = min(self.v_max, r.speed + self.regain_accel * dt)
-            elif r.gap <= self.d_follow:
-                if st.mode is Mode.HOLD:
+            elif r.gap <= d_follow:
+                if mode is Mode.HOLD:
                     self._set(st, Mode.FREE)
                 else:
                     self._fall_back(st)
                 out[vid] = -1.0
-            elif st.mode is Mode.GREEN and t > st.plan.t_end + self.late_tolerance:
+            elif mode is Mode.GREEN and t > st.plan.t_end + self.late_tolerance:
                 # The plan ran out short of the line: SUMO's safe speed held the AV behind
                 # a slower vehicle. The plan expires and the AV follows IDM from here on
                 # (measured: letting it plan again cost 16 % of the throughput, see README).
@@ -193,7 +196,7 @@ class Fleet:
                 self._fall_back(st)
                 out[vid] = -1.0
             else:
-                v = st.hold_speed if st.mode is Mode.HOLD else max(0.0, st.plan.speed_now(t))
+                v = st.hold_speed if mode is Mode.HOLD else max(0.0, st.plan.speed_now(t))
                 if self._would_run_red(r, v, t, light, dt):
                     # red guard: at this speed the AV would reach the line on red and could
                     # not stop any later; SUMO's full checks take over while it still can

@@ -277,7 +277,8 @@ class ControlLoop:
             speed = f.speed.tolist()
             speeds = [speed[i] for _, i in found]
         arm, x, gap = f.arm.tolist(), f.x.tolist(), f.gap.tolist()
-        return [AVReading(vid, arm[i], x[i], v, gap[i]) for (vid, i), v in zip(found, speeds)]
+        make = AVReading._make
+        return [make((vid, arm[i], x[i], v, gap[i])) for (vid, i), v in zip(found, speeds)]
 
     def _broadcast(self, block: Block, t_k: float) -> None:
         """Block k's decision for block k + d_a, heard by the AVs that may plan."""

@@ -9,7 +9,8 @@ position order) and one getter per vehicle and variable. Measured against subscr
 acceleration made SUMO's own step 2x slower (3.99 s against ~2.0 s: SUMO builds every
 result at every step) and reading them back cost another 1.1 s. The per-step calls go
 straight to libsumo's compiled functions (``_libsumo.vehicle_getSpeed`` ...): libsumo's
-Python wrappers only forward to them and cost as much again (0.13 against 0.26 us a call).
+Python wrappers only forward to them (measured in a loop: 0.15 against 0.18 us a call;
+right after SUMO's step, with cold caches, a getter costs ~0.25 us).
 """
 
 from __future__ import annotations
