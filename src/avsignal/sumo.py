@@ -15,6 +15,7 @@ right after SUMO's step, with cold caches, a getter costs ~0.25 us).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -152,6 +153,10 @@ class Sumo:
         self._collisions = call("simulation", "getCollisions")
         self._tls_state = call("trafficlight", "getRedYellowGreenState")
         self._listed: tuple = ((), [], [], np.empty(0, dtype=np.int64))  # lanes, lists, ids, lane
+        # SUMO's step as it holds it (whole milliseconds), and the last speeds read: the
+        # step they were read after, the vehicles, the speeds, the accelerations
+        self._ts = int(run.step * 1000.0 + 0.5) / 1000.0
+        self._read: tuple = (-2, [], np.empty(0), np.empty(0))
 
     # --- stepping -------------------------------------------------------------------------
     def step(self) -> None:
@@ -177,9 +182,37 @@ class Sumo:
             lane = np.repeat(np.arange(len(lanes)), [len(p) for p in per_lane])
             self._listed = (tuple(lanes), per_lane, ids, lane)
         n = len(ids)
-        speed = (np.fromiter(map(self._speed, ids), float, n) if speeds else np.zeros(n))
-        return Snapshot(ids=ids, lane=lane, pos=np.fromiter(map(self._pos, ids), float, n),
-                        speed=speed, accel=np.fromiter(map(self._accel, ids), float, n))
+        pos = np.fromiter(map(self._pos, ids), float, n)
+        if not speeds:
+            return Snapshot(ids=ids, lane=lane, pos=pos, speed=np.zeros(n),
+                            accel=np.fromiter(map(self._accel, ids), float, n))
+        speed = np.fromiter(map(self._speed, ids), float, n)
+        return Snapshot(ids=ids, lane=lane, pos=pos, speed=speed,
+                        accel=self._accelerations(ids, speed))
+
+    def _accelerations(self, ids: list[str], speed: np.ndarray) -> np.ndarray:
+        """SUMO's acceleration in the last step of each of ``ids`` (now at ``speed``).
+
+        SUMO sets it to (v - v_before) / T_S when it moves a vehicle (MSVehicle::updateState,
+        Euler and ballistic alike), so for the vehicles whose speed was read right after
+        the step before, it is that difference, to the bit (tests/test_sumo.py checks it);
+        only the others' is read (one getter per vehicle saved where speeds are read)."""
+        steps, before_ids, before, accel = self._read
+        n = len(ids)
+        if steps == self.steps and before_ids is ids:  # read again after the same step
+            return accel
+        if steps != self.steps - 1:
+            accel = np.fromiter(map(self._accel, ids), float, n)
+        elif before_ids is ids:
+            accel = (speed - before) / self._ts
+        else:
+            known = dict(zip(before_ids, before.tolist()))
+            accel = (speed - np.fromiter((known.get(v, math.nan) for v in ids), float, n)
+                     ) / self._ts
+            for i in np.isnan(accel).nonzero()[0].tolist():  # inserted in the last step
+                accel[i] = self._accel(ids[i])
+        self._read = (self.steps, ids, speed, accel)
+        return accel
 
     def speeds(self, vids: Iterable[str]) -> list[float]:
         """[m/s] the vehicles' speeds after the last step."""
