@@ -10,12 +10,14 @@ from avsignal.controllers import make_controller
 from avsignal.loop import ControlLoop
 
 
-@pytest.mark.parametrize("name,integration", [("paper-50av", Integration.EULER),
-                                              ("hdv", Integration.BALLISTIC)])
-def test_accelerations_from_speeds_are_sumos_to_the_bit(tmp_path, name, integration):
-    """Where speeds are read, a vehicle's acceleration is the difference of its speeds over
-    the step; it must be the value SUMO reports, exactly (the runs' u^2 and braking counts
-    are built on it)."""
+@pytest.mark.parametrize("name,integration", [("hdv", Integration.EULER),
+                                              ("paper-50av", Integration.EULER),
+                                              ("50av", Integration.BALLISTIC)])
+def test_positions_and_accelerations_from_speeds_are_sumos_to_the_bit(tmp_path, name,
+                                                                      integration):
+    """The snapshot reads speeds and derives accelerations and (Euler) positions from the
+    snapshot one step before: they must be the values SUMO reports, exactly (the runs'
+    gaps, zones, u^2 and braking counts are built on them)."""
     sc = scenario(name)
     sc = replace(sc, driver=replace(sc.driver, integration=integration))
     loop = ControlLoop(sc, seed=4, duration=150.0, work_dir=tmp_path, outputs=False)
@@ -25,8 +27,11 @@ def test_accelerations_from_speeds_are_sumos_to_the_bit(tmp_path, name, integrat
     def step_and_compare():
         nonlocal checked
         step()
-        snap = loop.sim.snapshot(lanes, speeds=True)
-        for vid, a in zip(snap.ids, snap.accel.tolist()):
+        snap = loop.sim.snapshot(lanes)
+        for vid, x, v, a in zip(snap.ids, snap.pos.tolist(), snap.speed.tolist(),
+                                snap.accel.tolist()):
+            assert x == libsumo.vehicle.getLanePosition(vid), vid
+            assert v == libsumo.vehicle.getSpeed(vid), vid
             assert a == libsumo.vehicle.getAcceleration(vid), vid
             checked += 1
 

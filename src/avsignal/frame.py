@@ -106,7 +106,7 @@ class Frame:
     arm: np.ndarray  # 1..4: the vehicle's approach
     zone: np.ndarray  # CZ, BOX or EZ
     x: np.ndarray  # [m] front bumper along the route, from the CZ entry
-    speed: np.ndarray  # [m/s] (zeros unless the snapshot read them)
+    speed: np.ndarray  # [m/s]
     accel: np.ndarray  # [m/s^2] SUMO's, in the last step
     gap: np.ndarray  # [m] bumper-to-bumper gap to the vehicle ahead on its arm (inf: none)
     layout: Layout = field(repr=False, compare=False)
@@ -116,7 +116,7 @@ class Frame:
 
     @cached_property
     def v_leader(self) -> np.ndarray:
-        """[m/s] the speed of the vehicle ahead on its arm (0 where none; as ``speed``)."""
+        """[m/s] the speed of the vehicle ahead on its arm (0 where none)."""
         f = self.layout.follower
         v = np.zeros(len(self.ids))
         v[f] = self.speed[f + 1]

@@ -264,21 +264,15 @@ class ControlLoop:
 
     def _av_readings(self, vids: list[str]) -> list[AVReading]:
         """Plain readings of AVs for the fleet (position from the CZ entry), from the frame
-        of the last step. SUMO's world reads no speeds at every step (only the paper's IDM
-        needs every vehicle's): the AVs' own are read here, unchanged since that step."""
+        of the last step."""
         f = self._frame
         if not vids:
             return []
         row = f.index
-        found = [(vid, row[vid]) for vid in vids if vid in row]
-        if self._paper is None:
-            speeds = self.sim.speeds([vid for vid, _ in found])
-        else:
-            speed = f.speed.tolist()
-            speeds = [speed[i] for _, i in found]
-        arm, x, gap = f.arm.tolist(), f.x.tolist(), f.gap.tolist()
+        arm, x, speed, gap = f.arm.tolist(), f.x.tolist(), f.speed.tolist(), f.gap.tolist()
         make = AVReading._make
-        return [make((vid, arm[i], x[i], v, gap[i])) for (vid, i), v in zip(found, speeds)]
+        return [make((vid, arm[i], x[i], speed[i], gap[i]))
+                for vid in vids if (i := row.get(vid)) is not None]
 
     def _broadcast(self, block: Block, t_k: float) -> None:
         """Block k's decision for block k + d_a, heard by the AVs that may plan."""
@@ -414,7 +408,6 @@ class ControlLoop:
         fleet, paper = self.fleet, self._paper is not None
         length = self.scenario.driver.length
         lane_ids = self._lanes.lanes
-        speeds = paper  # the paper's IDM reads every speed (the fleet: see _av_readings)
         frames = frame_mod.Frames(self._lanes, length)
         red_of: dict[str, np.ndarray] = {}  # per state: red[arm] for the tally
         state = None  # the light as the last step left it (the block's program is new)
@@ -449,7 +442,7 @@ class ControlLoop:
                 if fleet is not None:
                     fleet.leave(vid)
                     self._running_avs.discard(vid)
-            f = self._frame = frames.build(sim.snapshot(lane_ids, speeds))
+            f = self._frame = frames.build(sim.snapshot(lane_ids))
             running = len(f)
             self.max_in_system = max(self.max_in_system, running)
             # Arrivals due but not inserted; those waiting while N_max vehicles are inside

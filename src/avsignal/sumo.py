@@ -2,20 +2,20 @@
 
 The loop runs on libsumo (about 1 us a call, in process); traci (a socket, about 100 us
 a call) is used only to drive sumo-gui. Everything returned is plain Python data.
-Per step the loop reads every vehicle's position and acceleration (and speed where it
-needs them) with :meth:`Sumo.snapshot`: the lanes' vehicle lists (one call a lane, in
-position order) and one getter per vehicle and variable. Measured against subscriptions
-(hdv, 1800 s, 0.1 s steps): subscribing every vehicle to lane, position, speed and
-acceleration made SUMO's own step 2x slower (3.99 s against ~2.0 s: SUMO builds every
-result at every step) and reading them back cost another 1.1 s. The per-step calls go
-straight to libsumo's compiled functions (``_libsumo.vehicle_getSpeed`` ...): libsumo's
-Python wrappers only forward to them (measured in a loop: 0.15 against 0.18 us a call;
-right after SUMO's step, with cold caches, a getter costs ~0.25 us).
+Per step the loop reads every vehicle's position, speed and acceleration with
+:meth:`Sumo.snapshot`: the lanes' vehicle lists (one call a lane, in position order) and
+one getter per vehicle for its speed; its acceleration and position follow from the
+speeds (see :meth:`Sumo.snapshot`). Measured against subscriptions (hdv, 1800 s, 0.1 s
+steps): subscribing every vehicle to lane, position, speed and acceleration made SUMO's
+own step 2x slower (3.99 s against ~2.0 s: SUMO builds every result at every step) and
+reading them back cost another 1.1 s. The per-step calls go straight to libsumo's
+compiled functions (``_libsumo.vehicle_getSpeed`` ...): libsumo's Python wrappers only
+forward to them (measured in a loop: 0.15 against 0.18 us a call; right after SUMO's step,
+with cold caches, a getter costs ~0.25 us).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,7 +52,7 @@ class Snapshot:
     ids: list[str]
     lane: np.ndarray  # index into the lanes asked for
     pos: np.ndarray  # [m] front bumper position on that lane
-    speed: np.ndarray  # [m/s] (zeros unless asked for)
+    speed: np.ndarray  # [m/s]
     accel: np.ndarray  # [m/s^2] acceleration in the last step (SUMO's)
 
     @classmethod
@@ -153,10 +153,11 @@ class Sumo:
         self._collisions = call("simulation", "getCollisions")
         self._tls_state = call("trafficlight", "getRedYellowGreenState")
         self._listed: tuple = ((), [], [], np.empty(0, dtype=np.int64))  # lanes, lists, ids, lane
-        # SUMO's step as it holds it (whole milliseconds), and the last speeds read: the
-        # step they were read after, the vehicles, the speeds, the accelerations
+        # SUMO's step as it holds it (whole milliseconds); the last snapshot, the step it
+        # was taken after and its lanes; those lanes' lengths and successors
         self._ts = int(run.step * 1000.0 + 0.5) / 1000.0
-        self._read: tuple = (-2, [], np.empty(0), np.empty(0))
+        self._last: tuple = (-2, (), Snapshot.empty())
+        self._lanes: tuple = ((), np.empty(0), np.empty(0, dtype=np.int64))
 
     # --- stepping -------------------------------------------------------------------------
     def step(self) -> None:
@@ -172,51 +173,85 @@ class Sumo:
         """Vehicles that left the network in the last step."""
         return self._arrived()
 
-    def snapshot(self, lanes: Sequence[str], speeds: bool = True) -> Snapshot:
-        """Every vehicle on ``lanes``: its lane, position, acceleration and, if ``speeds``,
-        its speed. SUMO lists a lane's vehicles from the back to the front."""
+    def snapshot(self, lanes: Sequence[str]) -> Snapshot:
+        """Every vehicle on ``lanes``: its lane, position, speed and acceleration. SUMO
+        lists a lane's vehicles from the back to the front.
+
+        Only the speeds are read for every vehicle. When SUMO moves a vehicle it sets
+        a = (v - v_before) / T_S and, with Euler's step (its default), advances it by
+        v T_S, less the length of the lane it left (MSVehicle::updateState and
+        executeMove): for a vehicle of the snapshot one step before, acceleration and
+        position are those sums, to the bit (tests/test_sumo.py checks them against
+        SUMO's getters). Vehicles inserted in the last step, and positions under the
+        ballistic step, are read."""
+        lanes = tuple(lanes)
         per_lane = list(map(self._lane_ids, lanes))
         asked, listed, ids, lane = self._listed
-        if per_lane != listed or tuple(lanes) != asked:  # a vehicle came, left, changed lanes
+        if per_lane != listed or lanes != asked:  # a vehicle came, left or changed lanes
             ids = [v for p in per_lane for v in p]
             lane = np.repeat(np.arange(len(lanes)), [len(p) for p in per_lane])
-            self._listed = (tuple(lanes), per_lane, ids, lane)
+            self._listed = (lanes, per_lane, ids, lane)
+        steps, last_lanes, last = self._last
+        if steps == self.steps and last.ids is ids and last_lanes == lanes:
+            return last  # taken again after the same step
         n = len(ids)
-        pos = np.fromiter(map(self._pos, ids), float, n)
-        if not speeds:
-            return Snapshot(ids=ids, lane=lane, pos=pos, speed=np.zeros(n),
-                            accel=np.fromiter(map(self._accel, ids), float, n))
         speed = np.fromiter(map(self._speed, ids), float, n)
-        return Snapshot(ids=ids, lane=lane, pos=pos, speed=speed,
-                        accel=self._accelerations(ids, speed))
-
-    def _accelerations(self, ids: list[str], speed: np.ndarray) -> np.ndarray:
-        """SUMO's acceleration in the last step of each of ``ids`` (now at ``speed``).
-
-        SUMO sets it to (v - v_before) / T_S when it moves a vehicle (MSVehicle::updateState,
-        Euler and ballistic alike), so for the vehicles whose speed was read right after
-        the step before, it is that difference, to the bit (tests/test_sumo.py checks it);
-        only the others' is read (one getter per vehicle saved where speeds are read)."""
-        steps, before_ids, before, accel = self._read
-        n = len(ids)
-        if steps == self.steps and before_ids is ids:  # read again after the same step
-            return accel
-        if steps != self.steps - 1:
-            accel = np.fromiter(map(self._accel, ids), float, n)
-        elif before_ids is ids:
-            accel = (speed - before) / self._ts
+        if steps != self.steps - 1 or last_lanes != lanes or not len(last.ids):
+            snap = Snapshot(ids, lane, np.fromiter(map(self._pos, ids), float, n), speed,
+                            np.fromiter(map(self._accel, ids), float, n))
+        elif last.ids is ids:  # nobody came, left or changed lanes
+            snap = Snapshot(ids, lane, self._advanced(ids, last.pos, speed), speed,
+                            (speed - last.speed) / self._ts)
         else:
-            known = dict(zip(before_ids, before.tolist()))
-            accel = (speed - np.fromiter((known.get(v, math.nan) for v in ids), float, n)
-                     ) / self._ts
-            for i in np.isnan(accel).nonzero()[0].tolist():  # inserted in the last step
-                accel[i] = self._accel(ids[i])
-        self._read = (self.steps, ids, speed, accel)
-        return accel
+            snap = self._followed(lanes, last, ids, lane, speed)
+        self._last = (self.steps, lanes, snap)
+        return snap
 
-    def speeds(self, vids: Iterable[str]) -> list[float]:
-        """[m/s] the vehicles' speeds after the last step."""
-        return list(map(self._speed, vids))
+    def _advanced(self, ids: list[str], pos: np.ndarray, speed: np.ndarray) -> np.ndarray:
+        """[m] the positions ``pos`` of ``ids`` a step on at ``speed``, on the same lanes
+        (Euler's step; the ballistic one's are read)."""
+        if self.run.ballistic:
+            return np.fromiter(map(self._pos, ids), float, len(ids))
+        return pos + speed * self._ts
+
+    def _followed(self, lanes: tuple[str, ...], last: Snapshot, ids: list[str],
+                  lane: np.ndarray, speed: np.ndarray) -> Snapshot:
+        """The snapshot of ``ids`` on ``lanes`` one step after ``last``, where vehicles
+        came, left or moved onto the next lane."""
+        n = len(ids)
+        row = {vid: i for i, vid in enumerate(last.ids)}
+        before = np.fromiter((row.get(v, -1) for v in ids), np.int64, n)
+        new = before < 0
+        before[new] = 0  # (any row: replaced below)
+        accel = (speed - last.speed[before]) / self._ts
+        lengths, successor = self._lane_geometry(lanes)
+        was = last.lane[before]
+        moved = lane != was
+        if self.run.ballistic:
+            pos = np.fromiter(map(self._pos, ids), float, n)
+        else:
+            pos = last.pos[before] + speed * self._ts
+            pos[moved] -= lengths[was[moved]]
+        # inserted in the last step, or somewhere else than on the next lane: read
+        for i in (new | (moved & (lane != successor[was]))).nonzero()[0].tolist():
+            vid = ids[i]
+            pos[i], accel[i] = self._pos(vid), self._accel(vid)
+        return Snapshot(ids, lane, pos, speed, accel)
+
+    def _lane_geometry(self, lanes: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """[m] each lane's length as SUMO holds it, and the row of the lane it leads to
+        among ``lanes`` (-1: none of them; an internal lane is the next of a lane that
+        has one)."""
+        if self._lanes[0] != lanes:
+            row = {ln: k for k, ln in enumerate(lanes)}
+            lane = self._api.lane
+            successor = []
+            for ln in lanes:
+                nxt = [lk[4] or lk[0] for lk in lane.getLinks(ln)]  # via, else the lane
+                successor.append(row.get(nxt[0], -1) if len(nxt) == 1 else -1)
+            self._lanes = (lanes, np.array([lane.getLength(ln) for ln in lanes]),
+                           np.array(successor, dtype=np.int64))
+        return self._lanes[1], self._lanes[2]
 
     def set_speeds(self, vids: Iterable[str], speeds: Iterable[float]) -> None:
         """:meth:`set_speed` for many vehicles."""
