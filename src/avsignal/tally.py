@@ -52,7 +52,9 @@ class Tally:
         self.min_accel = [0.0] * len(VTYPES)
         self.min_gap = [math.inf] * len(VTYPES)
         self._vtypes = sorted({int(k) for k in self.vtype})
-        self._bars = [0.0, math.inf]  # a step below these may set a record (the mildest)
+        # the mildest record of the vtypes scheduled, of each: only a step whose harshest
+        # braking (smallest gap) is below it can set a record
+        self._bars = [0.0, math.inf]
         self._ids: list[str] = []
         self._rows = np.empty(0, dtype=np.int64)
         # the rows and zones of the last step, and while they stay the same objects (nobody
