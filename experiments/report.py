@@ -118,7 +118,8 @@ def load_runs(out: Path, proto, studies) -> pd.DataFrame:
                 summ = json.loads((d / "summary.json").read_text())
                 row = {"study": s.name, "controller": c, "seed": seed, "dir": str(d),
                        "wall [s]": summ["wall_seconds"],
-                       "n_max share": _n_max_share(d, summ)}
+                       "n_max share": _n_max_share(d, summ),
+                       "switch share": _switch_share(d)}
                 row.update({k: _num(f(summ)) for k, (f, _) in METRICS.items()})
                 rows.append(row)
     return pd.DataFrame(rows)
@@ -129,6 +130,11 @@ def _n_max_share(d: Path, summ: dict) -> float:
     blocks = pd.read_csv(d / "blocks.csv")
     n_max = json.loads((d / "config.json").read_text())["scenario"]["demand"]["n_max"]
     return float((blocks["in_system"] >= n_max).mean())
+
+
+def _switch_share(d: Path) -> float:
+    """Share of blocks that opened with amber (the pair changed): 1 for alternation."""
+    return float(pd.read_csv(d / "blocks.csv")["amber"].mean())
 
 
 def vehicles(runs: pd.DataFrame, study: str, controller: str) -> pd.DataFrame:
@@ -552,9 +558,11 @@ def per_seed_table(runs: pd.DataFrame, study: str) -> str:
         q, f = r.loc["qlearning"], r.loc["fixed"]
         rows.append([study, seed, _fmt(q["waiting [s]"], 1), _fmt(f["waiting [s]"], 1),
                      "yes" if q["waiting [s]"] < f["waiting [s]"] else "no",
-                     _fmt(q["delay [s]"], 1), _fmt(f["delay [s]"], 1)])
+                     _fmt(q["delay [s]"], 1), _fmt(f["delay [s]"], 1),
+                     _fmt(100 * q["switch share"], 0)])
     return _md_table(["scenario", "seed", "qlearning waiting [s]", "fixed waiting [s]",
-                      "qlearning wins", "qlearning delay [s]", "fixed delay [s]"], rows)
+                      "qlearning wins", "qlearning delay [s]", "fixed delay [s]",
+                      "qlearning switches [% of blocks; fixed: 100]"], rows)
 
 
 def _pipeline_line(out: Path, proto, pipeline: dict | None) -> str:
@@ -770,7 +778,14 @@ The paper's world:
 
 ## Does the trained policy beat fixed time?
 
-Seed by seed, all vehicles counted (those still inside with their wait so far):
+Seed by seed, all vehicles counted (those still inside with their wait so far). Why
+alternation is hard to beat here: with 15 s blocks the shortest cycle is 30 s (each pair
+green one block, 3 s of amber at each change), and in the paper's world it is also about
+Webster's optimal cycle, C0 = (1.5 L + 5) / (1 − Y) = 28 s, with L = 6 s lost per cycle
+(two ambers) and Y = 2 × 450 / 1800 = 0.5 (a lane discharges ~1800 veh/h of green: ~720
+veh/h under 12 s of green in 30). A controller that decides d_a = 2 blocks ahead can beat
+it only by skipping a switch at the right moments; every skipped switch makes a 45 s or
+longer cycle. The switch share says how far the greedy policy is from alternation:
 
 {per_seed_table(runs, "paper-50av")}
 
