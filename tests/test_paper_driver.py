@@ -124,3 +124,12 @@ def test_amber_rule_matches_the_rule_vehicle_by_vehicle():
                     for v, a in zip(ids, arms)]
         assert list(rule.stop_mask(light, ids, arms, to_line)) == expected
         previous = dict(light)
+
+
+def test_a_crossing_vehicle_in_the_box_holds_the_other_pair():
+    from avsignal.paper_driver import crossing_in_box
+
+    arm = np.array([1, 2, 3, 4, 2])
+    in_box = np.array([False, True, False, False, False])  # a vehicle of arm 2 is inside
+    assert list(crossing_in_box(arm, in_box)) == [True, False, True, False, False]
+    assert not crossing_in_box(arm, np.zeros(5, dtype=bool)).any()

@@ -344,6 +344,11 @@ class Driver:
     # the scale of s0; 0 is the plain IDM term
     epsilon: float = bounded(1.6, 0.0, 10.0, "m")
     delta_v: DeltaV = DeltaV.PAPER  # paper | treiber: sign of Delta v in s*
+    # not in the paper: a vehicle (AVs on a plan included) does not enter the box while a
+    # vehicle of the crossing pair is still inside it (felt like a red line, within
+    # d_follow). The paper's point vehicles clear the box within the amber; SUMO's, let go
+    # by the amber rule from a standstill, need ~5 s. false: the paper's rule alone
+    box_yield: bool = True
     # --- both worlds ---
     integration: Integration = Integration.EULER  # euler | ballistic (SUMO's step method)
     insertion: Insertion = Insertion.WORLD  # world | full | overlap

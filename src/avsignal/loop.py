@@ -23,7 +23,7 @@ from avsignal import network
 from avsignal.config import AVMode, Integration, Pair, Scenario, check_seed, run_blocks
 from avsignal.files import atomic_write
 from avsignal.fleet import AVReading, Fleet
-from avsignal.paper_driver import AmberRule, PaperIDM
+from avsignal.paper_driver import AmberRule, PaperIDM, crossing_in_box
 from avsignal.planner import Planner
 from avsignal.signal import (
     Block,
@@ -137,6 +137,7 @@ class RunResult:
     tripinfo: Path | None
     fleet: Fleet | None = None
     plausibility: dict | None = None  # per vtype: peak decel, steps beyond it, min gap
+    box_yields: int = 0  # paper world: vehicle-steps held at the line by the box rule
 
 
 class ControlLoop:
@@ -231,6 +232,7 @@ class ControlLoop:
                            d.decel, d.emergency_decel)
         self._paper = PaperIDM.from_driver(d, sc.geometry.v_max) if d.paper else None
         self._amber = AmberRule(d.d_follow)
+        self.box_yields = 0  # vehicle-steps held at the line by a crossing vehicle in the box
         self.fleet = self._make_fleet()
         self._av_speed = {a.vehicle: a.speed for a in self.arrivals if a.vtype == "av"}
         self.schedule = SignalSchedule(t)
@@ -319,13 +321,26 @@ class ControlLoop:
             return
         light = {j: state[j - 1] for j in ARMS}
         stop = self._amber.stop_mask(light, f.ids, f.arm, f.to_line)
+        yielding = None
+        if self.scenario.driver.box_yield and (f.zone == frame_mod.BOX).any():
+            # a crossing vehicle still in the box is a standing obstacle at the line
+            yielding = (crossing_in_box(f.arm, f.zone == frame_mod.BOX)
+                        & (f.to_line <= self.scenario.driver.d_follow) & ~stop)
+            if yielding.any():
+                stop = stop | yielding
+            else:
+                yielding = None
         v = self._paper.speeds(f.speed, f.gap, f.v_leader, f.to_line, stop,
                                self.scenario.timing.step)
+        if yielding is not None:
+            self.box_yields += int(yielding.sum())
         if commands:
             row = f.index
             for vid, cmd in commands.items():
                 if cmd >= 0.0 and vid in row:
-                    v[row[vid]] = cmd
+                    i = row[vid]
+                    # a planned AV yields to a crossing vehicle in the box as well
+                    v[i] = min(cmd, v[i]) if yielding is not None and yielding[i] else cmd
         self.sim.set_speeds(f.ids, v.tolist())
 
     @property
@@ -492,7 +507,8 @@ class ControlLoop:
             duration=self.duration, blocks=self.blocks, vehicles=self.vehicles,
             monitor=self.monitor, collisions=self.collisions, max_in_system=self.max_in_system,
             wall_seconds=time.perf_counter() - self._wall0, steps=steps,
-            tripinfo=self.tripinfo_path, fleet=self.fleet, plausibility=t.summary())
+            tripinfo=self.tripinfo_path, fleet=self.fleet, plausibility=t.summary(),
+            box_yields=self.box_yields)
 
 
 def run(loop: ControlLoop, controller: Controller, progress: bool = False) -> RunResult:

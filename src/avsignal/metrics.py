@@ -274,6 +274,9 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
         "plausibility": result.plausibility,
         "safety": {
             "collisions": len(result.collisions),
+            # the paper's world: vehicle-steps held at the line while a crossing vehicle
+            # was still in the box (driver.box_yield)
+            "box_yield_steps": result.box_yields,
             "conflicting_green_steps": result.monitor.conflict_steps,
             "amber_violations": result.monitor.amber_violations,
             "plan_mismatch_steps": result.monitor.mismatch_steps,

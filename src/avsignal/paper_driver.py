@@ -101,6 +101,21 @@ class PaperIDM:
         return np.maximum(0.0, np.asarray(v, dtype=float) + a * dt)
 
 
+def crossing_in_box(arm, in_box) -> np.ndarray:
+    """Per vehicle: a vehicle of the crossing pair is inside the box now. Arms 1, 3 and
+    2, 4 are the two pairs that share a green (``arm % 2`` tells them apart).
+
+    Not in the paper, whose point vehicles clear the box within the amber: in SUMO a
+    vehicle that the amber rule lets go from a standstill at the line needs ~5 s to clear
+    the 30 m box (from rest at u_max = 2.6 m/s^2), longer than the 3 s amber, and one that
+    enters the conflicting green at speed hits it (measured: 1 collision in 25 paper-world
+    hours of Q-learning without this rule)."""
+    pair = np.asarray(arm) % 2
+    busy = np.zeros(2, dtype=bool)
+    busy[pair[np.asarray(in_box, dtype=bool)]] = True
+    return busy[1 - pair]
+
+
 class AmberRule:
     """Which vehicles may go through an amber: those within ``d_follow`` of the line at
     its onset. Every other vehicle treats the amber as red (Section II-B, last paragraph).
