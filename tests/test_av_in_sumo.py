@@ -119,3 +119,20 @@ def test_red_guard_keeps_holding_avs_off_a_short_control_zones_red(tmp_path):
     assert s["safety"]["entered_on_red"] == {"av": 0, "hdv": 0}
     assert s["safety"]["collisions"] == 0
     assert s["planner"]["red_guard"] >= 1  # it had to act, and it did
+
+
+def test_paper_world_lone_av_jumps_to_v_max_past_the_line_not_before(tmp_path):
+    """The paper's world: the plan's integral of u^2 over the control zone is the plan's
+    (2 x its cost), and the jump to v_max lands in the trip's integral only."""
+    sc = replace(scenario("paper-50av"), timing=Timing(initial_pending=(24, 24)))
+    arrival = Arrival("1.0000", 1, ENTRY, round(ENTRY / 0.1), "av", 10.0)
+    res = run(ControlLoop(sc, 1, 120.0, tmp_path / "paper-av", arrivals=(arrival,)),
+              Scripted(PLAN))
+    av = vehicles_frame(res).iloc[0]
+    st = res.fleet.avs["1.0000"]
+    assert st.plans == 1 and not st.fell_back and 48.0 <= av["box_enter"] <= 60.0
+    assert av["u2_cz"] == pytest.approx(2 * st.plan.cost, rel=0.05, abs=0.05)
+    v_cross = float(st.plan.speed_at(st.plan.t_end))
+    assert v_cross < 12.0  # it crossed slower than v_max, so there is a jump to count
+    assert av["u2_integral"] - av["u2_cz"] == pytest.approx((13.0 - v_cross) ** 2 / 0.1,
+                                                           rel=0.05)

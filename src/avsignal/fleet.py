@@ -89,6 +89,10 @@ class Fleet:
     late_tolerance: float = 1.0  # [s] a green plan this long over with no crossing expires
     guard_decel: float = 4.5  # [m/s^2] braking the red guard leaves SUMO to stop with
     regain_accel: float = 0.0  # [m/s^2] past the line, regain v_max at this rate (0: IDM)
+    # a green plan past its horizon with the AV still short of the line holds the plan's
+    # terminal speed, so the regain of v_max (the paper's jump) starts past the line, not
+    # in the step that crosses it (set with the jump: the paper's world)
+    hold_to_line: bool = False
     avs: dict[str, AVState] = field(default_factory=dict)
     _driven: set[str] = field(default_factory=set)  # HOLD, GREEN, RED: speed set each step
     _listening: set[str] = field(default_factory=set)  # HOLD, FREE, RED: may plan at t_k
@@ -172,7 +176,10 @@ class Fleet:
             mode = st.mode
             if mode not in DRIVEN:
                 continue
-            if r.pos >= line and mode is not Mode.REGAIN:
+            # past the line: with hold_to_line, once the front bumper is beyond it (at the
+            # line itself the plan's t_cross is reached and its terminal speed still holds)
+            past = r.pos > line if self.hold_to_line else r.pos >= line
+            if past and mode is not Mode.REGAIN:
                 self._set(st, Mode.REGAIN)
                 mode = Mode.REGAIN
             if mode is Mode.REGAIN:
@@ -197,6 +204,8 @@ class Fleet:
                 out[vid] = -1.0
             else:
                 v = st.hold_speed if mode is Mode.HOLD else max(0.0, st.plan.speed_now(t))
+                if self.hold_to_line and mode is Mode.GREEN and t > st.plan.t_end:
+                    v = max(0.0, float(st.plan.speed_at(st.plan.t_end)))
                 if self._would_run_red(r, v, t, light, dt):
                     # red guard: at this speed the AV would reach the line on red and could
                     # not stop any later; SUMO's full checks take over while it still can

@@ -262,7 +262,8 @@ class ControlLoop:
                      v_max=sc.geometry.v_max, control_zone=sc.geometry.control_zone,
                      late_tolerance=sc.avs.late_tolerance, guard_decel=sc.driver.decel,
                      # the paper: v = v_max at once past the line
-                     regain_accel=math.inf if sc.jump_after_line else sc.avs.regain_accel)
+                     regain_accel=math.inf if sc.jump_after_line else sc.avs.regain_accel,
+                     hold_to_line=sc.jump_after_line)
 
     def _av_readings(self, vids: list[str]) -> list[AVReading]:
         """Plain readings of AVs for the fleet (position from the CZ entry), from the frame
