@@ -63,6 +63,7 @@ METRICS = {  # report column -> (function of summary.json, decimals)
     "min gap [m]": (lambda s: _plaus(s, "min_gap", min), 2),
     "collisions": (lambda s: s["safety"]["collisions"], 0),
     "entered on red": (lambda s: sum(s["safety"]["entered_on_red"].values()), 0),
+    "box yield steps": (lambda s: s["safety"].get("box_yield_steps", 0), 0),
     "AV fuel [g]": (lambda s: (s["vtypes"]["av"]["fuel_g"] or {}).get("mean"), 1),
     "HDV fuel [g]": (lambda s: (s["vtypes"]["hdv"]["fuel_g"] or {}).get("mean"), 1),
     "AV CO2 [g]": (lambda s: (s["vtypes"]["av"]["co2_g"] or {}).get("mean"), 0),
@@ -452,11 +453,15 @@ def claims(runs, logs, base: tuple[str, str], label: str) -> tuple[list[list[str
     a_trip = u2_less(trip_av.loc[trip_av["vtype"] == "av", "u2_integral"],
                      trip_av.loc[trip_av["vtype"] == "hdv", "u2_integral"])
     ok = a["ratio"] <= FAR_LESS and a["p"] < ALPHA if math.isfinite(a["ratio"]) else None
+    alone = _num(done_hdv.loc[done_hdv["vtype"] == "hdv", U2].mean())
     out.append(["AVs spend far less integral of u² than HDVs", label, _verdict(ok),
                 f"{av}, control zone: AV mean {a['mean_x']:.2f} vs HDV {a['mean_y']:.2f} "
                 f"(ratio {a['ratio']:.2f}; 'far less' = at most {FAR_LESS}); one-sided "
                 f"Mann-Whitney p = {a['p']:.3g}; over the whole trip AV {a_trip['mean_x']:.2f}"
-                f" vs HDV {a_trip['mean_y']:.2f} (ratio {a_trip['ratio']:.2f}) (Table I)"])
+                f" vs HDV {a_trip['mean_y']:.2f} (ratio {a_trip['ratio']:.2f}); the HDVs of "
+                f"{hdv} (no AVs) spend {alone:.2f}"
+                ", so a ratio met because the HDVs beside AVs spend more is no saving by the "
+                "AVs (Table I)"])
     b = u2_less(done_av.loc[done_av["vtype"] == "hdv", U2],
                 done_hdv.loc[done_hdv["vtype"] == "hdv", U2])
     ok = b["mean_x"] < b["mean_y"] and b["p"] < ALPHA if math.isfinite(b["p"]) else None
@@ -528,12 +533,14 @@ def plausibility_table(runs: pd.DataFrame, studies: list[str]) -> str:
                          _fmt(r["peak decel [m/s²]"].max(), 1),
                          _fmt(r["steps beyond emergencyDecel"].mean(), 0),
                          _fmt(r["min gap [m]"].min(), 2), _fmt(r["collisions"].sum(), 0),
-                         _fmt(r["entered on red"].sum(), 0)])
+                         _fmt(r["entered on red"].sum(), 0),
+                         _fmt(r["box yield steps"].mean(), 0)])
     return _md_table(["scenario", "controller", "served [%]", "blocked arrivals",
                       "N_max binding [% of blocks]", "peak decel [m/s²] (max)",
                       "vehicle-steps beyond emergencyDecel (mean per run)",
                       "min gap [m] (min)", "collisions (all runs)",
-                      "entered on red (all runs)"], rows)
+                      "entered on red (all runs)",
+                      "vehicle-steps held by the box rule (mean per run)"], rows)
 
 
 def claims_table(claim_sets: dict[str, list[list[str]]]) -> str:
@@ -684,7 +691,7 @@ Every claim is decided twice, because the paper's human driver is not SUMO's:
 
 What each world serves and how physical its driving is, per controller over the seeds:
 served = vehicles that left the box over the arrivals scheduled (the last ~35 s of
-arrivals cannot reach it at free flow, so a perfect junction shows ~98 %); peak
+arrivals cannot reach it at free flow, so a perfect junction shows ~99 %); peak
 deceleration of any vehicle (a car brakes at most ~10 m/s²; SUMO's emergencyDecel is
 9 m/s²); min gap = the smallest bumper-to-bumper gap to the vehicle ahead on the same arm.
 
@@ -723,7 +730,8 @@ The paper's world:
 Under fixed time in the paper's world (mean / median over the control zone). A stop within
 one step adds v² / T_S, so the integral grows as the step shrinks; at T_S = 0.5 s vehicles
 step over the 5 m sensing window and collide, so {scenarios['paper-50av-coarse'].timing.step} s
-is the coarsest step measured clean. The paper's Table I is matched at 0.1 s.
+is the coarsest step measured clean. Of Table I, only the all-HDV mean is matched, at
+0.1 s; its medians, modes and the 50 % AV rows are not at any step.
 
 {_step_sensitivity(runs, scenarios)}
 
@@ -885,7 +893,14 @@ DEVIATIONS = """\
     paper's printed sign (v_leader − v_i; Treiber's sign is measured above); insertion
     checks only overlap (`--insertion-checks collision`), as the paper inserts at p = 0 with
     the sampled speed; a collision is a physical overlap (`--collision.mingap-factor 0`),
-    since the paper's queues rest at sqrt(s0² − ε²) = 1.2 m, closer than s0.
+    since the paper's queues rest at sqrt(s0² − ε²) = 1.2 m, closer than s0. Two rules
+    not in the paper: a vehicle does not enter the box while a vehicle of the crossing pair
+    is still in it (`driver.box_yield`; felt like a red line within d_follow, planned AVs
+    included): the paper's point vehicles clear the box within the amber, SUMO's let go
+    from a standstill at the line need ~5 s, and without the rule a planned AV hit one
+    (1 collision in 25 Q-learning hours); its vehicle-steps are counted above. And the
+    drivers see the light as the last step left it (SUMO switches a light at the start of
+    a step, so a change is seen 0.1 s late).
   - u_max / u_min (not given) are SUMO's passenger defaults 2.6 / 4.5 m/s² in both (with
     1.0 / 1.5 SUMO's IDM braked at emergencyDecel at amber onsets).
 - **u² integral.** Σ a² T_S over SUMO's realised accelerations, over the control zone
