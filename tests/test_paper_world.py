@@ -10,6 +10,7 @@ from avsignal.config import ConfigError, scenario, scenario_from_dict
 from avsignal.controllers import make_controller
 from avsignal.loop import ControlLoop, run
 from avsignal.runs import simulate
+from helpers import drive_to_end
 
 DURATION = 900.0
 
@@ -47,13 +48,7 @@ def test_sumo_realises_the_commanded_speeds(tmp_path):
                 checked += 1
 
     loop.sim.step = step_and_compare
-    try:
-        ctrl = make_controller("fixed", scenario("paper-50av"))
-        obs = loop.observation
-        while not loop.done:
-            obs = loop.step_block(ctrl.decide(obs))
-    finally:
-        loop.close()
+    drive_to_end(loop, make_controller("fixed", scenario("paper-50av")))
     assert checked > 5000
 
 

@@ -8,6 +8,7 @@ import pytest
 from avsignal.config import Integration, scenario
 from avsignal.controllers import make_controller
 from avsignal.loop import ControlLoop
+from helpers import drive_to_end
 
 
 @pytest.mark.parametrize("name,integration", [("hdv", Integration.EULER),
@@ -36,13 +37,7 @@ def test_positions_and_accelerations_from_speeds_are_sumos_to_the_bit(tmp_path, 
             checked += 1
 
     loop.sim.step = step_and_compare
-    try:
-        ctrl = make_controller("fixed", sc)
-        obs = loop.observation
-        while not loop.done:
-            obs = loop.step_block(ctrl.decide(obs))
-    finally:
-        loop.close()
+    drive_to_end(loop, make_controller("fixed", sc))
     assert checked > 20000
 
 
