@@ -17,7 +17,7 @@ import pandas as pd
 from scipy import stats
 
 from avsignal.files import atomic_write
-from avsignal.metrics import ci95, describe
+from avsignal.metrics import ci95, describe, integral_complete
 
 # The paper's Table I (integral of u^2 per vehicle).
 PAPER_TABLE_I = {
@@ -149,12 +149,6 @@ def vehicles(runs: pd.DataFrame, study: str, controller: str) -> pd.DataFrame:
 
 
 # --- statistics ---------------------------------------------------------------------------
-def done_mask(v: pd.DataFrame, column: str) -> pd.Series:
-    """The vehicles whose integral ``column`` is complete: past the stop line for the
-    control zone's (u2_cz), at the end of the network for the trip's (u2_integral)."""
-    return v["box_enter"].notna() if column == "u2_cz" else v["arrival"].notna()
-
-
 def table_i(runs: pd.DataFrame, base: tuple[str, str], column: str = "u2_cz",
             controller: str = "qlearning") -> tuple[str, dict]:
     """Table I from the ``controller`` runs of the two scenarios ``base`` (50 % AVs,
@@ -166,7 +160,7 @@ def table_i(runs: pd.DataFrame, base: tuple[str, str], column: str = "u2_cz",
     rows, stats_out = [], {}
     for key, (study, vt) in sel.items():
         v = vehicles(runs, study, controller)
-        done = done_mask(v, column)
+        done = integral_complete(v, column)
         x = v.loc[(v["vtype"] == vt) & done, column]
         d = describe(x)
         stats_out[key] = d
@@ -445,9 +439,9 @@ def claims(runs, logs, base: tuple[str, str], label: str) -> tuple[list[list[str
     v_av = vehicles(runs, av, "qlearning")
     v_hdv = vehicles(runs, hdv, "qlearning")
     # the integral of u^2 over the control zone: the domain of the paper's P1 / P2
-    done_av = v_av[done_mask(v_av, U2)]
-    done_hdv = v_hdv[done_mask(v_hdv, U2)]
-    trip_av = v_av[done_mask(v_av, "u2_integral")]
+    done_av = v_av[integral_complete(v_av, U2)]
+    done_hdv = v_hdv[integral_complete(v_hdv, U2)]
+    trip_av = v_av[integral_complete(v_av, "u2_integral")]
     a = u2_less(done_av.loc[done_av["vtype"] == "av", U2],
                 done_av.loc[done_av["vtype"] == "hdv", U2])
     a_trip = u2_less(trip_av.loc[trip_av["vtype"] == "av", "u2_integral"],

@@ -117,6 +117,13 @@ def vehicles_frame(result: RunResult) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=VEHICLE_COLUMNS)
 
 
+def integral_complete(vehicles: pd.DataFrame, column: str) -> pd.Series:
+    """The vehicles whose integral ``column`` is complete: past the stop line for the
+    control zone's (u2_cz), at the end of the network for the trip's (u2_integral and the
+    other per-trip totals)."""
+    return vehicles["box_enter"].notna() if column == "u2_cz" else vehicles["arrival"].notna()
+
+
 def continuous_mode(x: np.ndarray) -> float:
     """Mode of a continuous, positive-skewed sample (see the module docstring)."""
     x = np.asarray(x, dtype=float)
@@ -213,8 +220,8 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
     waiting = inserted["waiting_time"].fillna((sim_s - inserted["depart"] - free).clip(lower=0))
     total_delay = vehicles["total_delay"].fillna(
         (sim_s - vehicles["scheduled_depart"] - free).clip(lower=0))
-    done = vehicles[vehicles["arrival"].notna()]
-    crossed = vehicles[vehicles["box_enter"].notna()]  # past the stop line: u2_cz complete
+    done = vehicles[integral_complete(vehicles, "u2_integral")]
+    crossed = vehicles[integral_complete(vehicles, "u2_cz")]
     per_vtype = {}
     for vt in ("av", "hdv"):
         mine = vehicles[vehicles["vtype"] == vt]
