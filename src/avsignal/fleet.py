@@ -89,15 +89,19 @@ class Fleet:
     late_tolerance: float = 1.0  # [s] a green plan this long over with no crossing expires
     guard_decel: float = 4.5  # [m/s^2] braking the red guard leaves SUMO to stop with
     regain_accel: float = 0.0  # [m/s^2] past the line, regain v_max at this rate (0: IDM)
-    # a green plan past its horizon with the AV still short of the line holds the plan's
-    # terminal speed, so the regain of v_max (the paper's jump) starts past the line, not
-    # in the step that crosses it (set with the jump: the paper's world)
-    hold_to_line: bool = False
+
     avs: dict[str, AVState] = field(default_factory=dict)
     _driven: set[str] = field(default_factory=set)  # HOLD, GREEN, RED: speed set each step
     _listening: set[str] = field(default_factory=set)  # HOLD, FREE, RED: may plan at t_k
     # ``driven`` sorted, until the next change of mode (it is asked for at every step)
     _driven_sorted: list[str] | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def hold_to_line(self) -> bool:
+        """With the jump to v_max (``regain_accel`` = inf, the paper's world), a green plan
+        past its horizon with the AV still short of the line holds its terminal speed, so
+        the jump lands past the line, not in the step that crosses it."""
+        return math.isinf(self.regain_accel)
 
     def _set(self, st: AVState, mode: Mode) -> None:
         st.mode = mode

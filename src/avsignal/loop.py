@@ -246,7 +246,8 @@ class ControlLoop:
             self.sim.set_program(self.net.tl_id, self.program.program_id)
         self._cz_lanes = [self.net.cz_lane[j] for j in ARMS]
         self._lanes = frame_mod.LaneMap.from_net(self.net)
-        self._frame = frame_mod.build(Snapshot.empty(), self._lanes, sc.driver.length)
+        self._frames = frame_mod.Frames(self._lanes, sc.driver.length)
+        self._frame = self._frames.build(Snapshot.empty())
         self._plan_moded: set[str] = set()  # AVs in PLANNED_SPEED_MODE
         self._running_avs: set[str] = set()
         self._unflagged_waiting: set[str] = set()  # due, not inserted, not yet held by N_max
@@ -262,8 +263,7 @@ class ControlLoop:
                      v_max=sc.geometry.v_max, control_zone=sc.geometry.control_zone,
                      late_tolerance=sc.avs.late_tolerance, guard_decel=sc.driver.decel,
                      # the paper: v = v_max at once past the line
-                     regain_accel=math.inf if sc.jump_after_line else sc.avs.regain_accel,
-                     hold_to_line=sc.jump_after_line)
+                     regain_accel=math.inf if sc.jump_after_line else sc.avs.regain_accel)
 
     def _av_readings(self, vids: list[str]) -> list[AVReading]:
         """Plain readings of AVs for the fleet (position from the CZ entry), from the frame
@@ -422,9 +422,8 @@ class ControlLoop:
         wait_sum, wait_n = [0.0] * 4, [0] * 4
         free_flow = self.scenario.geometry.free_flow_to_box_exit
         fleet, paper = self.fleet, self._paper is not None
-        length = self.scenario.driver.length
         lane_ids = self._lanes.lanes
-        frames = frame_mod.Frames(self._lanes, length)
+        frames = self._frames
         red_of: dict[str, np.ndarray] = {}  # per state: red[arm] for the tally
         state = None  # the light as the last step left it (the block's program is new)
         for i in range(len(expected)):
