@@ -564,11 +564,33 @@ class AfterLine(enum.Enum):
     IDM = "idm"  # the world's IDM takes it back to v_max
 
 
+class Planning(enum.Enum):
+    """Which AVs plan their approach from the broadcast."""
+
+    # the paper: an AV plans only while it leads (no vehicle within d_follow ahead) and
+    # drops its plan for IDM when it closes within d_follow of a vehicle
+    LEADERS = "leaders"
+    # every AV in a control zone plans, against a prediction of the vehicle ahead of it (a
+    # safe-following constraint in P1 / P2), and re-plans at every block start
+    ALL = "all"
+
+
 @dataclass(frozen=True)
 class AVs:
     """The AVs' reaction to the broadcast (Section II-C)."""
 
     mode: AVMode = AVMode.PLANNER  # planner | idm | glosa
+    planning: Planning = Planning.LEADERS  # leaders (the paper) | all
+    # planning = all: the plan keeps the AV's front bumper at least follow_standstill +
+    # follow_time_gap * v behind the predicted rear bumper of the vehicle ahead. SUMO's safe
+    # speed (the AV's own IDM, time gap driver.tau) overrides a plan that follows closer,
+    # so the gap is at least tau for plans to be realised. [0, 30]
+    follow_time_gap: float = bounded(6.0, 0.0, 30.0, "s")
+    # [m] the bumper gap kept to the vehicle ahead at rest. [0, 50]: as driver.s0
+    follow_standstill: float = bounded(2.5, 0.0, 50.0, "m")
+    # [m] planning = all: an AV re-plans as soon as the vehicle ahead is this far from its
+    # predicted position (besides every block start). [0.1, 400]
+    replan_band: float = bounded(3.0, 0.1, 400.0, "m")
     # [m] an AV this close to its leader drops its plan for IDM. [0, 200]: as driver.d_follow
     d_follow: float = bounded(5.0, 0.0, 200.0, "m")
     # [s] a green plan crosses at least this long after its green starts: a margin for

@@ -20,7 +20,14 @@ from pathlib import Path
 
 import avsignal
 from avsignal import metrics
-from avsignal.config import ConfigError, Scenario, check_seed, run_blocks, short
+from avsignal.config import (
+    ConfigError,
+    Scenario,
+    check_seed,
+    run_blocks,
+    scenario_from_dict,
+    short,
+)
 from avsignal.controllers import make_controller
 from avsignal.files import PathError, Staging, out_path, path_error, reason
 from avsignal.loop import ControlLoop, RunResult, run
@@ -100,8 +107,13 @@ def run_is_complete(out: Path, scenario: Scenario, controller: str, seed: int,
     except (OSError, ValueError):
         return False
     want = run_config(scenario, controller, seed, duration, [], policy)
-    keys = ("scenario", "controller", "seed", "duration", "versions")
-    return (isinstance(cfg, dict) and all(cfg.get(k) == want[k] for k in keys)
+    keys = ("controller", "seed", "duration", "versions")
+    try:  # read back with today's defaults: a field added since, at its default, is the same
+        same = isinstance(cfg, dict) and scenario_from_dict(cfg.get("scenario"),
+                                                            base=Scenario()) == scenario
+    except ConfigError:
+        same = False
+    return (same and all(cfg.get(k) == want[k] for k in keys)
             and (cfg.get("policy") or {}).get("sha256") == (want["policy"] or {}).get("sha256")
             and (Path(out) / "summary.json").exists())
 
