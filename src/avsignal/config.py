@@ -581,13 +581,15 @@ class AVs:
 
     mode: AVMode = AVMode.PLANNER  # planner | idm | glosa
     planning: Planning = Planning.LEADERS  # leaders (the paper) | all
-    # planning = all: the plan keeps the AV's front bumper at least follow_standstill +
-    # follow_time_gap * v behind the predicted rear bumper of the vehicle ahead. SUMO's safe
-    # speed (the AV's own IDM, time gap driver.tau) overrides a plan that follows closer,
-    # so the gap is at least tau for plans to be realised. [0, 30]
-    follow_time_gap: float = bounded(6.0, 0.0, 30.0, "s")
+    # planning = all: the plan keeps the AV's front bumper no further than
+    # follow_standstill behind where the rear bumper of the vehicle ahead was (predicted)
+    # follow_time_gap earlier (Newell's car following; s_st + g v at a common speed v).
+    # Default: the lag of SUMO's IDM discharge at tau = 5 s (avsignal.predict: 0.8 tau +
+    # 0.5 s), so a plan can drive as the world's drivers do; SUMO's safe speed (the AV's own
+    # IDM, time gap tau) overrides a plan that follows closer than the IDM would. [0, 30]
+    follow_time_gap: float = bounded(4.5, 0.0, 30.0, "s")
     # [m] the bumper gap kept to the vehicle ahead at rest. [0, 50]: as driver.s0
-    follow_standstill: float = bounded(2.5, 0.0, 50.0, "m")
+    follow_standstill: float = bounded(2.0, 0.0, 50.0, "m")
     # [m] planning = all: an AV re-plans as soon as the vehicle ahead is this far from its
     # predicted position (besides every block start). [0.1, 400]
     replan_band: float = bounded(3.0, 0.1, 400.0, "m")

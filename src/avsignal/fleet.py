@@ -46,6 +46,7 @@ class Mode(enum.Enum):
 
 
 DRIVEN = (Mode.HOLD, Mode.GREEN, Mode.RED, Mode.REGAIN)  # the fleet sets their speed
+OVERRIDE_TOL = 0.01  # [m/s] realised this much below the command: the world overrode it
 
 
 class AVReading(NamedTuple):
@@ -95,6 +96,10 @@ class Fleet:
     _listening: set[str] = field(default_factory=set)  # HOLD, FREE, RED: may plan at t_k
     # ``driven`` sorted, until the next change of mode (it is asked for at every step)
     _driven_sorted: list[str] | None = field(default=None, repr=False, compare=False)
+    overrides: dict[str, int] = field(default_factory=dict)  # AV -> override steps
+    override_events: dict[str, int] = field(default_factory=dict)  # AV -> runs of them
+    _commanded: dict[str, float] = field(default_factory=dict)  # last step's commands
+    _overridden_now: set[str] = field(default_factory=set)  # overridden in the last step
 
     @property
     def hold_to_line(self) -> bool:
@@ -131,11 +136,13 @@ class Fleet:
         self._set(st, Mode.HOLD)
 
     def broadcast(self, t_k: float, green_lanes: tuple[int, ...], amber: bool,
-                  readings: list[AVReading]) -> None:
+                  readings: list[AVReading], lights: dict | None = None) -> None:
         """The decision for block k + d_a, heard at ``t_k`` by the AVs in ``readings``.
 
         ``green_lanes`` are green in block k + d_a; ``amber``: that block opens with amber
-        (so T_alert delays the green of the lanes that change to it).
+        (so T_alert delays the green of the lanes that change to it). ``lights`` (each
+        arm's committed light, :func:`avsignal.predict.lights`) is for fleets that predict
+        the traffic; the paper's leaders need none.
         """
         for r in readings:
             st = self.avs.get(r.vehicle)
@@ -173,51 +180,90 @@ class Fleet:
         read in ``readings``; -1 hands an AV back to SUMO's IDM (the loop also hands back
         every AV that stops being driven). ``light(lane, time)`` is the committed signal
         plan's state character for the lane at that time (for the red guard)."""
+        self._count_overrides(readings)
+        self._before_speeds(t, dt)
         out: dict[str, float] = {}
-        avs, line, d_follow = self.avs, self.control_zone, self.d_follow
         for vid, r in readings.items():
-            st = avs[vid]
-            mode = st.mode
-            if mode not in DRIVEN:
+            st = self.avs[vid]
+            if st.mode not in DRIVEN:
                 continue
-            # past the line: with hold_to_line, once the front bumper is beyond it (at the
-            # line itself the plan's t_cross is reached and its terminal speed still holds)
-            past = r.pos > line if self.hold_to_line else r.pos >= line
-            if past and mode is not Mode.REGAIN:
-                self._set(st, Mode.REGAIN)
-                mode = Mode.REGAIN
-            if mode is Mode.REGAIN:
-                if (self.regain_accel == 0.0 or r.speed >= self.v_max - 1e-6
-                        or r.gap <= d_follow):
-                    self._set(st, Mode.CROSSED)  # SUMO's IDM from here on
-                    out[vid] = -1.0
-                else:
-                    out[vid] = min(self.v_max, r.speed + self.regain_accel * dt)
-            elif r.gap <= d_follow:
-                if mode is Mode.HOLD:
-                    self._set(st, Mode.FREE)
-                else:
-                    self._fall_back(st)
-                out[vid] = -1.0
-            elif mode is Mode.GREEN and t > st.plan.t_end + self.late_tolerance:
-                # The plan ran out short of the line: SUMO's safe speed held the AV behind
-                # a slower vehicle. The plan expires and the AV follows IDM from here on
-                # (measured: letting it plan again cost 16 % of the throughput, see README).
-                st.expired += 1
-                self._fall_back(st)
-                out[vid] = -1.0
-            else:
-                v = st.hold_speed if mode is Mode.HOLD else max(0.0, st.plan.speed_now(t))
-                if self.hold_to_line and mode is Mode.GREEN and t > st.plan.t_end:
-                    v = max(0.0, float(st.plan.speed_at(st.plan.t_end)))
-                if self._would_run_red(r, v, t, light, dt):
-                    # red guard: at this speed the AV would reach the line on red and could
-                    # not stop any later; SUMO's full checks take over while it still can
-                    st.red_guard += 1
-                    self._fall_back(st)
-                    v = -1.0
-                out[vid] = v
+            regain = self._past_line(st, r, dt)
+            out[vid] = regain if regain is not None else self._command(st, r, t, light, dt)
+        self._commanded = {vid: v for vid, v in out.items() if v >= 0.0}
         return out
+
+    def _before_speeds(self, t: float, dt: float) -> None:
+        """A hook before the step's commands (the paper's fleet needs none)."""
+
+    def _command(self, st: AVState, r: AVReading, t: float,
+                 light: Callable[[int, float], str], dt: float) -> float:
+        """The speed for a driven AV short of the line (-1: back to SUMO's IDM)."""
+        mode = st.mode
+        if r.gap <= self.d_follow:
+            if mode is Mode.HOLD:
+                self._set(st, Mode.FREE)
+            else:
+                self._fall_back(st)
+            return -1.0
+        if mode is Mode.GREEN and t > st.plan.t_end + self.late_tolerance:
+            # The plan ran out short of the line: SUMO's safe speed held the AV behind a
+            # slower vehicle. The plan expires and the AV follows IDM from here on
+            # (measured: letting it plan again cost 16 % of the throughput, see README).
+            st.expired += 1
+            self._fall_back(st)
+            return -1.0
+        v = st.hold_speed if mode is Mode.HOLD else max(0.0, st.plan.speed_now(t))
+        if self.hold_to_line and mode is Mode.GREEN and t > st.plan.t_end:
+            v = max(0.0, float(st.plan.speed_at(st.plan.t_end)))
+        if self._would_run_red(r, v, t, light, dt):
+            # red guard: at this speed the AV would reach the line on red and could not stop
+            # any later; SUMO's full checks take over while it still can
+            st.red_guard += 1
+            self._fall_back(st)
+            return -1.0
+        return v
+
+    def _past_line(self, st: AVState, r: AVReading, dt: float) -> float | None:
+        """The command for an AV past the stop line (REGAIN, then -1: SUMO's IDM); None if
+        it is not past it. With hold_to_line, past once the front bumper is beyond the line
+        (at the line itself the plan's t_cross is reached and its terminal speed holds)."""
+        past = r.pos > self.control_zone if self.hold_to_line else r.pos >= self.control_zone
+        if not past and st.mode is not Mode.REGAIN:
+            return None
+        if st.mode is not Mode.REGAIN:
+            self._set(st, Mode.REGAIN)
+        if (self.regain_accel == 0.0 or r.speed >= self.v_max - 1e-6
+                or r.gap <= self.d_follow):
+            self._set(st, Mode.CROSSED)  # SUMO's IDM from here on
+            return -1.0
+        return min(self.v_max, r.speed + self.regain_accel * dt)
+
+    def see(self, frame) -> None:
+        """The traffic after each step; the paper's fleet plans from the AVs' own readings
+        only (:class:`avsignal.queue_fleet.QueueFleet` predicts the others)."""
+
+    def _count_overrides(self, readings: dict[str, AVReading]) -> None:
+        """Last step's commands against the speeds realised: the world's safe speed (SUMO's
+        in speed mode 7, the paper's IDM in the paper's world) held an AV below its plan."""
+        now = self._overridden_now
+        for vid, cmd in self._commanded.items():
+            r = readings.get(vid)
+            if r is None:
+                continue
+            if r.speed < cmd - OVERRIDE_TOL:
+                if vid not in now:
+                    self.override_events[vid] = self.override_events.get(vid, 0) + 1
+                    now.add(vid)
+                self.overrides[vid] = self.overrides.get(vid, 0) + 1
+            else:
+                now.discard(vid)
+
+    def override_summary(self) -> dict[str, int]:
+        """Over the run: steps and events (runs of steps) in which an AV was held below
+        its command, and how many AVs ever were."""
+        return {"override_steps": int(sum(self.overrides.values())),
+                "override_events": int(sum(self.override_events.values())),
+                "avs_overridden": len(self.overrides)}
 
     def _would_run_red(self, r: AVReading, v: float, t: float,
                        light: Callable[[int, float], str], dt: float) -> bool:

@@ -134,6 +134,9 @@ class PlanStatus(enum.Enum):
     PROCEED = "proceed"  # P2: cannot stop before the line: keeps its speed and crosses
     RELAXED = "relaxed"  # the relaxed optimum breaks a speed bound (penalty active)
     PASSED = "passed"  # past the line, or window / stop time over: keeps its speed
+    CROWDED = "crowded"  # planning = all: no plan keeps the gap to the predicted vehicle ahead
+    WORLD = "world"  # planning = all: no plan keeps the gap and crosses when the world's
+    # driver would; crosses with it, never ahead of where it would be
     SOLVER_FAILED = "solver_failed"  # QP failure: closed-form unconstrained plan instead
 
 
@@ -558,11 +561,7 @@ class Planner:
         dist = self.L_C - p0
         if dist <= 0.0:
             return self._keep(kind, PlanStatus.PASSED, t0, p0, v0, "already past the stop line")
-        lo = t_k + self.T_delay + (self.T_alert if amber else 0.0) - t0
-        hi = t_k + self.T_delay + self.T_RL - t0
-        lo = lo + self.green_margin
-        hi = max(hi - self.end_margin, min(lo, hi))  # margins never empty the window
-        lo = min(lo, hi)
+        lo, hi = self.window(t_k, t0, amber)
         if hi < c.min_horizon:
             return self._keep(kind, PlanStatus.PASSED, t0, p0, v0, "crossing window is over")
         lo = max(lo, c.min_horizon)
@@ -578,6 +577,14 @@ class Planner:
         if hi < t_min:
             return self._late(kind, t0, p0, v0, dist, hi, t_min, c.k2_tcross)
         return self._early(t0, p0, v0, dist, lo)
+
+    def window(self, t_k: float, t0: float, amber: bool) -> tuple[float, float]:
+        """P1's crossing window [lo, hi] as horizons from ``t0`` [s], with the margins."""
+        lo = t_k + self.T_delay + (self.T_alert if amber else 0.0) - t0
+        hi = t_k + self.T_delay + self.T_RL - t0
+        lo = lo + self.green_margin
+        hi = max(hi - self.end_margin, min(lo, hi))  # margins never empty the window
+        return min(lo, hi), hi
 
     def _regain_horizon(self, dist: float, v0: float, a: float, b: float) -> float:
         """The horizon in [a, b] minimising the unconstrained P1 cost with the regain term.
@@ -705,6 +712,15 @@ class Planner:
         times = np.array([t0, t0 + horizon])
         return Plan(kind, status, t0, _frozen(times), _frozen([p0, p0 + v0 * horizon]),
                     _frozen([v0, v0]), _frozen([0.0]), None, None, 0.0, 0.0, v0, 0.0, message)
+
+    def from_speeds(self, kind: PlanKind, status: PlanStatus, t0: float, p0: float,
+                    horizon: float, v: np.ndarray, energy: float, message: str,
+                    penalty: float = 0.0) -> Plan:
+        """A plan from node speeds v_0..v_N on N equal intervals of ``horizon`` (another
+        problem's solution, :mod:`avsignal.follow`)."""
+        sol = _Sol(np.asarray(v, dtype=float), float(energy), 0.0, 0.0)
+        return self._from_sol(kind, status, t0, p0, float(v[0]), math.nan, horizon, sol,
+                              message, penalty)
 
     def _from_sol(self, kind: PlanKind, status: PlanStatus, t0: float, p0: float, v0: float,
                   dist: float, horizon: float, sol: _Sol | None, message: str,

@@ -1,0 +1,269 @@
+"""Every AV plans, in queues too: the fleet of ``avs.planning = "all"``.
+
+Pure (no SUMO): the loop hands in each step's :class:`~avsignal.frame.Frame` (every vehicle,
+not only the AVs) through :meth:`QueueFleet.see`, and the announced lights per arm with the
+broadcast. The rules beyond the paper's (:mod:`avsignal.fleet` has the paper's):
+
+- At every block start every AV in a control zone plans (:mod:`avsignal.follow`) against
+  the predicted trajectory of the vehicle ahead: its plan when it is a planned AV (V2V), else
+  the queue-discharge prediction of :mod:`avsignal.predict`, made arm by arm from the front
+  (so the vehicles behind an AV are predicted behind its plan). No AV drops its plan for
+  being close to its leader: the plan keeps the gap, and the world's safe speed protects.
+- An AV that enters mid-block plans at once from the last broadcast (it is in range).
+- Between block starts an AV re-plans as soon as the vehicle ahead is more than
+  ``replan_band`` metres from its predicted position, or when its green plan ran out with
+  the AV short of the line.
+- Every step the world's safe speed holds a driven AV below its command is an override
+  (counted per AV, in steps and in events: runs of consecutive steps).
+- Red guard as in :class:`~avsignal.fleet.Fleet`; the AV then drives by the world's IDM
+  until the next block start, when it plans again.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from avsignal import predict
+from avsignal.fleet import AVReading, AVState, Fleet, Mode
+from avsignal.follow import Ahead, FollowPlanner
+from avsignal.frame import CZ, Frame
+from avsignal.planner import Plan, PlanKind, PlanStatus
+
+GRID_STEP = 0.5  # [s] the prediction's time step
+BAND_EVERY = 5  # [steps] how often the band is checked (0.5 s at the default step)
+TAIL = 30.0  # [s] predicted past the committed plan (all red there), for queues to settle
+
+
+@dataclass
+class _Heard:
+    """The last broadcast: what an AV entering or re-planning mid-block plans from."""
+
+    t_k: float
+    green_lanes: tuple[int, ...]
+    amber: bool
+    lights: dict[int, predict.Light]
+    times: np.ndarray  # [s] the prediction grid of this block
+
+
+@dataclass
+class QueueFleet(Fleet):
+    """:class:`~avsignal.fleet.Fleet` with every AV planning (module docstring)."""
+
+    follow: FollowPlanner | None = None
+    discharge: predict.Discharge | None = None
+    length: float = 5.0  # [m] every vehicle's length (the frame's)
+    replan_band: float = 3.0  # [m]
+
+    replans: int = 0  # mid-block re-plans (band left, plan ran out, entry)
+    _heard: _Heard | None = None
+    _frame: Frame | None = None
+    _rows: dict[str, np.ndarray] = field(default_factory=dict)  # predicted front, on grid
+    _ahead_of: dict[str, str] = field(default_factory=dict)  # planned AV -> vehicle ahead
+    _due: set[str] = field(default_factory=set)  # AVs to (re-)plan at the next step
+
+    def __post_init__(self) -> None:
+        assert self.follow is not None and self.discharge is not None
+
+    # ---- the loop's hooks ------------------------------------------------------------
+    def see(self, frame: Frame) -> None:
+        """The traffic after the last step (every vehicle)."""
+        self._frame = frame
+
+    def enter(self, reading: AVReading) -> None:
+        super().enter(reading)
+        if self._heard is not None:
+            self._due.add(reading.vehicle)
+
+    def broadcast(self, t_k: float, green_lanes: tuple[int, ...], amber: bool,
+                  readings: list[AVReading],
+                  lights: dict[int, predict.Light] | None = None) -> None:
+        """Block k's decision for block k + d_a: every AV in a control zone plans, arm by
+        arm from the front. ``readings`` is unused (the frame has every vehicle)."""
+        assert lights is not None, "the all-AV fleet needs the announced lights"
+        horizon = max(light.horizon for light in lights.values())
+        times = predict.grid(t_k, horizon - t_k + TAIL, GRID_STEP)
+        self._heard = _Heard(t_k, tuple(green_lanes), bool(amber), lights, times)
+        self._rows, self._ahead_of = {}, {}
+        self._due.clear()
+        f = self._frame
+        if f is None or not len(f):
+            return
+        for arm in sorted(lights):
+            rows = np.flatnonzero(f.arm == arm)[::-1]  # from the front
+            prev = None
+            for i in rows:
+                prev = self._predict_or_plan(int(i), prev, t_k, plan_avs=True)
+
+    def _before_speeds(self, t: float, dt: float) -> None:
+        """Plan the AVs due: entered, off the band, facing a closure, or out of plan."""
+        if self._heard is None or self._frame is None:
+            return
+        if round(t / dt) % BAND_EVERY == 0:
+            self._due.update(self._left_band(t - dt))
+            self._due.update(self._facing_closure(t - dt))
+        index = self._frame.index
+        for vid in sorted(self._due, key=lambda v: -index.get(v, -1)):  # front first
+            st = self.avs.get(vid)
+            if st is not None and st.mode not in (Mode.REGAIN, Mode.CROSSED):
+                self._replan(vid, t - dt)
+        self._due.clear()
+
+    def _command(self, st: AVState, r: AVReading, t: float,
+                 light: Callable[[int, float], str], dt: float) -> float:
+        """As :meth:`Fleet._command` without the fall-back for a close leader; a green plan
+        that ran out short of the line plans again; the red guard hands the AV to the
+        world's IDM until it plans again (not for the rest of its trip)."""
+        if st.mode is Mode.HOLD:
+            v = st.hold_speed
+        else:
+            plan = st.plan
+            if st.mode is Mode.GREEN and t > plan.t_end + self.late_tolerance:
+                st.expired += 1
+                self._due.add(st.vehicle)
+            v = max(0.0, plan.speed_now(t))
+            if self.hold_to_line and st.mode is Mode.GREEN and t > plan.t_end:
+                v = max(0.0, float(plan.speed_at(plan.t_end)))
+        if self._would_run_red(r, v, t, light, dt):
+            st.red_guard += 1
+            self._set(st, Mode.FREE)
+            st.plan = None
+            return -1.0
+        return v
+
+    # ---- internals -------------------------------------------------------------------
+    def _predict_or_plan(self, i: int, prev: int | None, t0: float, *,
+                         plan_avs: bool) -> int:
+        """Vehicle row ``i`` of the frame behind row ``prev`` (None: none ahead): its
+        predicted front on the grid, planning it first if it is an AV in a control zone.
+        Returns ``i``, the next vehicle's ``prev``."""
+        f, h = self._frame, self._heard
+        vid = f.ids[i]
+        times = h.times[h.times >= t0 - 1e-9] if t0 > h.times[0] else h.times
+        lead_row, v_lead, lead_id = None, 0.0, None
+        if prev is not None:
+            lead_id = f.ids[prev]
+            lead_row = self._row_on(lead_id, times)
+            v_lead = float(f.speed[prev])
+        in_cz = f.zone[i] == CZ and f.x[i] < self.control_zone
+        light = h.lights.get(int(f.arm[i])) if in_cz else None
+        st = self.avs.get(vid)
+        own = predict.follower(times, float(f.x[i]), float(f.speed[i]), lead_row, v_lead,
+                               light, self.control_zone, self.discharge,
+                               eager=st is not None)  # an AV's own counterfactual
+        if (not plan_avs and st is not None and st.plan is not None
+                and st.mode in (Mode.GREEN, Mode.RED)):
+            own = np.asarray(st.plan.position_at(times), dtype=float)  # V2V: its plan
+        elif plan_avs and in_cz and st is not None and st.mode not in (Mode.REGAIN,
+                                                                       Mode.CROSSED):
+            ahead = None if lead_row is None else Ahead(times, lead_row - self.length, v_lead)
+            t_flow = predict.crossing_time(times, own, self.control_zone)
+            v_flow = predict.speed_at(times, own, t_flow)
+            self._plan(st, int(f.arm[i]), float(f.x[i]), float(f.speed[i]), ahead, t_flow,
+                       v_flow, t0, Ahead(times, own, float(f.speed[i])))
+            self._ahead_of.pop(vid, None)
+            if st.plan is not None:
+                own = np.asarray(st.plan.position_at(times), dtype=float)
+                if lead_id is not None:
+                    self._ahead_of[vid] = lead_id
+        self._store(vid, times, own)
+        return i
+
+    def _row_on(self, vid: str, times: np.ndarray) -> np.ndarray | None:
+        """A stored prediction sampled on ``times`` (the block grid or its tail)."""
+        row = self._rows.get(vid)
+        if row is None:
+            return None
+        return np.interp(times, self._heard.times, row)
+
+    def _store(self, vid: str, times: np.ndarray, row: np.ndarray) -> None:
+        h = self._heard
+        if len(times) == len(h.times):
+            self._rows[vid] = row
+        else:  # a mid-block prediction: the grid's past keeps the old values
+            full = self._rows.get(vid)
+            full = np.full(len(h.times), row[0]) if full is None else full.copy()
+            full[len(h.times) - len(times):] = row
+            self._rows[vid] = full
+
+    def _plan(self, st: AVState, arm: int, pos: float, speed: float, ahead: Ahead | None,
+              t_flow: float, v_flow: float, t_now: float, world: Ahead) -> None:
+        plan: Plan = self.follow.plan(t_now, pos, speed, self._heard.lights[arm], ahead,
+                                      t_flow, v_flow, world)
+        st.plans += 1
+        st.solve_times.append(plan.solve_time)
+        if plan.status is PlanStatus.SOLVER_FAILED:
+            st.failed += 1
+        if plan.status is PlanStatus.WORLD:  # the world's IDM until it plans again
+            st.plan = None
+            self._set(st, Mode.FREE)
+            return
+        st.plan = plan
+        green = plan.kind is PlanKind.P1
+        self._set(st, Mode.GREEN if green else Mode.RED)
+        if green and plan.t_cross is not None:
+            st.planned_t_cross = plan.t_cross
+
+    def _left_band(self, t: float) -> set[str]:
+        """Planned AVs to re-plan: those whose vehicle ahead, or who themselves, are more
+        than replan_band from the predicted (planned) position."""
+        f, h = self._frame, self._heard
+        out: set[str] = set()
+        if not self._ahead_of:
+            return out
+        index = f.index
+        j = (t - h.times[0]) / GRID_STEP
+        k = min(max(int(j), 0), len(h.times) - 2)
+        w = min(max(j - k, 0.0), 1.0)
+        for vid, lead in self._ahead_of.items():
+            for who in (lead, vid):
+                i = index.get(who)
+                row = self._rows.get(who)
+                if i is None or row is None:
+                    continue
+                if abs(f.x[i] - ((1.0 - w) * row[k] + w * row[k + 1])) > self.replan_band:
+                    out.add(vid)
+                    if who in self._ahead_of:  # a planned AV off its own plan: it first
+                        out.add(who)
+        return out
+
+    def _facing_closure(self, t: float) -> list[str]:
+        """AVs driven by the world's IDM (FREE) that, at their speed, would reach the line
+        while it is closed and can still stop comfortably: they plan (a stop) now, so that
+        no AV brakes for a light it was told about as the IDM does (hard, at amber)."""
+        f, h = self._frame, self._heard
+        out = []
+        for vid in self._free_in_cz():
+            i = f.index.get(vid)
+            if i is None or f.zone[i] != CZ:
+                continue
+            to_line, v = self.control_zone - float(f.x[i]), float(f.speed[i])
+            if v <= 0.5 or to_line < v * v / (2.0 * self.guard_decel):
+                continue
+            arrive = t + to_line / v
+            if any(a <= arrive < b for a, b in h.lights[int(f.arm[i])].blocked()):
+                out.append(vid)
+        return out
+
+    def _free_in_cz(self) -> list[str]:
+        return [vid for vid, st in self.avs.items() if st.mode is Mode.FREE]
+
+    def _replan(self, vid: str, t_now: float) -> None:
+        """Plan one AV now, against a fresh prediction of the vehicle ahead of it."""
+        f = self._frame
+        i = f.index.get(vid)
+        if i is None:
+            return
+        self.replans += 1
+        ahead_row = i + 1 if (i + 1 < len(f) and f.arm[i + 1] == f.arm[i]) else None
+        if ahead_row is not None:  # the vehicle ahead again, behind its own stored leader
+            j = ahead_row + 1 if (ahead_row + 1 < len(f)
+                                  and f.arm[ahead_row + 1] == f.arm[i]) else None
+            self._predict_or_plan(ahead_row, j, t_now, plan_avs=False)
+        self._predict_or_plan(i, ahead_row, t_now, plan_avs=True)
+
+    def override_summary(self) -> dict[str, int]:
+        """:meth:`Fleet.override_summary` and the mid-block re-plans."""
+        return {**super().override_summary(), "replans": int(self.replans)}
