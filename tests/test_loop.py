@@ -3,13 +3,15 @@
 import json
 import re
 
+import numpy as np
 import pandas as pd
 import pytest
 import sumolib
 
-from avsignal.config import Demand, Pair, Scenario, Timing, scenario
+from avsignal.config import AVMode, AVs, Demand, Pair, Scenario, Timing, scenario
+from avsignal.demand import Arrival
 from avsignal.loop import ControlLoop, run
-from avsignal.metrics import BLOCK_COLUMNS, VEHICLE_COLUMNS, WALL_CLOCK_FIELDS
+from avsignal.metrics import BLOCK_COLUMNS, VEHICLE_COLUMNS, WALL_CLOCK_FIELDS, vehicles_frame
 from avsignal.runs import RUN_FILES, simulate
 from helpers import Scripted
 
@@ -157,3 +159,107 @@ def test_delay_zero_applies_the_decision_at_once(tmp_path):
     assert [b.applied for b in res.blocks] == [int(d) for d in decisions]
     assert [b.amber for b in res.blocks] == [False, False, True, True]
     assert res.monitor.ok
+
+
+def test_who_gains_columns_agree_with_sumo(run_dir):
+    v = pd.read_csv(run_dir / "vehicles.csv", dtype={"vehicle": str})
+    done = v[v["arrival"].notna()]
+    assert len(done) > 50
+    # SUMO's emissions device: the control zone's share of the trip's, both positive
+    assert (done["fuel_cz"] > 0).all() and (done["co2_cz"] > 0).all()
+    assert (done["fuel_cz"] < done["fuel"]).all() and (done["co2_cz"] < done["co2"]).all()
+    assert v["fuel_cz"].notna().equals(v["box_enter"].notna())
+    assert v["co2_cz"].notna().equals(v["box_enter"].notna())
+    # a halt is what SUMO's tripinfo counts as a wait (speed below 0.1 m/s)
+    waits = {t.id: int(t.waitingCount) for t in sumolib.xml.parse_fast(
+        str(run_dir / "tripinfo.xml"), "tripinfo", ["id", "waitingCount"])}
+    # SUMO's waitingCount also counts the pulses of a vehicle creeping to a red line
+    assert (done["stops"] <= pd.Series([waits[x] for x in done["vehicle"]],
+                                       index=done.index)).all()
+    assert done["stops"].sum() > 0
+    assert v.loc[v["depart"].notna() & v["arrival"].isna(), "stops"].sum() > 0  # still inside
+    # the first vehicle of each lane had nobody ahead; the others someone of a vtype
+    leader = v["leader_vtype"].fillna("")
+    assert set(leader) == {"", "av", "hdv"}
+    first = v[v["depart"].notna()].sort_values("depart").groupby("lane").head(1)
+    assert (leader[first.index] == "").all()
+    summary = json.loads((run_dir / "summary.json").read_text())
+    hdv = v[v["vtype"] == "hdv"]
+    for key in ("av", "hdv"):
+        mine = hdv[leader[hdv.index] == key]
+        group = summary["hdv_by_leader"][key]
+        assert group["count"] == len(mine) > 0
+        crossed = mine[mine["box_enter"].notna()]
+        assert group["fuel_cz"] == pytest.approx(crossed["fuel_cz"].mean())
+        assert group["u2_cz"] == pytest.approx(crossed["u2_cz"].mean())
+        trips = mine[mine["arrival"].notna()]
+        assert group["stops"] == pytest.approx(trips["stops"].mean())
+        assert group["fuel"] == pytest.approx(trips["fuel"].mean())
+        assert group["waiting_time"] == pytest.approx(mine["waiting_time"].mean())
+    for vt in ("av", "hdv"):
+        mine = v[v["vtype"] == vt]
+        per = summary["vtypes"][vt]
+        assert per["fuel_cz_g"]["count"] == int(mine["box_enter"].notna().sum())
+        assert per["co2_cz_g"]["mean"] == pytest.approx(mine["co2_cz"].mean())
+        assert per["stops"]["count"] == int(mine["arrival"].notna().sum())
+
+
+def test_fuel_cz_is_sumos_fuel_from_insertion_to_the_line(tmp_path):
+    """Against SUMO's per-step rates summed over the steps each vehicle began on a
+    control-zone lane (as its emissions device adds them: from the step after insertion)."""
+    import libsumo
+
+    cz = {}  # vehicle -> [fuel, co2] [mg]
+    lane_before = {}
+
+    def on_step(sim, state):
+        for vid in libsumo.vehicle.getIDList():
+            if lane_before.get(vid, "").startswith("in"):
+                s = cz.setdefault(vid, [0.0, 0.0])
+                s[0] += libsumo.vehicle.getFuelConsumption(vid) * 0.1
+                s[1] += libsumo.vehicle.getCO2Emission(vid) * 0.1
+            lane_before[vid] = libsumo.vehicle.getLaneID(vid)
+
+    loop = ControlLoop(scenario("50av"), seed=2, duration=150.0, work_dir=tmp_path,
+                       on_step=on_step)
+    v = vehicles_frame(run(loop, Scripted([Pair.P13, Pair.P24] * 5)))
+    crossed = v[v["box_enter"].notna()]
+    assert len(crossed) > 20 and crossed["arrival"].notna().any()
+    expected = np.array([cz[x] for x in crossed["vehicle"]]) * 1e-3  # [g]
+    # tripinfo's totals are rounded to 0.01 mg; the step a vehicle leaves the net is taken
+    # at its last rates (< 0.1 mg off)
+    assert np.abs(crossed["fuel_cz"].to_numpy() - expected[:, 0]).max() < 1e-3
+    assert np.abs(crossed["co2_cz"].to_numpy() - expected[:, 1]).max() < 3e-3
+    assert (crossed["fuel_cz"] > 5.0).all()
+
+
+def test_a_red_light_stops_its_queue_once_and_followers_know_who_led_them(tmp_path):
+    # lane 1 is red until 60 s (green from 63 s), lane 2 green until 60 s; AVs drive as IDM
+    sc = Scenario(timing=Timing(initial_pending=(24, 24)), avs=AVs(mode=AVMode.IDM))
+    arrivals = (Arrival("1.0000", 1, 0.0, 0, "av", 10.0),
+                Arrival("2.0000", 2, 0.0, 0, "hdv", 10.0),
+                Arrival("1.0001", 1, 4.0, 40, "hdv", 10.0),
+                Arrival("1.0002", 1, 8.0, 80, "hdv", 10.0),
+                Arrival("3.0000", 3, 130.0, 1300, "hdv", 10.0))
+    loop = ControlLoop(sc, 1, 150.0, tmp_path, arrivals=arrivals)
+    res = run(loop, Scripted([Pair.P24] * 3 + [Pair.P13] * 7))
+    v = vehicles_frame(res).set_index("vehicle")
+    waits = {t.id: int(t.waitingCount) for t in sumolib.xml.parse_fast(
+        str(res.tripinfo), "tripinfo", ["id", "waitingTime", "waitingCount"])}
+    assert (v["stops"] <= pd.Series(waits)[v.index]).all()
+    assert v.loc["1.0000", "box_enter"] >= 63.0  # held by the red
+    # the two behind it halt once; it halts first, and again each time SUMO's IDM crawls
+    # the last half metre to the line (SUMO counts these waits alike)
+    assert v.loc["1.0001", "stops"] == 1 and v.loc["1.0002", "stops"] == 1
+    assert v.loc["1.0000", "stops"] >= 1 and v.loc["2.0000", "stops"] == 0
+    assert v.loc["1.0001", "leader_vtype"] == "av" and v.loc["1.0002", "leader_vtype"] == "hdv"
+    assert v.loc["1.0000", "leader_vtype"] == "" and v.loc["2.0000", "leader_vtype"] == ""
+    for vid in ("1.0000", "2.0000", "1.0002"):  # trips completed
+        trip = v.loc[vid]
+        assert trip["arrival"] > 0 and 0 < trip["fuel_cz"] < trip["fuel"]
+        assert 0 < trip["co2_cz"] < trip["co2"]
+    # held at the red, the lead burnt more in the control zone than the one that drove on
+    assert v.loc["1.0000", "fuel_cz"] > v.loc["2.0000", "fuel_cz"]
+    late = v.loc["3.0000"]  # ~200 m in at the end: short of the line
+    assert late["fuel"] > 0 and np.isnan(late["fuel_cz"]) and np.isnan(late["co2_cz"])
+    assert late["leader_vtype"] == "" and late["stops"] == 0

@@ -19,12 +19,23 @@ import numpy as np
 
 from avsignal import demand as demand_mod
 from avsignal import frame as frame_mod
-from avsignal import network
-from avsignal.config import AVMode, Integration, Pair, Scenario, check_seed, run_blocks
+from avsignal import network, predict
+from avsignal.config import (
+    AVMode,
+    Integration,
+    Pair,
+    Planning,
+    Scenario,
+    check_seed,
+    run_blocks,
+)
 from avsignal.files import atomic_write
 from avsignal.fleet import AVReading, Fleet
+from avsignal.follow import FollowPlanner
 from avsignal.paper_driver import AmberRule, PaperIDM, crossing_in_box
 from avsignal.planner import Planner
+from avsignal.predict import Discharge
+from avsignal.queue_fleet import QueueFleet
 from avsignal.signal import (
     Block,
     Phase,
@@ -117,6 +128,12 @@ class VehicleRecord:
     emergency_braking_events: int = 0  # runs of consecutive emergency-braking steps
     entered_on_red: bool = False
     held_by_n_max: bool = False
+    stops: int = 0  # halts (speed fell below 0.1 m/s) over the trip so far
+    leader_vtype: str = ""  # vtype of the vehicle ahead on its arm at insertion ("": none)
+    # [g] SUMO's fuel and CO2 past the stop line, to the trip's end or the run's (NaN: not
+    # past it, or a run without outputs); metrics.py takes the CZ's share of tripinfo's
+    fuel_past_line: float = float("nan")
+    co2_past_line: float = float("nan")
 
 
 @dataclass
@@ -259,11 +276,19 @@ class ControlLoop:
         if (sc.avs.mode is not AVMode.PLANNER or self.program is not None
                 or not any(a.vtype == "av" for a in self.arrivals)):
             return None
-        return Fleet(Planner.from_scenario(sc), d_follow=sc.avs.d_follow,
-                     v_max=sc.geometry.v_max, control_zone=sc.geometry.control_zone,
-                     late_tolerance=sc.avs.late_tolerance, guard_decel=sc.driver.decel,
-                     # the paper: v = v_max at once past the line
-                     regain_accel=math.inf if sc.jump_after_line else sc.avs.regain_accel)
+        planner = Planner.from_scenario(sc)
+        common = dict(d_follow=sc.avs.d_follow, v_max=sc.geometry.v_max,
+                      control_zone=sc.geometry.control_zone,
+                      late_tolerance=sc.avs.late_tolerance, guard_decel=sc.driver.decel,
+                      # the paper: v = v_max at once past the line
+                      regain_accel=math.inf if sc.jump_after_line else sc.avs.regain_accel)
+        if sc.avs.planning is Planning.LEADERS:
+            return Fleet(planner, **common)
+        return QueueFleet(
+            planner, **common,
+            follow=FollowPlanner(planner, sc.avs.follow_time_gap, sc.avs.follow_standstill),
+            discharge=Discharge.from_driver(sc.driver, sc.geometry.v_max),
+            length=sc.driver.length, replan_band=sc.avs.replan_band)
 
     def _av_readings(self, vids: list[str]) -> list[AVReading]:
         """Plain readings of AVs for the fleet (position from the CZ entry), from the frame
@@ -280,7 +305,11 @@ class ControlLoop:
     def _broadcast(self, block: Block, t_k: float) -> None:
         """Block k's decision for block k + d_a, heard by the AVs that may plan."""
         readings = self._av_readings(self.fleet.listening)
-        self.fleet.broadcast(t_k, block.decided.lanes, block.decided_amber, readings)
+        start, phases = self._light_plan
+        lights = predict.lights(start, [(ph.steps, ph.state) for ph in phases],
+                                self.scenario.timing.step, ARMS)
+        self.fleet.broadcast(t_k, block.decided.lanes, block.decided_amber, readings,
+                             lights=lights)
 
     def _light_at(self, lane: int, t: float) -> str:
         """The committed plan's state for ``lane`` at time ``t`` [s]; red past its end."""
@@ -336,12 +365,15 @@ class ControlLoop:
         if yielding is not None:
             self.box_yields += int(yielding.sum())
         if commands:
+            protect = self.scenario.avs.planning is Planning.ALL
             row = f.index
             for vid, cmd in commands.items():
                 if cmd >= 0.0 and vid in row:
                     i = row[vid]
-                    # a planned AV yields to a crossing vehicle in the box as well
-                    v[i] = min(cmd, v[i]) if yielding is not None and yielding[i] else cmd
+                    # a planned AV yields to a crossing vehicle in the box as well; with
+                    # every AV planning the paper's IDM is its safe speed (SUMO's is off)
+                    v[i] = (min(cmd, v[i]) if protect or (yielding is not None
+                                                          and yielding[i]) else cmd)
         self.sim.set_speeds(f.ids, v.tolist())
 
     @property
@@ -425,6 +457,7 @@ class ControlLoop:
         lane_ids = self._lanes.lanes
         frames = self._frames
         red_of: dict[str, np.ndarray] = {}  # per state: red[arm] for the tally
+        emissions = self.outputs  # fuel and CO2 past the line (training needs none)
         state = None  # the light as the last step left it (the block's program is new)
         for i in range(len(expected)):
             commands = self._fleet_commands((sim.steps + 1) * dt) if fleet is not None else {}
@@ -458,6 +491,8 @@ class ControlLoop:
                     fleet.leave(vid)
                     self._running_avs.discard(vid)
             f = self._frame = frames.build(sim.snapshot(lane_ids))
+            if fleet is not None:
+                fleet.see(f)
             running = len(f)
             self.max_in_system = max(self.max_in_system, running)
             # Arrivals due but not inserted; those waiting while N_max vehicles are inside
@@ -474,7 +509,10 @@ class ControlLoop:
             red = red_of.get(state)
             if red is None:
                 red = red_of[state] = np.array([False] + [state[j - 1] == "r" for j in ARMS])
-            for r in tally.step(step, now, f, tally.rows(f.ids), red):
+            left = tally.step(step, now, f, tally.rows(f.ids), red)
+            if emissions:
+                tally.add_emissions(*sim.emission_rates(tally.past_line))
+            for r in left:
                 v = records[r]
                 outflow += 1
                 # Eq. 2's waiting time, summed per lane for the block's record
@@ -495,6 +533,8 @@ class ControlLoop:
         steps = self.sim.steps if self.sim is not None else 0
         self.close()
         t = self.tally
+        fuel_past, co2_past = t.emissions_past_line(
+            np.array([not math.isnan(v.arrival) for v in self._records], dtype=bool))
         for r, v in enumerate(self._records):
             v.box_enter, v.box_exit = float(t.box_enter[r]), float(t.box_exit[r])
             v.u2_integral, v.u2_cz = float(t.u2[r]), float(t.u2_cz[r])
@@ -502,6 +542,12 @@ class ControlLoop:
             v.emergency_braking_steps = int(t.emergency_steps[r])
             v.emergency_braking_events = int(t.emergency_events[r])
             v.entered_on_red = bool(t.entered_on_red[r])
+            v.stops = int(t.stops[r])
+            leader = int(t.leader[r])
+            v.leader_vtype = self._records[leader].vtype if leader >= 0 else ""
+            if self.outputs and not math.isnan(v.box_enter):
+                v.fuel_past_line = float(fuel_past[r]) * 1e-3
+                v.co2_past_line = float(co2_past[r]) * 1e-3
         return RunResult(
             scenario=self.scenario, controller=controller, seed=self.seed,
             duration=self.duration, blocks=self.blocks, vehicles=self.vehicles,

@@ -10,6 +10,13 @@ Definitions (the paper's where it gives one):
 - ``u2_integral`` = sum over steps of a^2 * T_S with a SUMO's acceleration in that step,
   over the trip; ``u2_cz`` the same over the control zone only (insertion to the step that
   crosses the stop line: the domain of the paper's P1 / P2).
+- ``fuel``, ``co2``: SUMO's emissions device over the trip so far (tripinfo); ``fuel_cz``,
+  ``co2_cz`` its share from insertion to the step that crosses the stop line: the trip's
+  total less what the loop summed past the line of SUMO's per-step rates (the model the
+  device sums; SUMO 1.28 does not expose the device's running totals).
+- ``stops``: how often the vehicle came to a halt (speed below 0.1 m/s from above);
+  ``leader_vtype``: the vtype of the vehicle ahead on its arm when it was inserted ("":
+  none), which splits the HDVs in ``hdv_by_leader``: who gains from following an AV.
 - The mode of a continuous sample: the centre of the fullest bin of a histogram of
   log10(u2) (Freedman-Diaconis bins over the positive values); exact zeros form their own
   bin at 0. The paper's MATLAB ``mode`` returns the smallest value of an all-distinct
@@ -50,7 +57,15 @@ VEHICLE_COLUMNS = [
     "fuel", "co2",
     # the integral of u^2 over the control zone (the paper's P1 / P2 domain)
     "u2_cz",
+    # who gains: SUMO's fuel and CO2 over the control zone [g], halts over the trip so far,
+    # the vtype ahead at insertion ("" none)
+    "fuel_cz", "co2_cz", "stops", "leader_vtype",
 ]
+# the columns integrated over the control zone only: complete once past the stop line
+CZ_INTEGRALS = ("u2_cz", "fuel_cz", "co2_cz")
+# hdv_by_leader: the means reported per group of HDVs
+BY_LEADER = ("fuel", "co2", "fuel_cz", "co2_cz", "u2_integral", "u2_cz", "waiting_time",
+             "total_delay", "stops")
 
 
 def blocks_frame(result: RunResult) -> pd.DataFrame:
@@ -113,15 +128,40 @@ def vehicles_frame(result: RunResult) -> pd.DataFrame:
             "planned_t_cross": av.planned_t_cross if av else math.nan,
             "fuel": trip.get("fuel", math.nan), "co2": trip.get("co2", math.nan),
             "u2_cz": math.nan if math.isnan(depart) else v.u2_cz,
+            "fuel_cz": trip.get("fuel", math.nan) - v.fuel_past_line,
+            "co2_cz": trip.get("co2", math.nan) - v.co2_past_line, "stops": v.stops,
+            "leader_vtype": v.leader_vtype,
         })
     return pd.DataFrame(rows, columns=VEHICLE_COLUMNS)
 
 
 def integral_complete(vehicles: pd.DataFrame, column: str) -> pd.Series:
     """The vehicles whose integral ``column`` is complete: past the stop line for the
-    control zone's (u2_cz), at the end of the network for the trip's (u2_integral and the
-    other per-trip totals)."""
-    return vehicles["box_enter"].notna() if column == "u2_cz" else vehicles["arrival"].notna()
+    control zone's (``CZ_INTEGRALS``: u2_cz, fuel_cz, co2_cz), at the end of the network for
+    the trip's (u2_integral and the other per-trip totals: fuel, co2, stops)."""
+    if column in CZ_INTEGRALS:
+        return vehicles["box_enter"].notna()
+    return vehicles["arrival"].notna()
+
+
+def hdv_by_leader(vehicles: pd.DataFrame) -> dict:
+    """The HDVs split by the vtype of their leader at insertion ("av", "hdv"; those inserted
+    with none ahead are in neither): per group its count and the mean of each ``BY_LEADER``
+    column over the HDVs whose value is complete (:func:`integral_complete`: past the line
+    for the CZ integrals, trip completed for fuel, co2, u2_integral and stops) and finite
+    (waiting_time and total_delay: those that left the box)."""
+    hdv = vehicles[vehicles["vtype"] == "hdv"]
+    out = {}
+    for leader in ("av", "hdv"):
+        mine = hdv[hdv["leader_vtype"] == leader]
+        group: dict[str, Any] = {"count": int(len(mine))}
+        for col in BY_LEADER:
+            x = mine[col] if col in ("waiting_time", "total_delay") else mine.loc[
+                integral_complete(mine, col), col]
+            x = x.astype(float).dropna()  # (and the delays: NaN until the box exit)
+            group[col] = float(x.mean()) if len(x) else None
+        out[leader] = group
+    return out
 
 
 def continuous_mode(x: np.ndarray) -> float:
@@ -170,6 +210,8 @@ def planner_summary(result: RunResult, vehicles: pd.DataFrame) -> dict | None:
         "avs_planned": int(sum(st.plans > 0 for st in avs)),
         "avs_fell_back": int(sum(st.fell_back for st in avs)),
         "red_guard": int(sum(st.red_guard for st in avs)),
+        # the world's safe speed holding a driven AV below its command (speed mode 7)
+        **result.fleet.override_summary(),
         "plans_expired": int(sum(st.expired for st in avs)),
         "solve_ms": ({"median": float(np.median(times)), "p99": float(np.percentile(times, 99)),
                       "max": float(times.max())} if times.size else None),
@@ -230,6 +272,9 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
             "u2_cz": describe(crossed.loc[crossed["vtype"] == vt, "u2_cz"]),
             "fuel_g": describe(done.loc[done["vtype"] == vt, "fuel"]),
             "co2_g": describe(done.loc[done["vtype"] == vt, "co2"]),
+            "fuel_cz_g": describe(crossed.loc[crossed["vtype"] == vt, "fuel_cz"]),
+            "co2_cz_g": describe(crossed.loc[crossed["vtype"] == vt, "co2_cz"]),
+            "stops": describe(done.loc[done["vtype"] == vt, "stops"]),
             "hard_braking_vehicles": int((mine["hard_braking_steps"] > 0).sum()),
             "hard_braking_steps": int(mine["hard_braking_steps"].sum()),
             "emergency_braking_vehicles": int((mine["emergency_braking_steps"] > 0).sum()),
@@ -276,6 +321,7 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
         "blocked_arrivals": int(blocks["blocked_arrivals"].sum()),
         "max_in_system": result.max_in_system,
         "vtypes": per_vtype,
+        "hdv_by_leader": hdv_by_leader(vehicles),
         "planner": planner_summary(result, vehicles),
         "driver_model": result.scenario.driver.model.value,
         "plausibility": result.plausibility,
@@ -310,6 +356,14 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
                             "vehicle ahead on the same arm [m]",
             "fuel_g, co2_g": "per vehicle that completed its trip, from SUMO's emissions "
                              "device (HBEFA, class of the vTypes) [g]",
+            "fuel_cz_g, co2_cz_g": "the same from insertion to the stop line, over the "
+                                   "vehicles that crossed it [g]",
+            "stops": "times the speed fell below 0.1 m/s from above, over completed trips",
+            "hdv_by_leader": "HDVs by the vtype of the vehicle ahead on their arm at "
+                             "insertion: count, and means over those whose value is "
+                             "complete (CZ integrals: past the line; fuel, co2, u2_integral,"
+                             " stops: completed trips; waiting_time, total_delay: left the "
+                             "box)",
             "mode": "centre of the fullest Freedman-Diaconis bin of log10(x); zeros apart",
             "blocked_arrivals": "arrivals that waited for insertion while N_max vehicles "
                                 "were inside",

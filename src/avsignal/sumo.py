@@ -147,6 +147,8 @@ class Sumo:
         self._pos = call("vehicle", "getLanePosition")
         self._speed = call("vehicle", "getSpeed")
         self._accel = call("vehicle", "getAcceleration")
+        self._fuel = call("vehicle", "getFuelConsumption")
+        self._co2 = call("vehicle", "getCO2Emission")
         self._set_speed = call("vehicle", "setSpeed")
         self._departed = call("simulation", "getDepartedIDList")
         self._arrived = call("simulation", "getArrivedIDList")
@@ -252,6 +254,15 @@ class Sumo:
             self._lanes = (lanes, np.array([lane.getLength(ln) for ln in lanes]),
                            np.array(successor, dtype=np.int64))
         return self._lanes[1], self._lanes[2]
+
+    def emission_rates(self, vids: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+        """[mg/s] fuel and CO2 of ``vids`` in the last step, from SUMO's emission model (the
+        vType's class): what its emissions device adds, times the step, in every step after
+        the insertion one. SUMO 1.28 gives no way to read the device's running totals (its
+        getParameter knows no key), so a part of a trip's totals is summed from these."""
+        n = len(vids)
+        return (np.fromiter(map(self._fuel, vids), float, n),
+                np.fromiter(map(self._co2, vids), float, n))
 
     def set_speeds(self, vids: Iterable[str], speeds: Iterable[float]) -> None:
         """:meth:`set_speed` for many vehicles."""

@@ -7,6 +7,16 @@ Pure (numpy, no SUMO): the loop hands in each step's :class:`~avsignal.frame.Fra
 - Braking: steps harder than the comfortable decel b, steps at emergencyDecel (what SUMO
   warns about) and their runs ("events").
 - Box entry and exit times, and whether the light was red at entry.
+- Stops: how often the speed fell below 0.1 m/s (SUMO's halting speed) from above, over
+  the trip so far; every vehicle enters at its departSpeed, so its first halt counts.
+- The leader at insertion: the row of the vehicle ahead on the same arm in the step a
+  vehicle first appears (-1: none), to split the HDVs by who they followed in.
+- Fuel and CO2 past the stop line, from which metrics.py takes the control zone's share of
+  the emissions device's trip totals (SUMO 1.28 gives no way to read the device's running
+  totals at the line): SUMO's emission rates of each step (the HBEFA model the device sums,
+  read by the loop) times T_S, for the vehicles past the line, from the step after the one
+  that crosses it. Reading there costs a quarter of reading in the CZ (1 h of 50av, fixed:
+  0.55 M vehicle-steps past the line against 2.3 M in the CZ; ~0.5 s a simulated hour).
 - Plausibility per vtype: peak deceleration, vehicle-steps beyond emergencyDecel, the
   smallest bumper gap to a leader (a physical car cannot brake beyond ~10 m/s^2). The peak
   and the smallest gap are kept per vtype, not per vehicle: a step's records are looked
@@ -16,12 +26,18 @@ Pure (numpy, no SUMO): the loop hands in each step's :class:`~avsignal.frame.Fra
 from __future__ import annotations
 
 import math
+from itertools import compress
 
 import numpy as np
 
-from avsignal.frame import CZ, EZ, Frame
+from avsignal.frame import BOX, CZ, EZ, Frame
 
 VTYPES = ("av", "hdv")
+HALT = 0.1  # [m/s] SUMO's halting speed: below it a vehicle stands (halting_j, stops)
+# [m/s] a halt counts as a new stop only once the vehicle has driven faster than this since
+# the last one: SUMO's IDM creeps the last metre to a red line in pulses of ~0.13 m/s, each
+# of which SUMO's own waitingCount counts as a halt (11-14 "stops" at one red light)
+RESTART = 1.0
 
 
 class Tally:
@@ -47,6 +63,16 @@ class Tally:
         self.entered_on_red = np.zeros(n, dtype=bool)
         self._zone = np.full(n, -1, dtype=np.int64)  # zone after the last step (-1: not yet)
         self.beyond_steps = np.zeros(n, dtype=np.int64)  # steps braking beyond emergencyDecel
+        self.stops = np.zeros(n, dtype=np.int64)  # halts: below HALT, after RESTART
+        self._armed = np.ones(n, dtype=bool)  # the next halt counts (see RESTART)
+        self.leader = np.full(n, -1, dtype=np.int64)  # row ahead on the arm at insertion
+        # [mg] SUMO's fuel and CO2 past the stop line, and [mg/s] their last rates
+        self.fuel_past = np.zeros(n)
+        self.co2_past = np.zeros(n)
+        self._rates = np.zeros((2, n))
+        # the rows past the line in the last step, and the frame's ids with the mask that
+        # picks their vehicles (see past_line; the list is made when first asked for)
+        self._past: list = [np.empty(0, dtype=np.int64), [], None, []]
         # per vtype (of the vehicles scheduled): the most negative realised acceleration
         # [m/s^2] (0 at most) and the smallest bumper gap to the vehicle ahead [m]
         self.min_accel = [0.0] * len(VTYPES)
@@ -58,7 +84,7 @@ class Tally:
         self._ids: list[str] = []
         self._rows = np.empty(0, dtype=np.int64)
         # the rows and zones of the last step, and while they stay the same objects (nobody
-        # changed zones) the rows still in the CZ
+        # changed zones) the rows still in the CZ, and those past the line
         self._last: tuple = (None, None)
         self._in_cz: tuple | None = None
 
@@ -78,6 +104,7 @@ class Tally:
         vehicles on the same lanes, see :class:`~avsignal.frame.Frames`), nobody has changed
         zones since: no zone is read back and no entry or exit is looked for."""
         if len(frame) == 0:
+            self._past = [rows, [], None, []]
             return rows
         a = frame.accel
         a2dt = a * a * self.dt
@@ -87,12 +114,25 @@ class Tally:
         if same:
             if self._in_cz is None:
                 in_cz = zone == CZ
-                self._in_cz = (in_cz, rows[in_cz])
-            in_cz, cz_rows = self._in_cz
+                past = ~in_cz
+                self._in_cz = (in_cz, rows[in_cz], [rows[past], frame.ids, past, None])
+            in_cz, cz_rows, self._past = self._in_cz
         else:
             before = self._zone[rows]
-            in_cz = (before == CZ) | (before == -1)
+            new = before == -1
+            in_cz = (before == CZ) | new
             cz_rows = rows[in_cz]
+            past = (before == BOX) | (before == EZ)
+            self._past = [rows[past], frame.ids, past, None]
+            if new.any():
+                self._leaders(frame, rows, new)
+        speed = frame.speed
+        halted = speed < HALT
+        armed = self._armed[rows]
+        stopped = halted & armed
+        self._armed[rows] = (armed & ~halted) | (speed > RESTART)
+        if stopped.any():
+            self.stops[rows[stopped]] += 1
         self.u2[rows] += a2dt
         self.u2_cz[cz_rows] += a2dt[in_cz]
         if lowest < -self.decel:
@@ -120,6 +160,40 @@ class Tally:
         self._zone[rows] = zone
         self._last, self._in_cz = (rows, zone), None
         return left
+
+    def _leaders(self, frame: Frame, rows: np.ndarray, new: np.ndarray) -> None:
+        """Record the leader of each ``new`` vehicle: the next row of the frame (ordered arm
+        by arm, from the back to the front) when it is on the same arm."""
+        k = np.flatnonzero(new)
+        ahead = np.minimum(k + 1, len(rows) - 1)
+        led = (ahead > k) & (frame.arm[ahead] == frame.arm[k])
+        self.leader[rows[k]] = np.where(led, rows[ahead], -1)
+
+    @property
+    def past_line(self) -> list[str]:
+        """The vehicles whose emissions of the last step fall past the stop line: past it
+        before the step (the step that crosses the line counts in the CZ, as for u2_cz)."""
+        past = self._past
+        if past[3] is None:
+            past[3] = list(compress(past[1], past[2]))
+        return past[3]
+
+    def add_emissions(self, fuel: np.ndarray, co2: np.ndarray) -> None:
+        """Add the last step's fuel and CO2 rates [mg/s] of :attr:`past_line` (in that
+        order), times the step, to their totals past the line."""
+        rows = self._past[0]
+        self.fuel_past[rows] += fuel * self.dt
+        self.co2_past[rows] += co2 * self.dt
+        self._rates[0, rows] = fuel
+        self._rates[1, rows] = co2
+
+    def emissions_past_line(self, arrived: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """[mg] fuel and CO2 past the line per row, ``arrived[row]``: the vehicle left the
+        network. SUMO's device adds the step in which a vehicle leaves, whose rates nobody
+        can read any more (it is gone): it gets its last step's (cruising at the net's end,
+        they differ by < 0.1 mg)."""
+        last = np.where(arrived, self._rates * self.dt, 0.0)
+        return self.fuel_past + last[0], self.co2_past + last[1]
 
     def _records(self, record: list[float], rows: np.ndarray, values: np.ndarray) -> float:
         """``record[vtype]`` lowered to the smallest of ``values`` of that vtype's rows;
