@@ -5,7 +5,9 @@
 
 One TOML per result lives in experiments/paper/. The Q-learning agent is trained on each
 scenario that has a ``train`` entry below (seed 1, the scenario's own budget); every
-controller is then evaluated on seeds training never saw. Runs already complete under
+controller is then evaluated on seeds training never saw. The "AVs in real queues" grid
+(AV share x world x AV behaviour, fixed time only) is generated from three of those TOMLs
+with overrides (``av_cells``). Runs already complete under
 ``--out`` with the same configuration (and the same policy file) are reused. The report
 (REPORT.md, its PNG figures and results.csv) is built from the run directories only.
 """
@@ -15,12 +17,12 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from avsignal.config import ConfigError, Scenario, load_toml
+from avsignal.config import ConfigError, Scenario, load_toml, scenario_from_dict
 from avsignal.controllers.qlearning import load_policy
 from avsignal.runs import run_is_complete, simulate
 from avsignal.training import train
@@ -39,20 +41,27 @@ class Protocol:
     episode_blocks: int | None = None  # [blocks] None: each scenario's training.episode_blocks
     eval_seeds: tuple[int, ...] = (1001, 1002, 1003, 1004, 1005)
     duration: float = 3600.0  # [s] simulated time of each evaluation run
+    # [-] the AV shares of the "AVs in real queues" grid (AV_WORLDS x AV_BEHAVIOURS)
+    av_shares: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
 
 
 FULL = Protocol()
-QUICK = Protocol(train_blocks=24, episode_blocks=12, eval_seeds=(1001, 1002), duration=180.0)
+QUICK = Protocol(train_blocks=24, episode_blocks=12, eval_seeds=(1001, 1002), duration=180.0,
+                 av_shares=(0.5,))
 
 
 @dataclass(frozen=True)
 class Study:
-    """One scenario file: whether a policy is trained on it, and which policy it runs."""
+    """One scenario: whether a policy is trained on it, and which policy it runs. The
+    scenario is experiments/paper/<base or name>.toml with ``overrides`` (tables as in a
+    TOML file) merged on top and the study's name."""
 
     name: str
     train: bool  # a policy is trained on this scenario
     policy_from: str  # the scenario whose policy drives its qlearning runs
     controllers: tuple[str, ...] = CONTROLLERS
+    base: str | None = None  # the TOML file's stem; None: ``name``
+    overrides: Mapping = field(default_factory=dict, hash=False)
 
 
 STUDIES = (
@@ -73,8 +82,72 @@ STUDIES = (
 )
 
 
-def scenario_for(study: str, proto: Protocol) -> Scenario:
-    sc = load_toml(CONFIGS / f"{study}.toml")
+# --- the "AVs in real queues" grid: fixed time, AV share x world x AV behaviour -----------
+AV_WORLDS = {"tau5": "50av", "tau1.5": "50av-tau1.5", "paper": "paper-50av"}  # -> base TOML
+AV_REFERENCE = {"tau5": "hdv", "tau1.5": "hdv-tau1.5", "paper": "paper-hdv"}  # all-HDV study
+AV_BEHAVIOURS = {
+    "leaders": {"avs": {"planning": "leaders"}},  # the paper: only a leading AV plans
+    "all": {"avs": {"planning": "all"}},  # every AV plans against its predicted leader
+    "glosa": {"avs": {"mode": "glosa"}},  # SUMO's GLOSA device on the same plan
+}
+
+
+@dataclass(frozen=True)
+class AVCell:
+    """One cell of the grid and the study whose fixed-time runs hold it."""
+
+    world: str  # a key of AV_WORLDS
+    share: float  # [-] demand.av_share
+    behaviour: str  # a key of AV_BEHAVIOURS
+    study: str
+    reference: str  # the all-HDV study of the same world (same seeds, same arrivals)
+    own: bool  # the grid's own study; False: an existing study with this configuration
+
+
+def _grid_overrides(share: float, behaviour: str) -> dict:
+    return {"demand": {"av_share": share}, **AV_BEHAVIOURS[behaviour]}
+
+
+def _grid_name(world: str, share: float, behaviour: str) -> str:
+    return f"avs-{world}-share{round(100 * share)}-{behaviour}"
+
+
+def av_cells(shares: tuple[float, ...]) -> list[AVCell]:
+    """Every cell of the grid at these shares. GLOSA only where the config allows it (not
+    in the paper's world, whose loop commands every speed). A cell whose scenario is an
+    existing fixed-time study's (50av: share 0.5, leaders) reuses that study's runs."""
+    fixed = {s.name for s in STUDIES if "fixed" in s.controllers}
+    cells = []
+    for world, base in AV_WORLDS.items():
+        base_sc = load_toml(CONFIGS / f"{base}.toml")
+        for share in shares:
+            for behaviour in AV_BEHAVIOURS:
+                if behaviour == "glosa" and base_sc.driver.paper:
+                    continue
+                sc = scenario_from_dict(_grid_overrides(share, behaviour), base=base_sc)
+                same = sc == base_sc and base in fixed
+                cells.append(AVCell(world, share, behaviour,
+                                    base if same else _grid_name(world, share, behaviour),
+                                    AV_REFERENCE[world], not same))
+    return cells
+
+
+def av_studies(shares: tuple[float, ...]) -> tuple[Study, ...]:
+    """The grid's own studies (fixed time only; the cells that reuse a study excluded)."""
+    return tuple(Study(c.study, False, AV_WORLDS[c.world], ("fixed",), AV_WORLDS[c.world],
+                       _grid_overrides(c.share, c.behaviour))
+                 for c in av_cells(shares) if c.own)
+
+
+def studies_for(proto: Protocol) -> tuple[Study, ...]:
+    """Every study the protocol runs: STUDIES, then the grid at its AV shares."""
+    return STUDIES + av_studies(proto.av_shares)
+
+
+def scenario_for(study: Study, proto: Protocol) -> Scenario:
+    sc = load_toml(CONFIGS / f"{study.base or study.name}.toml")
+    if study.overrides or study.base:
+        sc = scenario_from_dict({**study.overrides, "name": study.name}, base=sc)
     t = sc.training
     blocks = proto.train_blocks or t.blocks
     episode = t.episode_blocks if proto.episode_blocks is None else proto.episode_blocks
@@ -94,7 +167,7 @@ def training_is_complete(out: Path, sc: Scenario, seed: int) -> bool:
 
 
 # --- the jobs (run in worker processes; each writes only its own directory) ---------------
-def train_job(study: str, proto: Protocol, out: Path) -> bool:
+def train_job(study: Study, proto: Protocol, out: Path) -> bool:
     """Train unless a complete training is there; True if it ran."""
     sc = scenario_for(study, proto)
     if training_is_complete(out, sc, proto.train_seed):
@@ -103,7 +176,7 @@ def train_job(study: str, proto: Protocol, out: Path) -> bool:
     return True
 
 
-def eval_job(study: str, proto: Protocol, controller: str, seed: int, out: Path,
+def eval_job(study: Study, proto: Protocol, controller: str, seed: int, out: Path,
              policy: Path | None) -> bool:
     """Run unless a complete run is there; True if it ran."""
     sc = scenario_for(study, proto)
@@ -130,8 +203,9 @@ def run_all(proto: Protocol, out: Path, jobs: int, log: Callable[[str], None]) -
 
     Returns how many jobs ran and how many were reused. On the first failure the queued
     jobs are cancelled and the error is raised."""
-    trained = {s.name for s in STUDIES if s.train}
-    for s in STUDIES:
+    studies = studies_for(proto)
+    trained = {s.name for s in studies if s.train}
+    for s in studies:
         if s.policy_from not in trained:
             raise PipelineError(f"study {s.name}: its policy scenario {s.policy_from} is not "
                                 "trained")
@@ -141,16 +215,16 @@ def run_all(proto: Protocol, out: Path, jobs: int, log: Callable[[str], None]) -
     pool = ProcessPoolExecutor(max_workers=jobs)
     try:
         pending: dict[Future, str] = {}
-        for s in STUDIES:
+        for s in studies:
             if s.train:
-                pending[pool.submit(train_job, s.name, proto, train_dir(out, s.name))] = \
+                pending[pool.submit(train_job, s, proto, train_dir(out, s.name))] = \
                     f"train {s.name}"
-        for s in STUDIES:
+        for s in studies:
             for c in s.controllers:
                 if c == "qlearning":
                     continue
                 for seed in proto.eval_seeds:
-                    f = pool.submit(eval_job, s.name, proto, c, seed,
+                    f = pool.submit(eval_job, s, proto, c, seed,
                                     eval_dir(out, s.name, c, seed), None)
                     pending[f] = f"eval {s.name} {c} seed{seed}"
         while pending:
@@ -166,10 +240,10 @@ def run_all(proto: Protocol, out: Path, jobs: int, log: Callable[[str], None]) -
                 if trained_on & set(proto.eval_seeds):
                     raise PipelineError(f"{policy}: trained on evaluation seeds "
                                         f"{sorted(trained_on & set(proto.eval_seeds))}")
-                for s in STUDIES:
+                for s in studies:
                     if s.policy_from == name and "qlearning" in s.controllers:
                         for seed in proto.eval_seeds:
-                            f = pool.submit(eval_job, s.name, proto, "qlearning", seed,
+                            f = pool.submit(eval_job, s, proto, "qlearning", seed,
                                             eval_dir(out, s.name, "qlearning", seed), policy)
                             pending[f] = f"eval {s.name} qlearning seed{seed}"
     except BaseException:
@@ -200,8 +274,10 @@ def main(argv: list[str] | None = None) -> int:
             counts = run_all(proto, args.out, args.jobs, lambda m: print(m, flush=True))
         pipeline = None if counts is None else {
             **counts, "wall_seconds": time.perf_counter() - wall0, "jobs": args.jobs}
-        write_report(args.out, proto, STUDIES,
-                     {s.name: scenario_for(s.name, proto) for s in STUDIES}, pipeline)
+        studies = studies_for(proto)
+        write_report(args.out, proto, studies,
+                     {s.name: scenario_for(s, proto) for s in studies}, pipeline,
+                     av_cells(proto.av_shares))
     except (ConfigError, PipelineError, ReportError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -614,9 +614,13 @@ def _step_sensitivity(runs: pd.DataFrame, scenarios: dict) -> str:
                       "waiting 50 % AV [s]", "waiting 100 % HDV [s]", "collisions"], rows)
 
 
-def write_report(out: Path, proto, studies, scenarios, pipeline: dict | None) -> None:
+def write_report(out: Path, proto, studies, scenarios, pipeline: dict | None,
+                 av_cells=()) -> None:
     """REPORT.md, results.csv, claims.json and the figures under ``out``; ``pipeline``: what
-    the pipeline just did (jobs run and reused, wall seconds), None for --report-only."""
+    the pipeline just did (jobs run and reused, wall seconds), None for --report-only;
+    ``av_cells``: the "AVs in real queues" grid (experiments/avs_report.py), if any."""
+    from avs_report import section
+
     out = Path(out)
     runs = load_runs(out, proto, studies)
     atomic_write(out / "results.csv", runs.drop(columns=["dir"]).to_csv(
@@ -843,6 +847,7 @@ same budget:
 
 {results_table(runs, ["50av-asym", "paper-50av-asym"], MAIN_COLS)}
 
+{section(out, runs, av_cells, scenarios, proto) if av_cells else ""}\
 ## Deviations from the paper and choices where it is silent
 
 {DEVIATIONS}

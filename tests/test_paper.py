@@ -33,7 +33,7 @@ def test_report_has_every_section_figure_and_claim(quick):
                     "## All controllers, both scenarios, both worlds",
                     "## Does the trained policy beat fixed time?",
                     "## GLOSA against the paper's planner", "## Sensitivity: τ = 1.5 s",
-                    "## Deviations from the paper"):
+                    "## AVs in real queues", "## Deviations from the paper"):
         assert heading in md, heading
     table = md.split("## Claims of the paper")[1].split("The numbers behind")[0]
     header, _, *claim_rows = [ln for ln in table.splitlines() if ln.startswith("|")]
@@ -76,6 +76,31 @@ def test_results_cover_every_controller_scenario_and_seed(quick):
     no_avs = r["study"].isin(["hdv", "hdv-tau1.5", "paper-hdv", "paper-hdv-coarse",
                               "paper-hdv-treiber"])
     assert r.loc[~no_avs, "AV fuel [g]"].notna().all()
+
+
+def test_avs_in_real_queues_has_its_decision_tables_and_figure(quick):
+    md = (quick / "REPORT.md").read_text()
+    part = md.split("## AVs in real queues")[1].split("\n## ")[0]
+    assert re.search(r"The issue's decision: (\*\*met\*\*|\*\*not met\*\*|undecided)", part)
+    tables = [t for t in part.split("\n\n") if t.startswith("| world | AV share | AVs |")]
+    assert len(tables) == 4  # energy, traffic, safety, HDVs by leader
+    # the quick protocol's share 0.5: leaders and all in three worlds, GLOSA in SUMO's two
+    rows = [ln for ln in tables[0].splitlines()[2:]]
+    assert len(rows) == 8 and all("| 50 % |" in r for r in rows)
+    assert sum("| glosa |" in r for r in rows) == 2
+    assert "![" in part and "(avs_fuel_saving.png)" in part
+    png = (quick / "avs_fuel_saving.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
+    # avs.csv: one row per cell and seed, computed from the run's own vehicles.csv
+    seeds = pd.read_csv(quick / "avs.csv")
+    assert len(seeds) == 16 and set(seeds["seed"]) == {1001, 1002}
+    v = pd.read_csv(quick / "runs/eval/avs-tau1.5-share50-all/fixed/seed1002/vehicles.csv")
+    fuel = v.loc[(v["vtype"] == "av") & v["arrival"].notna(), "fuel"].mean()
+    row = seeds[(seeds["study"] == "avs-tau1.5-share50-all") & (seeds["seed"] == 1002)]
+    assert float(row["fuel_av"].iloc[0]) == pytest.approx(fuel, rel=1e-5)
+    # the leaders cell at share 0.5 reuses the main study's fixed-time runs
+    assert set(seeds.loc[seeds["behaviour"] == "leaders", "study"]) == {
+        "50av", "50av-tau1.5", "paper-50av"}
 
 
 def test_a_second_run_reuses_every_complete_run(quick):
