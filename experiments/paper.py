@@ -104,8 +104,19 @@ class AVCell:
     own: bool  # the grid's own study; False: an existing study with this configuration
 
 
-def _grid_overrides(share: float, behaviour: str) -> dict:
-    return {"demand": {"av_share": share}, **AV_BEHAVIOURS[behaviour]}
+# planning = all: the follow gap per world (the default, 4.5 s, is the calibrated lag of
+# SUMO's IDM discharge at tau = 5 s); at tau = 1.5 s the lag is 1.7 s and SUMO's safe speed
+# wants ~1.5 s: 2.0 s (measured on 5 seeds: 1.7 s left more plans crowded, 2.0 s no AV
+# emergency braking); the paper's drivers queue 1.2 m apart and leave 1.5 s after their
+# leader: 2.0 s as well
+AV_FOLLOW = {"tau5": {}, "tau1.5": {"follow_time_gap": 2.0}, "paper": {"follow_time_gap": 2.0}}
+
+
+def _grid_overrides(share: float, behaviour: str, world: str) -> dict:
+    over = {"demand": {"av_share": share}, **AV_BEHAVIOURS[behaviour]}
+    if behaviour == "all" and AV_FOLLOW[world]:
+        over["avs"] = {**over["avs"], **AV_FOLLOW[world]}
+    return over
 
 
 def _grid_name(world: str, share: float, behaviour: str) -> str:
@@ -124,7 +135,8 @@ def av_cells(shares: tuple[float, ...]) -> list[AVCell]:
             for behaviour in AV_BEHAVIOURS:
                 if behaviour == "glosa" and base_sc.driver.paper:
                     continue
-                sc = scenario_from_dict(_grid_overrides(share, behaviour), base=base_sc)
+                sc = scenario_from_dict(_grid_overrides(share, behaviour, world),
+                                        base=base_sc)
                 same = sc == base_sc and base in fixed
                 cells.append(AVCell(world, share, behaviour,
                                     base if same else _grid_name(world, share, behaviour),
@@ -135,7 +147,7 @@ def av_cells(shares: tuple[float, ...]) -> list[AVCell]:
 def av_studies(shares: tuple[float, ...]) -> tuple[Study, ...]:
     """The grid's own studies (fixed time only; the cells that reuse a study excluded)."""
     return tuple(Study(c.study, False, AV_WORLDS[c.world], ("fixed",), AV_WORLDS[c.world],
-                       _grid_overrides(c.share, c.behaviour))
+                       _grid_overrides(c.share, c.behaviour, c.world))
                  for c in av_cells(shares) if c.own)
 
 

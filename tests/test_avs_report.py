@@ -219,7 +219,8 @@ def test_a_grid_study_is_its_base_with_the_overrides():
     assert sc.avs.planning.value == "all" and sc.driver.tau == base.driver.tau
     from dataclasses import replace
     assert sc == replace(base, name=sc.name, demand=replace(base.demand, av_share=0.25),
-                         avs=replace(base.avs, planning=sc.avs.planning))
+                         avs=replace(base.avs, planning=sc.avs.planning,
+                                     follow_time_gap=2.0))  # paper.AV_FOLLOW["tau1.5"]
     glosa = next(s for s in paper.av_studies((1.0,)) if s.name == "avs-tau5-share100-glosa")
     assert paper.scenario_for(glosa, paper.QUICK).avs.mode.value == "glosa"
 

@@ -38,6 +38,7 @@ def test_every_av_plans_safely_and_reproducibly(tmp_path, world):
     assert not res.collisions
     assert not avs["entered_on_red"].any()
     counts = res.fleet.override_summary()
-    assert set(counts) == {"override_steps", "override_events", "avs_overridden", "replans"}
+    assert set(counts) == {"override_steps", "override_events", "avs_overridden", "replans",
+                           "closure_stops"}
     _, again = one_run(tmp_path / "b", sc)
     assert vehicles.equals(again)  # run twice, compare exactly

@@ -592,7 +592,7 @@ class AVs:
     follow_standstill: float = bounded(2.0, 0.0, 50.0, "m")
     # [m] planning = all: an AV re-plans as soon as the vehicle ahead is this far from its
     # predicted position (besides every block start). [0.1, 400]
-    replan_band: float = bounded(3.0, 0.1, 400.0, "m")
+    replan_band: float = bounded(10.0, 0.1, 400.0, "m")
     # [m] an AV this close to its leader drops its plan for IDM. [0, 200]: as driver.d_follow
     d_follow: float = bounded(5.0, 0.0, 200.0, "m")
     # [s] a green plan crosses at least this long after its green starts: a margin for

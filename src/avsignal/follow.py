@@ -179,12 +179,11 @@ class FollowPlanner:
                     for kind in PlanKind}
 
     def plan(self, t0: float, p0: float, v0: float, light: Light, ahead: Ahead | None,
-             t_flow: float, v_flow: float = 0.0, world: Ahead | None = None) -> Plan:
+             t_flow: float, v_flow: float = 0.0) -> Plan:
         """The AV at (p0, v0) at ``t0`` [s]: cross in the first green of the announced
         ``light`` it can use behind ``ahead`` (P1), else stop before the line (P2).
         ``t_flow`` [s] (absolute) and ``v_flow`` [m/s]: when and how fast the world's
-        driver would cross in its place; ``world``: its trajectory there (front bumper, as
-        an :class:`Ahead` whose ``rear`` is that front)."""
+        driver would cross in its place."""
         start = time.perf_counter()
         t0, p0, v0 = float(t0), float(p0), max(0.0, float(v0))
         pl = self.planner
@@ -193,7 +192,11 @@ class FollowPlanner:
             plan = pl.green(t0, p0, v0, False, t_now=t0)  # PASSED: keeps its speed
         else:
             plan = crowded = None
-            for n, (lo, hi) in enumerate(self._windows(t0, light)):
+            windows = self._windows(t0, light)
+            # the world's driver crosses in the first green (or its amber): then the AV does
+            first = bool(windows) and t_flow - t0 <= (windows[0][1] + pl.end_margin
+                                                      + pl.T_alert)
+            for n, (lo, hi) in enumerate(windows):
                 if n and lo > t_flow - t0:  # never a later green than the world's driver's
                     break
                 plan = self._cross(t0, p0, v0, dist, lo, hi, ahead, float(t_flow),
@@ -201,7 +204,7 @@ class FollowPlanner:
                 if plan is not None and plan.status is not PlanStatus.CROWDED:
                     break
                 crowded, plan = crowded or plan, None
-            if plan is None and math.isfinite(t_flow):
+            if plan is None and first:
                 # the world's driver would cross in this green, but no plan keeps the gap:
                 # the AV drives as the world's driver does (its IDM) rather than stopping
                 # the vehicles behind (measured: a plan bounded by the world's trajectory

@@ -21,6 +21,7 @@ broadcast. The rules beyond the paper's (:mod:`avsignal.fleet` has the paper's):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -33,6 +34,8 @@ from avsignal.frame import CZ, Frame
 from avsignal.planner import Plan, PlanKind, PlanStatus
 
 GRID_STEP = 0.5  # [s] the prediction's time step
+TAKE_BACK_DECEL = 3.0  # [m/s^2] an AV the world drives is stopped for a closure if it can
+# stop at this deceleration (gentler than driver.decel: the check runs every BAND_EVERY steps)
 BAND_EVERY = 5  # [steps] how often the band is checked (0.5 s at the default step)
 TAIL = 30.0  # [s] predicted past the committed plan (all red there), for queues to settle
 
@@ -55,9 +58,10 @@ class QueueFleet(Fleet):
     follow: FollowPlanner | None = None
     discharge: predict.Discharge | None = None
     length: float = 5.0  # [m] every vehicle's length (the frame's)
-    replan_band: float = 3.0  # [m]
+    replan_band: float = 10.0  # [m]
 
     replans: int = 0  # mid-block re-plans (band left, plan ran out, entry)
+    closure_stops: int = 0  # AVs the world drove, stopped by the fleet for a closure
     _heard: _Heard | None = None
     _frame: Frame | None = None
     _rows: dict[str, np.ndarray] = field(default_factory=dict)  # predicted front, on grid
@@ -103,7 +107,8 @@ class QueueFleet(Fleet):
             return
         if round(t / dt) % BAND_EVERY == 0:
             self._due.update(self._left_band(t - dt))
-            self._due.update(self._facing_closure(t - dt))
+            for vid in self._facing_closure(t - dt):
+                self._stop_for_closure(vid, t - dt)
         index = self._frame.index
         for vid in sorted(self._due, key=lambda v: -index.get(v, -1)):  # front first
             st = self.avs.get(vid)
@@ -162,7 +167,7 @@ class QueueFleet(Fleet):
             t_flow = predict.crossing_time(times, own, self.control_zone)
             v_flow = predict.speed_at(times, own, t_flow)
             self._plan(st, int(f.arm[i]), float(f.x[i]), float(f.speed[i]), ahead, t_flow,
-                       v_flow, t0, Ahead(times, own, float(f.speed[i])))
+                       v_flow, t0)
             self._ahead_of.pop(vid, None)
             if st.plan is not None:
                 own = np.asarray(st.plan.position_at(times), dtype=float)
@@ -189,9 +194,9 @@ class QueueFleet(Fleet):
             self._rows[vid] = full
 
     def _plan(self, st: AVState, arm: int, pos: float, speed: float, ahead: Ahead | None,
-              t_flow: float, v_flow: float, t_now: float, world: Ahead) -> None:
+              t_flow: float, v_flow: float, t_now: float) -> None:
         plan: Plan = self.follow.plan(t_now, pos, speed, self._heard.lights[arm], ahead,
-                                      t_flow, v_flow, world)
+                                      t_flow, v_flow)
         st.plans += 1
         st.solve_times.append(plan.solve_time)
         if plan.status is PlanStatus.SOLVER_FAILED:
@@ -231,8 +236,9 @@ class QueueFleet(Fleet):
 
     def _facing_closure(self, t: float) -> list[str]:
         """AVs driven by the world's IDM (FREE) that, at their speed, would reach the line
-        while it is closed and can still stop comfortably: they plan (a stop) now, so that
-        no AV brakes for a light it was told about as the IDM does (hard, at amber)."""
+        while it is closed and can still stop gently (at TAKE_BACK_DECEL): the fleet stops
+        them, so that no AV brakes for a light it was told about as SUMO's IDM does at
+        amber (measured: at up to emergencyDecel, 9 m/s^2)."""
         f, h = self._frame, self._heard
         out = []
         for vid in self._free_in_cz():
@@ -240,12 +246,28 @@ class QueueFleet(Fleet):
             if i is None or f.zone[i] != CZ:
                 continue
             to_line, v = self.control_zone - float(f.x[i]), float(f.speed[i])
-            if v <= 0.5 or to_line < v * v / (2.0 * self.guard_decel):
+            if v <= 0.5 or to_line < v * v / (2.0 * TAKE_BACK_DECEL):
                 continue
-            arrive = t + to_line / v
-            if any(a <= arrive < b for a, b in h.lights[int(f.arm[i])].blocked()):
+            # even accelerating as the world's driver may, at accel, it arrives on closed
+            a = self.discharge.accel
+            arrive = t + (math.sqrt(v * v + 2.0 * a * to_line) - v) / a
+            if any(lo <= arrive < hi for lo, hi in h.lights[int(f.arm[i])].blocked()):
                 out.append(vid)
         return out
+
+    def _stop_for_closure(self, vid: str, t: float) -> None:
+        """A P2 from where the AV is to just before the line at a constant deceleration."""
+        f, st = self._frame, self.avs[vid]
+        i = f.index[vid]
+        x, v = float(f.x[i]), float(f.speed[i])
+        target = self.control_zone - self.discharge.stop_gap
+        plan = self.follow.planner.solve_fixed(PlanKind.P2, x, v, 2.0 * (target - x) / v,
+                                               t0=t, target=target)
+        st.plans += 1
+        st.solve_times.append(plan.solve_time)
+        st.plan = plan
+        self.closure_stops += 1
+        self._set(st, Mode.RED)
 
     def _free_in_cz(self) -> list[str]:
         return [vid for vid, st in self.avs.items() if st.mode is Mode.FREE]
@@ -266,4 +288,5 @@ class QueueFleet(Fleet):
 
     def override_summary(self) -> dict[str, int]:
         """:meth:`Fleet.override_summary` and the mid-block re-plans."""
-        return {**super().override_summary(), "replans": int(self.replans)}
+        return {**super().override_summary(), "replans": int(self.replans),
+                "closure_stops": int(self.closure_stops)}
