@@ -3,6 +3,8 @@
     python benchmarks/bench_loop.py [--duration 3600] [--seed 1] [--scenario 50av hdv]
                                     [--repeat 1]
 
+A scenario name ending in ``:all`` runs it with every AV planning (``avs.planning = all``).
+
 For each scenario (SUMO's world and the paper's, where the loop commands every vehicle) it
 runs the control loop (fixed-time controller, libsumo, all the per-step bookkeeping, SUMO's
 outputs; from SUMO's start to its close, as ``wall_seconds`` of ``summary.json``) and then
@@ -21,9 +23,10 @@ import resource
 import subprocess
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
-from avsignal.config import scenario
+from avsignal.config import Planning, scenario
 from avsignal.controllers import make_controller
 from avsignal.loop import ControlLoop, run
 from avsignal.network import net_for
@@ -57,22 +60,26 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--duration", type=float, default=3600.0)
     p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--scenario", nargs="+", default=["50av", "hdv", "paper-50av", "paper-hdv"])
+    p.add_argument("--scenario", nargs="+", default=["50av", "hdv", "paper-50av", "paper-hdv",
+                                                     "50av:all", "paper-50av:all"])
     p.add_argument("--repeat", type=int, default=1, help="runs of each; the fastest counts")
     args = p.parse_args()
-    print(f"{'scenario':10} {'loop steps/s':>13} {'sumo steps/s':>13} {'ratio':>6} {'cpu':>6}")
+    print(f"{'scenario':14} {'loop steps/s':>13} {'sumo steps/s':>13} {'ratio':>6} {'cpu':>6}")
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.scenario:
-            sc = scenario(name)
+            base, _, planning = name.partition(":")
+            sc = scenario(base)
+            if planning:
+                sc = replace(sc, avs=replace(sc.avs, planning=Planning(planning)))
             loop_wall = loop_cpu = sumo_wall = sumo_cpu = float("inf")
             for k in range(args.repeat):
-                work = Path(tmp) / f"{name}-{k}"
+                work = Path(tmp) / f"{name.replace(':', '-')}-{k}"
                 wall, cpu, steps = loop_alone(sc, args.seed, args.duration, work)
                 loop_wall, loop_cpu = min(loop_wall, wall), min(loop_cpu, cpu)
                 wall, cpu = sumo_alone(sc, args.seed, args.duration, work / "routes.rou.xml",
                                        Path(tmp))
                 sumo_wall, sumo_cpu = min(sumo_wall, wall), min(sumo_cpu, cpu)
-            print(f"{name:10} {steps / loop_wall:13.0f} {steps / sumo_wall:13.0f} "
+            print(f"{name:14} {steps / loop_wall:13.0f} {steps / sumo_wall:13.0f} "
                   f"{loop_wall / sumo_wall:5.2f}x {loop_cpu / sumo_cpu:5.2f}x"
                   f"   (loop {loop_wall:.1f} s, cpu {loop_cpu:.1f} s; sumo {sumo_wall:.1f} s, "
                   f"cpu {sumo_cpu:.1f} s; {steps} steps)")

@@ -9,6 +9,11 @@ logic, QP, plan arrays) and the unconstrained closed form on the same instances.
 median and p99 wall time per call. Also times the fallback path on instances that cannot
 meet the window (d_a = 1), for information. A report, never a timed assertion; the target
 is median <= 0.5 ms and p99 <= 5 ms.
+
+planning = all (avsignal.follow): instances behind a predicted vehicle ahead (a queue at the
+line, released by the announced green, predicted by avsignal.predict) under random lights;
+times each QP solve (the issue's target is per solve) and each whole plan call (windows,
+bisection of the crossing or stop time: several solves).
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from avsignal import follow, predict
 from avsignal.planner import Planner, PlannerConfig, PlanStatus, closed_form
 
 L_C, V_MAX, T_RL, T_DELAY, T_ALERT, DELTA = 400.0, 13.0, 15.0, 30.0, 3.0, 12.0
@@ -86,6 +92,43 @@ def main() -> None:
     statuses = {short.green(*a).status for a in late}
     row(f"P1 fallback, d_a = 1 ({', '.join(sorted(s.value for s in statuses))})",
         timed([lambda a=a: short.green(*a) for a in late]))
+    bench_follow(planner, args.n, rng)
+
+
+def follow_instances(n: int, rng: np.random.Generator) -> list[tuple]:
+    """(t0, p0, v0, light, ahead, t_flow, v_flow) behind a predicted vehicle."""
+    d = predict.Discharge(lag=1.7, spacing=7.0, accel=2.6, decel=4.5, v_max=V_MAX)
+    out = []
+    for _ in range(n):
+        red = rng.uniform(0.0, 30.0)
+        light = predict.Light(((0.0, red),), horizon=red + rng.uniform(10.0, 30.0))
+        times = predict.grid(0.0, light.horizon + 30.0, 0.5)
+        x_lead = rng.uniform(100.0, L_C - 1.0)
+        lead = predict.follower(times, x_lead, rng.uniform(0.0, V_MAX), None, 0.0, light,
+                                L_C, d)
+        p0, v0 = rng.uniform(0.0, x_lead - 10.0), rng.uniform(0.0, V_MAX)
+        own = predict.follower(times, p0, v0, lead, 0.0, light, L_C, d, eager=True)
+        t_flow = predict.crossing_time(times, own, L_C)
+        out.append((0.0, p0, v0, light, follow.Ahead(times, lead - 5.0, 0.0), t_flow,
+                    predict.speed_at(times, own, t_flow)))
+    return out
+
+
+def bench_follow(planner: Planner, n: int, rng: np.random.Generator) -> None:
+    fp = follow.FollowPlanner(planner, 2.0, 2.0)
+    cases = follow_instances(n, rng)
+    solves: list[float] = []
+    for qp in fp._qp.values():  # time every QP solve of the plan calls
+        def timed_solve(*a, _solve=qp.solve, **k):
+            t0 = time.perf_counter()
+            out = _solve(*a, **k)
+            solves.append(time.perf_counter() - t0)
+            return out
+        qp.solve = timed_solve
+    calls = timed([lambda c=c: fp.plan(*c) for c in cases])
+    n_solves = len(solves) // 2  # timed() runs every call twice; the second pass counts
+    row("follow: one QP solve", np.array(solves[-n_solves:]))
+    row("follow: one plan call (all solves)", calls)
 
 
 if __name__ == "__main__":

@@ -100,6 +100,7 @@ class Fleet:
     override_events: dict[str, int] = field(default_factory=dict)  # AV -> runs of them
     _commanded: dict[str, float] = field(default_factory=dict)  # last step's commands
     _overridden_now: set[str] = field(default_factory=set)  # overridden in the last step
+    _free: set[str] = field(default_factory=set)  # FREE: SUMO's IDM drives them for now
 
     @property
     def hold_to_line(self) -> bool:
@@ -115,6 +116,7 @@ class Fleet:
          else self._driven.discard)(vid)
         (self._listening.add if mode in (Mode.HOLD, Mode.FREE, Mode.RED)
          else self._listening.discard)(vid)
+        (self._free.add if mode is Mode.FREE else self._free.discard)(vid)
         self._driven_sorted = None
 
     @property

@@ -274,6 +274,10 @@ class FollowPlanner:
         # grew longer and the all-vehicle waiting doubled)
         stop = min(line_stop, float(ahead.bound(ahead.times[-1] + self.gap, self.gap,
                                                 self.standstill)))
+        # not before the bound reaches the stop point (then the stop itself is feasible)
+        reach = ahead.bound(ahead.times + self.gap, self.gap, self.standstill) >= stop - 0.5
+        if reach.any():
+            horizon = max(horizon, float(ahead.times[int(np.argmax(reach))] + self.gap) - t0)
         latest = max(horizon, ahead.times[-1] - t0)
         return _earliest(lambda T: self._stop(t0, p0, v0, stop, T, ahead,
                                               "stop behind the vehicle ahead"),

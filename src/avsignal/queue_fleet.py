@@ -241,7 +241,7 @@ class QueueFleet(Fleet):
         amber (measured: at up to emergencyDecel, 9 m/s^2)."""
         f, h = self._frame, self._heard
         out = []
-        for vid in self._free_in_cz():
+        for vid in sorted(self._free):
             i = f.index.get(vid)
             if i is None or f.zone[i] != CZ:
                 continue
@@ -268,9 +268,6 @@ class QueueFleet(Fleet):
         st.plan = plan
         self.closure_stops += 1
         self._set(st, Mode.RED)
-
-    def _free_in_cz(self) -> list[str]:
-        return [vid for vid, st in self.avs.items() if st.mode is Mode.FREE]
 
     def _replan(self, vid: str, t_now: float) -> None:
         """Plan one AV now, against a fresh prediction of the vehicle ahead of it."""
