@@ -19,18 +19,28 @@ One slack s >= 0, the largest violation in metres, relaxes all rows at K_FOLLOW 
 an exact penalty, zero whenever some plan keeps the gap; a plan with s > 0 is ``CROWDED``
 and SUMO's safe speed (in the paper's world, the paper's IDM) protects the AV.
 
-Choices (the paper has no vehicle ahead):
+Choices (the paper has no vehicle ahead; each measured on 50 % AVs at tau = 1.5 s, fixed
+time, against the alternatives named):
 
-* Green announced (P1). The AV never plans to cross later than a vehicle driven by the
-  world's driver would in its place (``t_flow``, its own prediction): energy may not cost
-  the vehicles behind it green time. The horizon is T0 = clip(min(D / v0, t_flow), window)
-  and no earlier than the vehicle ahead clears the line with the gap (``t_clear``); if the
-  gap cannot be kept at T0 the latest crossing that keeps it is found by bisection up to the
-  window's end. If even the window's end cannot keep it (the queue ahead does not clear in
-  this green) the AV plans to stop behind where the vehicle ahead is predicted to stand at
-  the window's end (a P2 with the stop point moved, ``QUEUE``).
-* Red announced (P2): the paper's stop at L_C - delta_a at t_stop, or, with a vehicle
-  predicted to stand ahead of that point at t_stop, behind it.
+* The AV plans against the whole announced light (every green of the committed blocks, with
+  the planner's margins), not only block k + d_a: an AV re-planning at every block start
+  must see the green it is in. It crosses in the first green it can use behind the vehicle
+  ahead (P1), but never in a later green than the world's driver would in its place
+  (``t_flow``, its own Newell prediction, driving off at ``accel``): crawling towards a
+  later green held the vehicles behind it (all-vehicle waiting 2-5x).
+* P1's horizon is clip(min(D / v0, t_flow), window), no earlier than the vehicle ahead
+  leaves room at the line (``Ahead.clear_time``), the earliest that keeps the gap (by
+  bisection) if that one does not; the AV crosses at no less than 0.8 of the world's
+  driver's speed there (the paper's free end, u(t_cross) = 0, crosses slowly from a queue
+  and cost green time).
+* No green can be used (P2, or a queue that does not clear in time): stop at
+  L_C - delta_a, or behind where the vehicle ahead comes to rest, at rest when the line
+  closes (the paper's t_stop) or, if the gap needs it, at the earliest later time that keeps
+  it (arriving later, at rest when the announced plan ends, made queues longer and doubled
+  the waiting; the slower approach also burnt more fuel than a stop).
+* The world's driver would cross in the first green but no plan keeps the gap there
+  (status ``WORLD``): the AV drives as the world's driver does until it plans again
+  (:class:`avsignal.queue_fleet.QueueFleet` stops it gently before a closure).
 """
 
 from __future__ import annotations

@@ -107,7 +107,7 @@ class QueueFleet(Fleet):
             return
         if round(t / dt) % BAND_EVERY == 0:
             self._due.update(self._left_band(t - dt))
-            for vid in self._facing_closure(t - dt):
+            for vid in self._facing_closure(t - dt, dt):
                 self._stop_for_closure(vid, t - dt)
         index = self._frame.index
         for vid in sorted(self._due, key=lambda v: -index.get(v, -1)):  # front first
@@ -234,19 +234,22 @@ class QueueFleet(Fleet):
                         out.add(who)
         return out
 
-    def _facing_closure(self, t: float) -> list[str]:
+    def _facing_closure(self, t: float, dt: float) -> list[str]:
         """AVs driven by the world's IDM (FREE) that, at their speed, would reach the line
         while it is closed and can still stop gently (at TAKE_BACK_DECEL): the fleet stops
         them, so that no AV brakes for a light it was told about as SUMO's IDM does at
         amber (measured: at up to emergencyDecel, 9 m/s^2)."""
         f, h = self._frame, self._heard
         out = []
+        dt_check = BAND_EVERY * dt  # [s] the time to the next check
         for vid in sorted(self._free):
             i = f.index.get(vid)
             if i is None or f.zone[i] != CZ:
                 continue
             to_line, v = self.control_zone - float(f.x[i]), float(f.speed[i])
-            if v <= 0.5 or to_line < v * v / (2.0 * TAKE_BACK_DECEL):
+            # at the line already (within the stop gap and a step's creep): SUMO's IDM holds it
+            if (v <= 0.5 or to_line <= self.discharge.stop_gap + v * dt_check
+                    or to_line < v * v / (2.0 * TAKE_BACK_DECEL)):
                 continue
             # even accelerating as the world's driver may, at accel, it arrives on closed
             a = self.discharge.accel
