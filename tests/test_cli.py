@@ -28,8 +28,8 @@ def test_simulate_runs_headless_and_writes_the_run_directory(tmp_path):
 
 @pytest.mark.parametrize("args,message", [
     (["--duration", "100"], "--duration=100.0: must be a whole positive multiple"),
-    (["--seed", "-3"], "--seed=-3: must be an integer in [0, 2^31 - 1]"),
-    (["--seed", "4294967296"], "--seed=4294967296: must be an integer in [0, 2^31 - 1]"),
+    (["--seed", "-3"], "--seed=-3: must be an integer in [0, 2^32 - 1]"),
+    (["--seed", "4294967296"], "--seed=4294967296: must be an integer in [0, 2^32 - 1]"),
     (["--duration", "nan"], "--duration=nan: must be a whole positive multiple of timing.block"),
     (["--config", "/"], "--config='/': must be a readable TOML file"),
 ])

@@ -137,7 +137,7 @@ def _edited(data, key, value):
     ("scenario.demand.n_max", 2**40,
      r"scenario.demand.n_max=1099511627776: must be an integer in \[1, 10000\]"),
     ("scenario.name", "..", r"scenario.name='..': must be a name"),
-    ("training.seed", 1.5, r"training.seed=1.5: must be an integer in \[0, 2\^31 - 1\]"),
+    ("training.seed", 1.5, r"training.seed=1.5: must be an integer in \[0, 2\^32 - 1\]"),
     ("training.seed", -1, r"training.seed=-1: must be"),
     ("training.episode_seeds", [1, "2"], r"training.episode_seeds=\[1, '2'\]: must be a list"),
     ("training.wall", 3, r"training.'wall': must be a known key"),

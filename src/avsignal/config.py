@@ -763,9 +763,11 @@ MAX_ARRIVALS = 500_000
 
 
 def check_seed(seed: Any, where: str = "--seed") -> int:
-    """A run seed: an integer in [0, 2^31 - 1] (SUMO's --seed is a C int)."""
-    if not _is_integer(seed) or not 0 <= seed < 2**31:
-        _fail(where, seed, "an integer in [0, 2^31 - 1]")
+    """A run seed: an integer in [0, 2^32 - 1], what numpy and the vector envs of
+    gymnasium and SB3 draw. numpy's SeedSequence gets it whole; SUMO's --seed, a C int,
+    gets its 32-bit two's complement (:func:`avsignal.sumo.sumo_seed`)."""
+    if not _is_integer(seed) or not 0 <= seed < 2**32:
+        _fail(where, seed, "an integer in [0, 2^32 - 1]")
     return int(seed)
 
 

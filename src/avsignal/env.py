@@ -8,11 +8,19 @@ the augmented MDP's g_a(I_k, a_k, I_{k+1}) = g(X_k, a_{k-d_a}, X_{k+1}).
 
 Each episode starts from an empty intersection and is truncated after ``episode_blocks``
 blocks (never terminated: the paper's task has no terminal state). Episode e of a run
-with seed s runs SUMO and the demand on ``episode_seed(s, e)``.
+with seed s runs SUMO and the demand on ``episode_seed(s, e)``. At truncation SUMO is
+closed and ``info`` adds the episode's ``TRUNCATION_KEYS``, as summary.json defines them.
+
+``gymnasium.make(avsignal.ENV_ID, scenario=..., seed=..., duration=...)`` builds it (the
+package registers it when imported). ``render_mode="rgb_array"`` runs SUMO in sumo-gui
+(traci) and returns its view; libsumo runs one simulation per process, so environments
+side by side need subprocesses (:data:`avsignal.sumo.ONE_PER_PROCESS`).
 """
 
 from __future__ import annotations
 
+import math
+import os
 import shutil
 import tempfile
 import weakref
@@ -21,12 +29,21 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from avsignal.config import Scenario
+from avsignal import network
+from avsignal.config import ConfigError, Scenario, check_seed, run_blocks, short
+from avsignal.config import scenario as named_scenario
 from avsignal.controllers.qlearning import ACTIONS, action_of
 from avsignal.files import LockedFolder
 from avsignal.loop import ControlLoop, Observation
+from avsignal.sumo import Sumo, SumoRun
 
 TEMP_PREFIX = "avsignal-env-"  # the environment's own temporary folders
+# info at truncation, the episode's (summary.json's definitions): [s] mean waiting time of
+# every inserted vehicle (those still short of the box exit with what they have waited so
+# far), [s] mean and total delay over every scheduled arrival (censored likewise, the
+# never inserted included), [veh] vehicles that left the box
+TRUNCATION_KEYS = ("mean_waiting_time", "mean_total_delay", "total_delay", "throughput")
+RENDER_WINDOW = "800,800"  # [px] sumo-gui's window for "rgb_array"; a frame is its view
 
 
 def episode_seed(seed: int, episode: int) -> int:
@@ -38,14 +55,48 @@ def episode_seed(seed: int, episode: int) -> int:
 
 
 class AVSignalEnv(gym.Env):
-    """One signalised intersection in SUMO; one step is one 15 s block."""
+    """One signalised intersection in SUMO; one step is one 15 s block.
 
-    metadata = {"render_modes": []}
+    ``scenario``: a Scenario or a named one ("50av", "hdv", "paper-50av", "paper-hdv");
+    its ``reward.weights`` are W. ``seed``: the run seed, [0, 2^32). An episode lasts
+    ``episode_blocks`` blocks (default 240, one hour) or ``duration`` seconds, not both.
+    ``render_mode``: None, or "rgb_array" (sumo-gui's view; needs a display)."""
 
-    def __init__(self, scenario: Scenario, seed: int = 0, episode_blocks: int = 240,
-                 work_dir: str | Path | None = None, outputs: bool = False) -> None:
+    # one frame per block, shown at 4 blocks a second
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(self, scenario: Scenario | str = "50av", seed: int = 0,
+                 episode_blocks: int | None = None, work_dir: str | Path | None = None,
+                 outputs: bool = False, *, duration: float | None = None,
+                 render_mode: str | None = None) -> None:
         super().__init__()
-        self.scenario, self.base_seed, self.episode_blocks = scenario, seed, episode_blocks
+        if isinstance(scenario, str):
+            scenario = named_scenario(scenario)
+        elif not isinstance(scenario, Scenario):
+            raise ConfigError(f"scenario={short(scenario)}: must be a Scenario or a scenario "
+                              "name")
+        check_seed(seed, "seed")
+        block = scenario.timing.block
+        if duration is not None:
+            if episode_blocks is not None:
+                raise ConfigError(f"duration={short(duration)}: give duration or "
+                                  "episode_blocks, not both")
+            episode_blocks = run_blocks(scenario, duration, "duration")
+        elif episode_blocks is None:
+            episode_blocks = 240
+        elif (isinstance(episode_blocks, bool) or not isinstance(episode_blocks, int)
+              or episode_blocks < 1):
+            raise ConfigError(f"episode_blocks={short(episode_blocks)}: must be a positive "
+                              "integer")
+        else:
+            run_blocks(scenario, episode_blocks * block,
+                       f"episode_blocks={episode_blocks}: duration")
+        if render_mode not in (None, "rgb_array"):
+            raise ConfigError(f"render_mode={short(render_mode)}: must be None or 'rgb_array'")
+        if render_mode == "rgb_array":
+            _check_display()
+        self.render_mode = render_mode
+        self.scenario, self.base_seed, self.episode_blocks = scenario, int(seed), episode_blocks
         self.outputs = outputs
         self._own_dir = work_dir is None
         self._cleanup = None
@@ -63,6 +114,10 @@ class AVSignalEnv(gym.Env):
         self.observation_space = gym.spaces.MultiDiscrete([n_max + 1] * 4 + [2] * d_a)
         self.loop: ControlLoop | None = None
         self.episode = -1
+        self._screen = None
+        if render_mode is not None:
+            self.work_dir.mkdir(parents=True, exist_ok=True)
+            self._screen = _Screen(scenario, self.work_dir)
 
     def encode(self, obs: Observation) -> np.ndarray:
         """The Observation as the MultiDiscrete vector."""
@@ -71,20 +126,34 @@ class AVSignalEnv(gym.Env):
         return np.array(counts + [action_of(p) for p in obs.pending], dtype=np.int64)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            seed = check_seed(seed, "seed")
         super().reset(seed=seed)
         if seed is not None:
             self.base_seed, self.episode = seed, -1
-        self.episode += 1
         if self.loop is not None:
             self.loop.close()
             if not self.outputs:  # nothing worth keeping from the last episode
                 shutil.rmtree(self.loop.work_dir, ignore_errors=True)
-        run_seed = episode_seed(self.base_seed, self.episode)
+            self.loop = None
+        episode = self.episode + 1
+        run_seed = episode_seed(self.base_seed, episode)
         duration = self.episode_blocks * self.scenario.timing.block
-        self.loop = ControlLoop(self.scenario, run_seed, duration,
-                                self.work_dir / f"episode{self.episode}", outputs=self.outputs)
-        obs = self.loop.reset()
-        return self.encode(obs), {"observation": obs, "seed": run_seed, "episode": self.episode}
+        gui = {}
+        if self._screen is not None:  # (its reset frame first: traci drives one sumo-gui)
+            gui = dict(gui=True, sumo_extra=self._screen.options, on_step=self._screen.new())
+        loop = ControlLoop(self.scenario, run_seed, duration,
+                           self.work_dir / f"episode{episode}", outputs=self.outputs, **gui)
+        try:
+            obs = loop.reset()
+            if self._screen is not None:
+                self._screen.started(loop.sim)
+        except BaseException:  # e.g. SimulationRunning: the episode has not begun
+            loop.close()
+            shutil.rmtree(loop.work_dir, ignore_errors=True)
+            raise
+        self.loop, self.episode = loop, episode
+        return self.encode(obs), {"observation": obs, "seed": run_seed, "episode": episode}
 
     def step(self, action):
         assert self.loop is not None, "reset() first"
@@ -93,7 +162,37 @@ class AVSignalEnv(gym.Env):
         # plain, comparable data (the whole record: self.loop.blocks[-1])
         info = {"observation": obs, "block": rec.block, "outflow": rec.outflow,
                 "in_system": rec.in_system, "blocked_arrivals": rec.blocked_arrivals}
+        if self.loop.done:
+            info.update(self._episode_measures())
         return self.encode(obs), float(rec.reward), False, self.loop.done, info
+
+    def _episode_measures(self) -> dict[str, float | int]:
+        """``TRUNCATION_KEYS`` of the episode just ended; closes SUMO (its records are then
+        complete), as summary.json's are computed."""
+        from avsignal import metrics
+
+        result = self.loop.result("env")
+        vehicles = metrics.vehicles_frame(result)
+        s = metrics.summary(result, metrics.blocks_frame(result), vehicles)
+
+        def num(x):
+            return math.nan if x is None else float(x)
+
+        mean_delay = num(s["mean_total_delay"])
+        return {"mean_waiting_time": num(s["mean_waiting_time"]["all"]),
+                "mean_total_delay": mean_delay,
+                "total_delay": mean_delay * len(vehicles) if len(vehicles) else 0.0,
+                "throughput": int(s["throughput"])}
+
+    def render(self) -> np.ndarray | None:
+        """"rgb_array": sumo-gui's view (height x width x 3, uint8) at the end of the last
+        block run; right after reset(), the empty intersection at t = 0. None without a
+        render_mode."""
+        if self._screen is None:
+            return None
+        if self.loop is None:
+            raise RuntimeError("render(): call reset() first")
+        return self._screen.frame(self.loop.block)
 
     def close(self) -> None:
         if self.loop is not None:
@@ -101,3 +200,95 @@ class AVSignalEnv(gym.Env):
             self.loop = None
         if self._cleanup is not None:
             self._cleanup()  # removes the folder once; later calls do nothing
+
+
+def _check_display() -> None:
+    """A one-line ConfigError unless sumo-gui can open its window here."""
+    from avsignal.runs import check_display
+
+    try:
+        check_display()
+    except ConfigError:
+        display = os.environ.get("DISPLAY", "")
+        why = (f"no X server answers at DISPLAY={display!r}" if display
+               else "no DISPLAY is set")
+        raise ConfigError(f"render_mode='rgb_array': needs a display for sumo-gui ({why}); "
+                          "headless, run under a virtual one (xvfb-run -a python ...), or "
+                          "use render_mode=None") from None
+
+
+class _Screen:
+    """sumo-gui for render_mode="rgb_array": its options, the lamps, the frames.
+
+    sumo-gui writes a screenshot asked for at time t after its step to t + T_S (and the
+    step waits for it), so each block asks in its last-but-one step for the view at its
+    end. Nothing is written before SUMO steps: the reset frame, the empty intersection
+    (the same in every episode), comes from a sumo-gui run of the net alone, once."""
+
+    def __init__(self, scenario: Scenario, folder: Path) -> None:
+        from avsignal.runs import GUI_SETTINGS
+
+        self.scenario, self.folder = scenario, folder
+        g = scenario.geometry
+        zoom = 100.0 * 2000.0 / (2 * g.control_zone + g.box)  # the box and ~250 m of CZ
+        settings = folder / "view.xml"
+        settings.write_text(GUI_SETTINGS.format(zoom=f"{zoom:.0f}", delay=0))
+        self.options = ("--gui-settings-file", str(settings), "--start", "true",
+                        "--quit-on-end", "true", "--window-size", RENDER_WINDOW)
+        self.path = folder / "frame.png"
+        self._empty: np.ndarray | None = None
+
+    def new(self):
+        """The on_step callback of a new episode: the lamps, and a screenshot asked for in
+        each block's last-but-one step. Takes the reset frame first if not yet taken."""
+        from avsignal.runs import _LightPainter
+
+        if self._empty is None:
+            self._empty = self._net_alone()
+        self.path.unlink(missing_ok=True)
+        lamps, path = _LightPainter(self.scenario), self.path
+        block_steps = self.scenario.timing.block_steps
+
+        def on_step(sim: Sumo, state: str) -> None:
+            lamps(sim, state)
+            if (sim.steps + 1) % block_steps == 0:
+                sim.screenshot(path.resolve())
+
+        return on_step
+
+    def started(self, sim: Sumo) -> None:
+        """SUMO at t = 0: with one step a block, block 0's frame is asked for now."""
+        if self.scenario.timing.block_steps == 1:
+            sim.screenshot(self.path.resolve())
+
+    def frame(self, block: int) -> np.ndarray:
+        """The view after ``block`` blocks of the episode."""
+        if block == 0:
+            return self._empty.copy()
+        return _read_png(self.path)
+
+    def _net_alone(self) -> np.ndarray:
+        """The view at t = 0: the net, no vehicle yet, its own light program's first state."""
+        from avsignal.runs import _LightPainter
+
+        sc, work = self.scenario, self.folder / "empty"
+        work.mkdir(exist_ok=True)
+        routes = work / "routes.rou.xml"
+        routes.write_text("<routes/>\n")
+        shot = work / "frame.png"
+        net = network.net_for(sc.geometry, work).resolve()
+        run = SumoRun(net=net, routes=routes.resolve(), step=sc.timing.step, seed=0,
+                      n_max=sc.demand.n_max, gui=True, extra=self.options)
+        with Sumo(run) as sim:
+            _LightPainter(sc)(sim, sim.tls_state(network.read_net(net).tl_id))
+            sim.screenshot(shot.resolve())
+            sim.step()
+        return _read_png(shot)
+
+
+def _read_png(path: Path) -> np.ndarray:
+    """A PNG as height x width x 3 uint8."""
+    from matplotlib import image
+
+    img = image.imread(path)[..., :3]  # floats k / 255
+    return np.rint(img * 255.0).astype(np.uint8)

@@ -16,6 +16,9 @@ with cold caches, a getter costs ~0.25 us).
 
 from __future__ import annotations
 
+import gc
+import os
+import weakref
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -88,7 +91,7 @@ class SumoRun:
             "--net-file", str(self.net),
             "--route-files", str(self.routes),
             "--step-length", repr(self.step),
-            "--seed", str(self.seed),
+            "--seed", str(sumo_seed(self.seed)),
             "--max-num-vehicles", str(self.n_max),
             # A vehicle held at red may wait longer than SUMO's 300 s default before it
             # would be teleported; teleports would corrupt every metric, so none.
@@ -116,6 +119,56 @@ class SumoRun:
         return cmd + list(self.extra)
 
 
+def sumo_seed(seed: int) -> int:
+    """SUMO's --seed for a run seed in [0, 2^32): SUMO takes a C int, [-2^31, 2^31), so a
+    seed >= 2^31 is passed as its 32-bit two's complement (seed - 2^32): one to one, and
+    the same 32 bits."""
+    return seed - 2**32 if seed >= 2**31 else seed
+
+
+class SimulationRunning(RuntimeError):
+    """A second simulation started in a process that already runs one."""
+
+
+# libsumo holds one simulation per process (the C++ library's global state): a second
+# start silently replaces the first under its owner's feet, so two environments in one
+# process would step one shared simulation. sumo-gui is driven through traci's module
+# functions, i.e. its one default connection. The one piece of global mutable state in the
+# package, unavoidable with libsumo: per kind (gui or not), the process id and the Sumo
+# holding it (a forked child's copy of its parent's Sumo holds nothing of the child's).
+_holders: dict[bool, tuple[int, weakref.ref]] = {}
+ONE_PER_PROCESS = (
+    "{what} already runs a simulation in this process (one per process); close() the other "
+    "environment first, or run environments side by side in subprocesses: "
+    "stable_baselines3 SubprocVecEnv or gymnasium.vector.AsyncVectorEnv (not DummyVecEnv "
+    "or SyncVectorEnv)")
+
+
+def _running(gui: bool) -> bool:
+    held = _holders.get(gui)
+    if held is None or held[0] != os.getpid():
+        return False
+    sim = held[1]()
+    return sim is not None and sim._open
+
+
+def _claim(sim: Sumo) -> None:
+    """Mark ``sim`` as the process's simulation of its kind, or raise SimulationRunning."""
+    gui = sim.run.gui
+    if _running(gui):
+        gc.collect()  # a holder kept only by a reference cycle is garbage: not running
+        if _running(gui):
+            what = "sumo-gui (traci's default connection)" if gui else "libsumo"
+            raise SimulationRunning(ONE_PER_PROCESS.format(what=what))
+    _holders[gui] = (os.getpid(), weakref.ref(sim))
+
+
+def _release(sim: Sumo) -> None:
+    held = _holders.get(sim.run.gui)
+    if held is not None and held[1]() is sim:
+        del _holders[sim.run.gui]
+
+
 def sumo_version() -> str:
     """The version of the SUMO the loop runs (libsumo's), e.g. 'SUMO 1.28.0'."""
     import libsumo
@@ -134,7 +187,13 @@ class Sumo:
         self._api = api
         self.run = run
         self.steps = 0  # integer clock: SUMO time is steps * run.step
-        api.start(run.command())
+        self._open = False
+        _claim(self)
+        try:
+            api.start(run.command())
+        except BaseException:
+            _release(self)
+            raise
         self._open = True
         # the calls made every step, without libsumo's forwarding wrappers (traci: its own)
         raw = getattr(api, "_libsumo", None)
@@ -337,9 +396,13 @@ class Sumo:
         self._api.poi.setColor(poi, color)
 
     def close(self) -> None:
+        """Stop SUMO; another simulation may start after it."""
         if self._open:
-            self._api.close()
             self._open = False
+            try:
+                self._api.close()
+            finally:
+                _release(self)
 
     def __enter__(self) -> Sumo:
         return self

@@ -190,7 +190,7 @@ _TRAINING_KEYS = {"seed": int, "blocks": int, "episode_blocks": int, "episodes":
 
 def check_training_info(training: Any, where: str) -> dict:
     """policy.json's ``training`` entry: known keys with values of their type (the seeds
-    in [0, 2^31 - 1]; ``seed`` is what replay runs with)."""
+    in [0, 2^32 - 1]; ``seed`` is what replay runs with)."""
     if not isinstance(training, dict):
         raise ConfigError(f"{where}: training={short(training)}: must be a table")
     for key, value in training.items():
@@ -201,15 +201,15 @@ def check_training_info(training: Any, where: str) -> dict:
         if kind is float:
             ok = type(value) in (int, float) and math.isfinite(value) and 0 <= value <= 1e7
         elif kind is int:
-            ok = type(value) is int and 0 <= value < 2**31
+            ok = type(value) is int and 0 <= value < 2**32
         else:
             ok = (isinstance(value, list) and len(value) <= MAX_TRAINING_BLOCKS
-                  and all(type(x) is int and 0 <= x < 2**31 for x in value))
+                  and all(type(x) is int and 0 <= x < 2**32 for x in value))
         if not ok:
             raise ConfigError(f"{where}: training.{key}={short(value)}: must be "
                               + ("a number in [0, 1e7]" if kind is float else
-                                 "an integer in [0, 2^31 - 1]" if kind is int else
-                                 "a list of integers in [0, 2^31 - 1]"))
+                                 "an integer in [0, 2^32 - 1]" if kind is int else
+                                 "a list of integers in [0, 2^32 - 1]"))
     return dict(training)
 
 
