@@ -261,3 +261,120 @@ def test_toml_maps_onto_the_dataclasses(tmp_path):
 def test_configs_are_frozen():
     with pytest.raises(AttributeError):
         Timing().step = 1.0  # type: ignore[misc]
+
+
+# --- demand profiles and the named scenarios beyond the paper ------------------------------
+@pytest.mark.parametrize("demand,message", [
+    ({"profile_times": [60.0, 120.0], "profile_factors": [1] * 8},
+     "demand.profile_times=[60.0, 120.0]: must be increasing times [s] starting at 0"),
+    ({"profile_times": [0, 600, 600], "profile_factors": [1] * 12},
+     "demand.profile_times=[0.0, 600.0, 600.0]: must be increasing times [s] starting at 0"),
+    ({"profile_times": [0, 900, 300], "profile_factors": [1] * 12},
+     "demand.profile_times=[0.0, 900.0, 300.0]: must be increasing"),
+    ({"profile_times": [0, 3600]},
+     "demand.profile_factors=[1.0, 1.0, 1.0, 1.0]: must be 4 factors (lanes 1-4) per knot of "
+     "demand.profile_times: 8 numbers for its 2 knots"),
+    ({"profile_times": [0, 3600], "profile_factors": [1, 1, 1, 1, 1, 1, 1]},
+     "demand.profile_factors=[1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]: must be 4 factors (lanes"),
+    ({"profile_times": [0, 3600], "profile_factors": [1, 1, 1, 1, 1, -0.5, 1, 1]},
+     "demand.profile_factors=[1, 1, 1, 1, 1, -0.5, 1, 1]: must be a list of 4 to 4000 finite "
+     "numbers in [0, 10]"),
+    ({"profile_times": [0, 3600], "profile_factors": [1, 1, 1, 1, 1, math.nan, 1, 1]},
+     "demand.profile_factors=[1, 1, 1, 1, 1, nan, 1, 1]: must be a list of 4 to 4000 finite"),
+    ({"profile_times": [0, math.inf], "profile_factors": [1] * 8},
+     "demand.profile_times=[0, inf]: must be a list of 1 to 1000 finite numbers in [0, 604800] s"),
+    ({"profile_times": [0, 1e9], "profile_factors": [1] * 8},
+     "demand.profile_times=[0, 1000000000.0]: must be a list of 1 to 1000 finite numbers"),
+    ({"profile_times": [], "profile_factors": []}, "demand.profile_times=[]: must be a list of"),
+    ({"profile_times": list(range(1001)), "profile_factors": [1] * 4004},
+     "demand.profile_times=[0, 1, 2, 3, 4, 5, 6, 7, ...]: must be a list of 1 to 1000"),
+    ({"profile_times": "0, 3600"}, "demand.profile_times='0, 3600': must be a list of"),
+    ({"profile_times": [0, 3600], "profile_factors": [[1, 1, 1, 1], [1, 1, 1, 1]]},
+     "demand.profile_factors=[[1, 1, 1, 1], [1, 1, 1, 1]]: must be a list of 4 to 4000 finite"),
+    # the busiest lane at the busiest knot is what must stay within one arrival a second
+    ({"rate": 600, "profile_times": [0, 3600], "profile_factors": [1, 1, 1, 1, 1, 6.5, 1, 1]},
+     "demand.rate=600.0: must be at most 3600 veh/h per lane after demand.lane_factors x "
+     "demand.profile_factors (here up to 6.5 x the rate)"),
+    ({"rate": 600, "lane_factors": [1, 2, 1, 1], "profile_times": [0, 3600],
+      "profile_factors": [1, 1, 1, 1, 1, 3.5, 1, 1]},
+     "demand.rate=600.0: must be at most 3600 veh/h per lane after demand.lane_factors x "
+     "demand.profile_factors (here up to 7 x the rate)"),
+])
+def test_bad_profiles_name_field_value_and_allowed(demand, message):
+    with pytest.raises(ConfigError) as exc:
+        scenario_from_dict({"demand": demand})
+    assert str(exc.value).startswith(message), str(exc.value)
+    assert "\n" not in str(exc.value) and len(str(exc.value)) < 400
+    with pytest.raises(ConfigError) as exc:  # the Python API says the same
+        Demand(**demand)
+    assert str(exc.value).startswith(message)
+
+
+def test_the_default_profile_is_todays_constant_demand():
+    d = Demand()
+    assert d.profile_times == (0.0,) and d.profile_factors == (1.0, 1.0, 1.0, 1.0)
+    assert not d.varies and d.lane_rates(1) == (450.0,) and d.total_rate == 1800.0
+    asym = Demand(lane_factors=(1.0, 0.3, 1.0, 0.3))
+    assert asym.total_rate == 450.0 * sum((1.0, 0.3, 1.0, 0.3))  # as before, to the bit
+    # a config.json written before profiles existed reads back as the same scenario, so
+    # runs.run_is_complete still reuses its run
+    old = scenario("50av").to_dict()
+    for key in ("profile_times", "profile_factors"):
+        del old["demand"][key]
+    assert scenario_from_dict(old, base=Scenario()) == scenario("50av")
+
+
+def test_a_profile_maps_from_toml_and_round_trips(tmp_path):
+    f = tmp_path / "tide.toml"
+    f.write_text('base = "paper-50av"\n[demand]\nrate = 600.0\n'
+                 'profile_times = [0, 1800, 3600]          # [s]\n'
+                 'profile_factors = [0.25, 1.0, 0.25, 1.0,  # t = 0: lanes 1-4\n'
+                 '                   0.5, 0.5, 0.5, 0.5,\n'
+                 '                   1, 0.25, 1, 0.25]\n')
+    s = load_toml(f)
+    assert s.name == "tide" and s.driver.paper
+    d = s.demand
+    assert d.profile_times == (0.0, 1800.0, 3600.0) and d.varies
+    assert d.lane_rates(1) == (150.0, 300.0, 600.0) and d.lane_rates(2) == (600.0, 300.0, 150.0)
+    assert d.total_rate == 1500.0  # the busiest knot
+    assert scenario_from_dict(s.to_dict(), base=Scenario()) == s  # config.json round trip
+    # the expected arrivals of a run are bounded at the profile's peak
+    busy = scenario_from_dict({"demand": {"rate": 3600, "lane_factors": [1, 1, 1, 1],
+                                          "profile_times": [0, 60],
+                                          "profile_factors": [0.1] * 4 + [1.0] * 4}})
+    assert busy.demand.total_rate == 14_400.0
+    with pytest.raises(ConfigError, match=r"^--duration=300000.0: must be at most 125000 s"):
+        run_blocks(busy, 300_000.0)
+
+
+def test_named_scenarios_beyond_the_paper_in_both_worlds():
+    from avsignal.config import SCENARIOS
+
+    for name in ("asym", "tidal", "peak"):
+        sumo, paper = scenario(name), scenario(f"paper-{name}")
+        assert (sumo.name, paper.name) == (name, f"paper-{name}")
+        assert not sumo.driver.paper and paper.driver.paper
+        assert sumo.demand == paper.demand and sumo.demand.av_share == 0.5
+        # everything else is the paper's scenario 1 in its world
+        assert dataclasses.replace(sumo, name="50av", demand=Demand()) == scenario("50av")
+        assert (dataclasses.replace(paper, name="paper-50av", demand=Demand())
+                == scenario("paper-50av"))
+    assert scenario("asym") == dataclasses.replace(load_toml(PAPER_CONFIGS / "50av-asym.toml"),
+                                                   name="asym")
+    assert scenario("paper-asym") == dataclasses.replace(
+        load_toml(PAPER_CONFIGS / "paper-50av-asym.toml"), name="paper-asym")
+    tidal, peak = scenario("tidal").demand, scenario("peak").demand
+    assert tidal.lane_rates(1) == tidal.lane_rates(3) == (150.0, 600.0)
+    assert tidal.lane_rates(2) == tidal.lane_rates(4) == (600.0, 150.0)
+    assert tidal.profile_times == (0.0, 3600.0)
+    assert peak.profile_times == (0.0, 1800.0, 3600.0)
+    assert all(peak.lane_rates(j) == (225.0, 675.0, 225.0) for j in (1, 2, 3, 4))
+    # under alternation a lane of the paper's world passes ~720 veh/h (12 s of ~1800 veh/h
+    # green in each 30 s cycle): no lane of any of them asks for more at any time
+    for name in ("asym", "tidal", "peak"):
+        d = scenario(name).demand
+        assert max(max(d.lane_rates(j)) for j in (1, 2, 3, 4)) < 720.0
+        run_blocks(scenario(name), 3600.0)
+    # the CLI offers every named scenario; old names keep their place
+    assert list(SCENARIOS)[:4] == ["50av", "hdv", "paper-50av", "paper-hdv"]
+    assert {"asym", "paper-asym", "tidal", "paper-tidal", "peak", "paper-peak"} <= set(SCENARIOS)

@@ -380,9 +380,20 @@ class Driver:
 MAX_LANE_RATE = 3600.0
 
 
+# [knots] the most knots of a demand profile: one a minute over 16 hours
+MAX_PROFILE_KNOTS = 1000
+
+
 @dataclass(frozen=True)
 class Demand:
-    """Seeded Poisson arrivals, one independent stream per lane (Section IV)."""
+    """Seeded Poisson arrivals, one independent stream per lane (Section IV).
+
+    Lane j's rate [veh/h] at time t is ``rate x lane_factors[j - 1] x p_j(t)``, where p_j
+    is piecewise linear through the knots (``profile_times[k]``, ``profile_factors[4k + j -
+    1]``) and holds its last value after the last knot. The default, one knot at t = 0 with
+    every factor 1, is the paper's constant rate, drawn exactly as before profiles existed.
+    A varying lane is sampled as a non-homogeneous Poisson process (avsignal.demand).
+    """
 
     # [veh/h] lambda, Poisson arrival rate per lane. [0, MAX_LANE_RATE = 3600]
     rate: float = bounded(450.0, 0.0, MAX_LANE_RATE, "veh/h")
@@ -398,21 +409,52 @@ class Demand:
     # [-] lane j's rate is rate * lane_factors[j - 1] (the paper's: 1 on every lane).
     # [0, 10] each, and rate x factor <= MAX_LANE_RATE
     lane_factors: tuple[float, float, float, float] = bounded((1.0, 1.0, 1.0, 1.0), 0.0, 10.0)
+    # --- demand that moves: a piecewise-linear profile of the lanes' rates over time ---
+    # [s] the knots' times: 0 first, then increasing; after the last knot the rates hold.
+    # [0, 604800] (a run's 7 days), 1 to MAX_PROFILE_KNOTS = 1000 knots. Default: one knot,
+    # constant rates
+    profile_times: tuple[float, ...] = bounded((0.0,), 0.0, 7 * 86_400.0, "s",
+                                               length=(1, MAX_PROFILE_KNOTS))
+    # [-] 4 per knot, row-major (knot k's lanes 1..4 are items 4k..4k+3): lane j's rate at
+    # profile_times[k] is rate x lane_factors[j - 1] x profile_factors[4k + j - 1], linear
+    # in between. [0, 10] each (as lane_factors), and no lane above MAX_LANE_RATE
+    profile_factors: tuple[float, ...] = bounded((1.0, 1.0, 1.0, 1.0), 0.0, 10.0,
+                                                 length=(4, 4 * MAX_PROFILE_KNOTS))
 
     def __post_init__(self) -> None:
         _validate(self, "demand")
         if self.entry_speed_min > self.entry_speed_max:
             _fail("demand.entry_speed_min", self.entry_speed_min,
                   f"in [0, demand.entry_speed_max = {self.entry_speed_max}]")
-        top = max(self.lane_factors)
+        times, factors = self.profile_times, self.profile_factors
+        if times[0] != 0 or any(b <= a for a, b in zip(times, times[1:])):
+            _fail("demand.profile_times", list(times), "increasing times [s] starting at 0")
+        if len(factors) != 4 * len(times):
+            _fail("demand.profile_factors", list(factors), f"4 factors (lanes 1-4) per knot of "
+                  f"demand.profile_times: {4 * len(times)} numbers for its {len(times)} knots")
+        top = max(self.lane_factors[j] * max(factors[j::4]) for j in range(4))
         if self.rate * top > MAX_LANE_RATE:
             _fail("demand.rate", self.rate, f"at most {_num(MAX_LANE_RATE)} veh/h per lane "
-                  f"after demand.lane_factors (here up to {_num(top)} x the rate)")
+                  f"after demand.lane_factors x demand.profile_factors (here up to {_num(top)} "
+                  "x the rate)")
+
+    @property
+    def varies(self) -> bool:
+        """Some lane's rate changes over time (its profile factors are not all equal)."""
+        return any(len(set(self.profile_factors[j::4])) > 1 for j in range(4))
+
+    def lane_rates(self, lane: int) -> tuple[float, ...]:
+        """[veh/h] lane ``lane``'s (1..4) rate at each knot of ``profile_times``."""
+        base = self.rate * self.lane_factors[lane - 1]
+        return tuple(base * f for f in self.profile_factors[lane - 1::4])
 
     @property
     def total_rate(self) -> float:
-        """[veh/h] the arrival rate summed over the four lanes."""
-        return self.rate * sum(self.lane_factors)
+        """[veh/h] the arrival rate summed over the four lanes, at its peak over time (the
+        profile's largest knot: so rate x duration bounds a run's expected arrivals)."""
+        f, lf = self.profile_factors, self.lane_factors
+        return max(self.rate * sum(lf[j] * f[4 * k + j] for j in range(4))
+                   for k in range(len(self.profile_times)))
 
 
 @dataclass(frozen=True)
@@ -465,13 +507,35 @@ class Timing:
         return tuple(Pair.P13 if i % 2 == 0 else Pair.P24 for i in range(self.delay_blocks))
 
 
+class RewardKind(enum.Enum):
+    """The reward of block k, g_k, computed by the loop at its start t_k and its end
+    t_{k+1} (``avsignal.loop.block_reward``). W = ``reward.weights`` weighs lane j."""
+
+    # the paper's Eq. 12 [veh]: ||W X_k||_1 - ||W X_{k+1}||_1, X the CZ counts
+    PAPER = "paper"
+    # sumo-rl's diff-waiting-time [s] (unscaled; sumo-rl divides by 100): sum_j W_j
+    # (A_j(t_k) - A_j(t_{k+1})), A_j(t) the total time the vehicles in lane j's CZ at t
+    # have spent at speed <= 0.1 m/s since their insertion (SUMO's accumulated waiting
+    # time, its memory set to the run's duration)
+    WAITING = "waiting"
+    # minus the intersection's pressure at the block end [veh] (PressLight's, sumo-rl's
+    # with the sign of its in-minus-out): -|sum_j W_j (X_j - E_j)| at t_{k+1}, E_j the
+    # vehicles on the exit zone lane j's movement feeds (out{j}: straight through)
+    PRESSURE = "pressure"
+    # minus the halting vehicles at the block end [veh] (sumo-rl's queue): -||W H_{k+1}||_1,
+    # H_j the CZ vehicles of lane j slower than 0.1 m/s
+    QUEUE = "queue"
+
+
 @dataclass(frozen=True)
 class Reward:
-    """Reward g = ||W X_k||_1 - ||W X_{k+1}||_1 (Eq. 12), W diagonal."""
+    """The block reward: ``kind`` (:class:`RewardKind`), default the paper's
+    g = ||W X_k||_1 - ||W X_{k+1}||_1 (Eq. 12), W diagonal."""
 
     # [-] per lane 1..4. [0, 100] each: relative lane priorities (the scale only scales the
     # reward), bounded so that |g| <= 4 x 100 x N_max keeps Q-values far from overflow
     weights: tuple[float, float, float, float] = bounded((1.0, 1.0, 1.0, 1.0), 0.0, 100.0)
+    kind: RewardKind = RewardKind.PAPER  # paper | waiting | pressure | queue
 
     def __post_init__(self) -> None:
         _validate(self, "reward")
@@ -795,6 +859,32 @@ SCENARIOS: dict[str, Scenario] = {
     "paper-hdv": Scenario(name="paper-hdv", demand=Demand(av_share=0.0),
                           driver=Driver(model=DriverModel.PAPER)),
 }
+# Beyond the paper, 50 % AVs, in both worlds (paper-*: the paper's driver). A lane of the
+# paper's world discharges ~1800 veh/h of green, ~720 veh/h under alternation (12 s of
+# green in every 30 s cycle), so each profile below keeps every lane under 720 veh/h at
+# every instant: fixed time stays undersaturated there, and a controller's gain comes from
+# where it puts the green. (SUMO's world at tau = 5 s passes ~350 veh/h a lane under
+# alternation: its busy lanes are oversaturated in all three, as by the paper's 450.)
+_DEMANDS = {
+    # lanes 1 and 3 at 450 veh/h, 2 and 4 at 135 (experiments/paper/50av-asym.toml)
+    "asym": Demand(av_share=0.5, lane_factors=(1.0, 0.3, 1.0, 0.3)),
+    # a tidal hour: lanes 1 and 3 rise linearly from 150 to 600 veh/h while 2 and 4 fall
+    # from 600 to 150 (then hold). The busier pair's share moves from 80 % to 20 %; the
+    # busiest lane stays at 600 < 720 veh/h, and the two pairs' critical flows sum to 750
+    # veh/h at every instant (Y = 750 / 1800 = 0.42, the paper's 900 gives 0.5)
+    "tidal": Demand(av_share=0.5, rate=600.0, profile_times=(0.0, 3600.0),
+                    profile_factors=(0.25, 1.0, 0.25, 1.0, 1.0, 0.25, 1.0, 0.25)),
+    # a peak hour: every lane from 225 veh/h at 0 to 675 at 30 min and back to 225 at 60 min
+    # (then holds): the paper's 450 veh/h on average over the hour, 94 % of alternation's
+    # 720 veh/h at the peak (Y = 0.75), so queues grow around the peak and drain after it
+    "peak": Demand(av_share=0.5, profile_times=(0.0, 1800.0, 3600.0),
+                   profile_factors=(0.5,) * 4 + (1.5,) * 4 + (0.5,) * 4),
+}
+for _name, _demand in _DEMANDS.items():
+    SCENARIOS[_name] = Scenario(name=_name, demand=_demand)
+    SCENARIOS[f"paper-{_name}"] = Scenario(name=f"paper-{_name}", demand=_demand,
+                                           driver=Driver(model=DriverModel.PAPER))
+del _name, _demand
 
 
 def scenario(name: str, where: str = "scenario") -> Scenario:

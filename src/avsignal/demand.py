@@ -1,7 +1,8 @@
 """Seeded Poisson demand (Section IV) and the SUMO route file that carries it.
 
-One independent Poisson stream per lane at ``demand.rate`` veh/h; each arrival is an AV
-with probability ``demand.av_share`` and enters at a speed uniform in
+One independent Poisson stream per lane at ``demand.rate`` x ``demand.lane_factors[j - 1]``
+veh/h, or, where ``demand``'s profile makes that rate vary in time, a non-homogeneous one;
+each arrival is an AV with probability ``demand.av_share`` and enters at a speed uniform in
 [``entry_speed_min``, ``entry_speed_max``]. The route file written here is the source of
 truth for a run: SUMO inserts exactly these vehicles, at these steps, types and speeds.
 
@@ -16,6 +17,18 @@ Random draw order (fixed, so a seed always gives the same demand)::
 Each quantity has its own stream, so changing ``av_share`` or the speed range does not move
 a single arrival time (scenarios ``50av`` and ``hdv`` with one seed share every arrival
 time and speed), and a longer ``duration`` only appends arrivals.
+
+Demand that moves (``demand.profile_times`` / ``profile_factors``): a lane whose rate
+lambda(t) varies is sampled by inverting its integrated rate, Lambda(t) = int_0^t lambda
+[veh]: the k-th arrival is at Lambda^-1(E_1 + ... + E_k), the E_i the same standard
+exponentials of the lane's ``times`` stream (a unit-rate Poisson process mapped onto the
+profile; Lambda is piecewise quadratic, inverted in closed form per segment). Inversion
+rather than thinning (Lewis-Shedler) because it draws exactly one number per arrival and
+none to be rejected: the k-th arrival of a lane depends on its first k draws only, so a
+longer ``duration`` still only appends, a constant profile is the constant-rate process
+with the very same draws, and a segment at rate 0 (Lambda flat) gets no arrival at all. A
+lane whose rate is constant (every profile factor of it equal: the default) is drawn by
+:func:`arrival_times` as before profiles existed, so such demand is unchanged to the bit.
 """
 
 from __future__ import annotations
@@ -97,6 +110,94 @@ def arrival_times(rate: float, duration: float, rng: np.random.Generator) -> np.
     return times[times < duration]
 
 
+def _profile(times: Iterable[float], rates: Iterable[float]) -> tuple[np.ndarray, ...]:
+    """Knot times [s], rates [veh/s] and Lambda at the knots [veh] of a piecewise-linear rate."""
+    t = np.asarray(tuple(times), dtype=float)
+    r = np.asarray(tuple(rates), dtype=float) / 3600.0
+    if t.ndim != 1 or t.shape != r.shape or not len(t) or t[0] != 0 or np.any(np.diff(t) <= 0):
+        raise ValueError("a rate profile needs increasing knot times from 0, one rate each")
+    if not np.all(np.isfinite(r)) or np.any(r < 0):
+        raise ValueError("a rate profile needs finite rates >= 0")
+    return t, r, np.concatenate(([0.0], np.cumsum(0.5 * (r[:-1] + r[1:]) * np.diff(t))))
+
+
+def integrated_rate(times: Iterable[float], rates: Iterable[float], t: float | np.ndarray
+                    ) -> np.ndarray:
+    """[veh] Lambda(t), the expected arrivals in [0, t) at a rate [veh/h] piecewise linear
+    through the knots (``times`` [s] from 0, increasing) and ``rates[-1]`` after the last."""
+    kt, r, big = _profile(times, rates)
+    t = np.maximum(np.asarray(t, dtype=float), 0.0)
+    i = np.clip(np.searchsorted(kt, t, side="right") - 1, 0, len(kt) - 1)
+    u = t - kt[i]
+    slope = np.zeros_like(u)
+    inner = i < len(kt) - 1
+    slope[inner] = (r[i[inner] + 1] - r[i[inner]]) / (kt[i[inner] + 1] - kt[i[inner]])
+    return big[i] + r[i] * u + 0.5 * slope * u * u
+
+
+def invert_integrated_rate(times: Iterable[float], rates: Iterable[float], s: np.ndarray
+                           ) -> np.ndarray:
+    """[s] Lambda^-1(s) for expected counts ``s`` >= 0 [veh] (see :func:`integrated_rate`):
+    the first t with Lambda(t) = s; ``inf`` past what the profile ever reaches (a last
+    rate of 0)."""
+    kt, r, big = _profile(times, rates)
+    s = np.maximum(np.asarray(s, dtype=float), 0.0)
+    # the segment with big_i < s <= big_i+1 (s = 0: the first), so for s > 0 never a flat
+    # (zero-rate) one
+    i = np.maximum(np.searchsorted(big, s, side="left") - 1, 0)
+    d = s - big[i]
+    out = np.empty_like(d)
+    last = i == len(kt) - 1  # beyond the last knot the rate holds at r[-1]
+    if r[-1] > 0:
+        out[last] = kt[-1] + d[last] / r[-1]
+    else:
+        out[last] = np.where(d[last] > 0, np.inf, kt[-1])
+    j, dj = i[~last], d[~last]
+    h, b = kt[j + 1] - kt[j], r[j]
+    a = 0.5 * (r[j + 1] - b) / h  # Lambda(kt_j + u) = big_j + b u + a u^2 on the segment
+    # the root of a u^2 + b u - d = 0 in [0, h], in the form that is stable for any sign of a
+    den = b + np.sqrt(np.maximum(b * b + 4.0 * a * dj, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.where(den > 0, 2.0 * dj / den, 0.0)
+    out[~last] = kt[j] + np.clip(u, 0.0, h)
+    return out
+
+
+def profile_arrival_times(times: Iterable[float], rates: Iterable[float], duration: float,
+                          rng: np.random.Generator) -> np.ndarray:
+    """[s] Continuous arrival times in [0, ``duration``) of a non-homogeneous Poisson process
+    whose rate [veh/h] is piecewise linear through the knots (``times`` [s], ``rates``),
+    holding the last rate after the last knot: Lambda^-1 of the running sums of standard
+    exponentials (see the module docstring). The sums are taken over all draws at once, so
+    neither the chunks nor ``duration`` move an arrival: a longer run only appends."""
+    if duration <= 0:
+        return np.empty(0)
+    times, rates = tuple(times), tuple(rates)
+    total = float(integrated_rate(times, rates, duration))
+    if total <= 0:
+        return np.empty(0)
+    chunk = int(total + 5.0 * math.sqrt(total)) + 16
+    parts: list[np.ndarray] = []
+    reached = 0.0
+    while reached < total:
+        parts.append(rng.standard_exponential(chunk))
+        reached += float(parts[-1].sum())
+    t = invert_integrated_rate(times, rates, np.cumsum(np.concatenate(parts)))
+    return t[t < duration]
+
+
+def lane_arrival_times(demand: Demand, lane: int, duration: float, rng: np.random.Generator
+                       ) -> np.ndarray:
+    """[s] Lane ``lane``'s continuous arrival times in [0, ``duration``): :func:`arrival_times`
+    where its rate is constant (the default profile: the demand as before profiles, to the
+    bit), else
+    :func:`profile_arrival_times` over its profile."""
+    rates = demand.lane_rates(lane)
+    if len(set(rates)) == 1:
+        return arrival_times(rates[0], duration, rng)
+    return profile_arrival_times(demand.profile_times, rates, duration, rng)
+
+
 def to_steps(times: np.ndarray, step: float) -> np.ndarray:
     """The step index each continuous time is due at: rounded up to the step grid."""
     # The tolerance keeps a time that is a grid point (up to float error) on that point.
@@ -110,13 +211,14 @@ def generate(
 
     ``rng`` should be fresh (e.g. ``numpy.random.default_rng(seed)``); see :func:`streams`.
     An arrival is kept when its rounded time ``step * timing.step`` is < ``duration``.
+    Continuous times come from :func:`lane_arrival_times` (constant or profiled rate) and are
+    rounded up to the step grid by :func:`to_steps`, both kinds alike.
     """
     dt = timing.step
     n_steps = math.ceil(duration / dt - 1e-9)  # steps 0..n_steps-1 start before duration
     out: list[Arrival] = []
     for lane, (t_rng, type_rng, speed_rng) in streams(rng).items():
-        rate = demand.rate * demand.lane_factors[lane - 1]
-        steps = to_steps(arrival_times(rate, n_steps * dt, t_rng), dt)
+        steps = to_steps(lane_arrival_times(demand, lane, n_steps * dt, t_rng), dt)
         steps = steps[steps < n_steps]
         n = len(steps)
         is_av = type_rng.random(n) < demand.av_share
