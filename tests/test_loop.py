@@ -1,5 +1,6 @@
 """The control loop against the real SUMO, on short horizons."""
 
+import dataclasses
 import json
 import re
 
@@ -8,9 +9,23 @@ import pandas as pd
 import pytest
 import sumolib
 
-from avsignal.config import AVMode, AVs, Demand, Pair, Scenario, Timing, scenario
+from avsignal.cli import main
+from avsignal.config import (
+    AVMode,
+    AVs,
+    ConfigError,
+    Demand,
+    Pair,
+    Reward,
+    RewardKind,
+    Scenario,
+    Timing,
+    scenario,
+    scenario_from_dict,
+)
+from avsignal.controllers.fixed import FixedTimeController
 from avsignal.demand import Arrival
-from avsignal.loop import ControlLoop, run
+from avsignal.loop import ControlLoop, Observation, block_reward, run
 from avsignal.metrics import BLOCK_COLUMNS, VEHICLE_COLUMNS, WALL_CLOCK_FIELDS, vehicles_frame
 from avsignal.runs import RUN_FILES, simulate
 from helpers import Scripted
@@ -263,3 +278,115 @@ def test_a_red_light_stops_its_queue_once_and_followers_know_who_led_them(tmp_pa
     late = v.loc["3.0000"]  # ~200 m in at the end: short of the line
     assert late["fuel"] > 0 and np.isnan(late["fuel_cz"]) and np.isnan(late["co2_cz"])
     assert late["leader_vtype"] == "" and late["stops"] == 0
+
+
+# --- the reward kinds (reward.kind) -------------------------------------------------------
+LANES = (1, 2, 3, 4)
+T_S = 0.1  # [s] the step of the named scenarios
+
+
+def _with_reward(name, kind):
+    return dataclasses.replace(scenario(name), reward=Reward(kind=RewardKind(kind)))
+
+
+def _kind_run(tmp_path, kind, duration=90.0):
+    """paper-50av (its drivers halt at red), fixed time, seed 1: blocks and vehicles."""
+    out = tmp_path / kind
+    simulate(_with_reward("paper-50av", kind), "fixed", seed=1, duration=duration, out=out)
+    return pd.read_csv(out / "blocks.csv"), pd.read_csv(out / "vehicles.csv")
+
+
+def _cols(blocks, name):
+    return blocks[[f"{name}_{j}" for j in LANES]].to_numpy()
+
+
+def test_the_queue_reward_is_minus_the_halting_count_at_the_block_end(tmp_path):
+    blocks, _ = _kind_run(tmp_path, "queue")
+    halting = _cols(blocks, "halting").sum(axis=1)  # at each block start = the last one's end
+    assert (blocks["reward"].to_numpy()[:-1] == -halting[1:]).all()
+    assert (blocks["reward"] < 0).any()  # not a run of zeros
+
+
+def test_the_pressure_reward_is_minus_cz_minus_exit_zone_counts_at_the_block_end(tmp_path):
+    blocks, v = _kind_run(tmp_path, "pressure")
+    x = _cols(blocks, "queue")
+    for k in range(1, len(blocks)):  # block k - 1 ends at t_k
+        # on lane j's exit zone after the step ending at t: left the box, not yet the net
+        # (vehicles.csv labels a step's events with the time it starts, t - T_S)
+        last = blocks["t_start"][k] - T_S + 1e-9
+        e = [int(((v["lane"] == j) & (v["box_exit"] <= last) & ~(v["arrival"] <= last)).sum())
+             for j in LANES]
+        assert blocks["reward"][k - 1] == -abs(x[k].sum() - sum(e)), k
+    assert (blocks["reward"] < 0).all() and blocks["reward"].nunique() > 2
+
+
+def test_the_paper_reward_is_eq_12_whatever_the_weights(tmp_path):
+    blocks, _ = _kind_run(tmp_path, "paper")
+    x = _cols(blocks, "queue").sum(axis=1)
+    assert (blocks["reward"].to_numpy()[:-1] == x[:-1] - x[1:]).all()
+    w = (1.0, 2.0, 0.5, 0.0)  # W weighs every kind lane by lane
+    before = Observation(0, 0.0, (4, 3, 2, 1), (2, 1, 1, 0), (), None, 0.0, (1, 1, 0, 5))
+    after = Observation(1, 15.0, (1, 2, 6, 9), (1, 2, 3, 4), (), None, 15.0, (2, 0, 1, 3))
+    assert block_reward(RewardKind.PAPER, w, before, after) == (4 + 6 + 1) - (1 + 4 + 3)
+    assert block_reward(RewardKind.QUEUE, w, before, after) == -(1 + 4 + 1.5)
+    assert block_reward(RewardKind.PRESSURE, w, before, after) == -abs(-1 + 4 + 2.5)
+    assert block_reward(RewardKind.WAITING, w, before, after,
+                        ((10.0, 1.0, 4.0, 7.0), (2.0, 3.0, 0.0, 1.0))) == 8.0 - 4.0 + 2.0
+
+
+def test_the_waiting_reward_is_the_drop_of_the_cz_halting_time_summed_step_by_step(tmp_path):
+    """The hand count: T_S for every step a vehicle ends in a CZ at <= 0.1 m/s (SUMO's
+    waiting), summed per lane over those in the CZ at each block end."""
+    sc = _with_reward("paper-50av", "waiting")
+    halted: dict[str, float] = {}
+    at_end = {}
+
+    def on_step(sim, state):
+        snap = sim.snapshot(cz)
+        for vid, speed in zip(snap.ids, snap.speed.tolist()):
+            if speed <= 0.1:
+                halted[vid] = halted.get(vid, 0.0) + T_S
+        if sim.steps % sc.timing.block_steps == 0:
+            at_end[sim.steps // sc.timing.block_steps] = sum(
+                halted.get(vid, 0.0) for vid in snap.ids)
+
+    loop = ControlLoop(sc, 1, 120.0, tmp_path / "w", on_step=on_step)
+    fixed = FixedTimeController.from_scenario(sc)
+    obs = loop.reset()
+    cz = loop._cz_lanes
+    try:
+        while not loop.done:
+            obs = loop.step_block(fixed.decide(obs))
+        cmd = loop.sumo_run.command()
+        assert cmd[cmd.index("--waiting-time-memory") + 1] == "120.0"  # the whole run
+    finally:
+        loop.close()
+    rewards = [b.reward for b in loop.blocks]
+    want = [at_end.get(k, 0.0) - at_end[k + 1] for k in range(len(rewards))]
+    assert rewards == pytest.approx(want, abs=1e-9)
+    assert any(r != 0.0 for r in rewards) and at_end[len(rewards)] > 0.0
+
+
+def test_the_waiting_reward_moves_no_vehicle(tmp_path):
+    """Its SUMO option (--waiting-time-memory) changes nothing but the reward column."""
+    plain, waiting = tmp_path / "plain", tmp_path / "waiting"
+    simulate(scenario("50av"), "fixed", seed=1, duration=150.0, out=plain)
+    simulate(_with_reward("50av", "waiting"), "fixed", seed=1, duration=150.0, out=waiting)
+    assert (plain / "vehicles.csv").read_bytes() == (waiting / "vehicles.csv").read_bytes()
+    a, b = (pd.read_csv(d / "blocks.csv") for d in (plain, waiting))
+    pd.testing.assert_frame_equal(a.drop(columns="reward"), b.drop(columns="reward"))
+
+
+def test_a_misspelt_reward_kind_is_one_line_naming_field_value_and_choices(tmp_path, capsys):
+    message = "reward.kind='queu': must be one of paper, waiting, pressure, queue"
+    with pytest.raises(ConfigError) as exc:
+        scenario_from_dict({"reward": {"kind": "queu"}})
+    assert str(exc.value) == message
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text('[reward]\nkind = "queu"\n')
+    assert main(["simulate", "--config", str(cfg), "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err and not (tmp_path / "run").exists()
+    # an old configuration (no kind) reads back as the paper's
+    assert scenario_from_dict({"reward": {"weights": [1, 1, 1, 1]}}).reward.kind is (
+        RewardKind.PAPER)

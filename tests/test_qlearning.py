@@ -183,3 +183,19 @@ def test_policy_files_of_hostile_size_or_shape_are_refused(tmp_path):
         load_policy(tmp_path)
     with pytest.raises(ConfigError, match=r"must be a complete JSON policy file \(No such file"):
         load_policy(tmp_path / "none.json")
+
+
+def test_the_reward_kind_is_recorded_and_never_makes_a_policy_incompatible(tmp_path):
+    from dataclasses import replace
+
+    from avsignal.config import Reward, RewardKind
+
+    sc = replace(scenario("50av"), reward=Reward(kind=RewardKind.WAITING))
+    table = QTable({(1, 2, 3, 4, 0, 1): np.array([0.25, -1.5])})
+    save_policy(tmp_path / "p.json", table, sc, {"seed": 1}, "SUMO 1.28.0")
+    assert json.loads((tmp_path / "p.json").read_text())["scenario"]["reward"]["kind"] == (
+        "waiting")
+    policy = load_policy(tmp_path / "p.json")
+    assert policy.scenario.reward.kind is RewardKind.WAITING
+    for kind in RewardKind:  # the reward enters the TD target only, not the state
+        policy.check_compatible(replace(sc, reward=Reward(kind=kind)), "--policy")

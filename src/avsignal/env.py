@@ -1,10 +1,14 @@
 """The gymnasium environment: the one control loop, stepped one block at a time.
 
-Observation: the paper's information state I_k = (X_k, a_{k-d_a}, ..., a_{k-1}) as a
-``MultiDiscrete``: the vehicle count of each lane's control zone (0..N_max), then the
-d_a decisions already taken (0: pair (1,3), 1: pair (2,4)). Action: ``Discrete(2)``, the
-pair green in block k + d_a. Reward: ||W X_k||_1 - ||W X_{k+1}||_1 of the block just run,
-the augmented MDP's g_a(I_k, a_k, I_{k+1}) = g(X_k, a_{k-d_a}, X_{k+1}).
+Observation (``observation=``, :data:`OBSERVATIONS`): by default ("paper") the paper's
+information state I_k = (X_k, a_{k-d_a}, ..., a_{k-1}) as a ``MultiDiscrete``: the vehicle
+count of each lane's control zone (0..N_max), then the d_a decisions already taken (0: pair
+(1,3), 1: pair (2,4)); "paper-box" the same as a float32 ``Box``; "extended" a float32
+``Box`` of X_k, the halting counts H_k (0..N_max), the time since the last switch [s]
+(0..the episode's duration) and the d_a decisions. Action: ``Discrete(2)``, the pair green
+in block k + d_a. Reward: the scenario's ``reward.kind`` of the block just run (default
+the paper's ||W X_k||_1 - ||W X_{k+1}||_1, the augmented MDP's g_a(I_k, a_k, I_{k+1}) =
+g(X_k, a_{k-d_a}, X_{k+1})); ``reward_fn=`` names another kind or gives a callable.
 
 Each episode starts from an empty intersection and is truncated after ``episode_blocks``
 blocks (never terminated: the paper's task has no terminal state). Episode e of a run
@@ -19,18 +23,28 @@ side by side need subprocesses (:data:`avsignal.sumo.ONE_PER_PROCESS`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import numbers
 import os
 import shutil
 import tempfile
 import weakref
+from collections.abc import Callable
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
 from avsignal import network
-from avsignal.config import ConfigError, Scenario, check_seed, run_blocks, short
+from avsignal.config import (
+    ConfigError,
+    RewardKind,
+    Scenario,
+    check_seed,
+    run_blocks,
+    short,
+)
 from avsignal.config import scenario as named_scenario
 from avsignal.controllers.qlearning import ACTIONS, action_of
 from avsignal.files import LockedFolder
@@ -44,6 +58,17 @@ TEMP_PREFIX = "avsignal-env-"  # the environment's own temporary folders
 # never inserted included), [veh] vehicles that left the box
 TRUNCATION_KEYS = ("mean_waiting_time", "mean_total_delay", "total_delay", "throughput")
 RENDER_WINDOW = "800,800"  # [px] sumo-gui's window for "rgb_array"; a frame is its view
+# observation= : the layout of each (N = demand.n_max, D = the episode's duration [s])
+OBSERVATIONS = {
+    # MultiDiscrete: X_1..X_4 in 0..N [veh], a_{k-d_a}..a_{k-1} in 0..1 (today's, default)
+    "paper": "X_1..X_4, a_{k-d_a}..a_{k-1} (MultiDiscrete)",
+    # the same as a float32 Box: [0, N] each count, [0, 1] each decision
+    "paper-box": "X_1..X_4, a_{k-d_a}..a_{k-1} (float32 Box)",
+    # float32 Box: X_1..X_4 and H_1..H_4 in [0, N] [veh], the time since the last switch
+    # in [0, D] [s], a_{k-d_a}..a_{k-1} in [0, 1]
+    "extended": "X_1..X_4, H_1..H_4, time since switch, a_{k-d_a}..a_{k-1} (float32 Box)",
+}
+RewardFn = Callable[[Observation, Observation], float]  # (before: t_k, after: t_{k+1}) -> g
 
 
 def episode_seed(seed: int, episode: int) -> int:
@@ -60,7 +85,13 @@ class AVSignalEnv(gym.Env):
     ``scenario``: a Scenario or a named one ("50av", "hdv", "paper-50av", "paper-hdv");
     its ``reward.weights`` are W. ``seed``: the run seed, [0, 2^32). An episode lasts
     ``episode_blocks`` blocks (default 240, one hour) or ``duration`` seconds, not both.
-    ``render_mode``: None, or "rgb_array" (sumo-gui's view; needs a display)."""
+    ``render_mode``: None, or "rgb_array" (sumo-gui's view; needs a display).
+    ``observation``: a name of :data:`OBSERVATIONS` (default "paper"). ``reward_fn``: None
+    (the scenario's ``reward.kind``), a kind's name ("paper", "waiting", "pressure",
+    "queue": the scenario with that ``reward.kind``), or a callable ``reward_fn(before,
+    after) -> float`` of the block's two :class:`~avsignal.loop.Observation` (t_k and
+    t_{k+1}, ``info["observation"]``) whose value ``step`` returns instead (the loop's
+    records keep ``reward.kind``'s)."""
 
     # one frame per block, shown at 4 blocks a second
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -68,13 +99,28 @@ class AVSignalEnv(gym.Env):
     def __init__(self, scenario: Scenario | str = "50av", seed: int = 0,
                  episode_blocks: int | None = None, work_dir: str | Path | None = None,
                  outputs: bool = False, *, duration: float | None = None,
-                 render_mode: str | None = None) -> None:
+                 render_mode: str | None = None, observation: str = "paper",
+                 reward_fn: str | RewardFn | None = None) -> None:
         super().__init__()
         if isinstance(scenario, str):
             scenario = named_scenario(scenario)
         elif not isinstance(scenario, Scenario):
             raise ConfigError(f"scenario={short(scenario)}: must be a Scenario or a scenario "
                               "name")
+        if not isinstance(observation, str) or observation not in OBSERVATIONS:
+            raise ConfigError(f"observation={short(observation)}: must be one of "
+                              f"{', '.join(OBSERVATIONS)}")
+        kinds = [k.value for k in RewardKind]
+        self.reward_fn: RewardFn | None = None
+        if isinstance(reward_fn, str) and reward_fn in kinds:
+            scenario = dataclasses.replace(scenario, reward=dataclasses.replace(
+                scenario.reward, kind=RewardKind(reward_fn)))
+        elif callable(reward_fn):
+            self.reward_fn = reward_fn
+        elif reward_fn is not None:
+            raise ConfigError(f"reward_fn={short(reward_fn)}: must be None, one of "
+                              f"{', '.join(kinds)}, or a callable (before, after) -> float")
+        self.observation_name = observation
         check_seed(seed, "seed")
         block = scenario.timing.block
         if duration is not None:
@@ -111,7 +157,15 @@ class AVSignalEnv(gym.Env):
         self.work_dir = Path(work_dir)
         d_a, n_max = scenario.timing.delay_blocks, scenario.demand.n_max
         self.action_space = gym.spaces.Discrete(len(ACTIONS))
-        self.observation_space = gym.spaces.MultiDiscrete([n_max + 1] * 4 + [2] * d_a)
+        if observation == "paper":
+            self.observation_space = gym.spaces.MultiDiscrete([n_max + 1] * 4 + [2] * d_a)
+        else:
+            high = [n_max] * (8 if observation == "extended" else 4)
+            if observation == "extended":
+                high.append(episode_blocks * block)  # [s] the episode's duration
+            high += [1] * d_a
+            self.observation_space = gym.spaces.Box(
+                low=0.0, high=np.array(high, dtype=np.float32), dtype=np.float32)
         self.loop: ControlLoop | None = None
         self.episode = -1
         self._screen = None
@@ -120,10 +174,16 @@ class AVSignalEnv(gym.Env):
             self._screen = _Screen(scenario, self.work_dir)
 
     def encode(self, obs: Observation) -> np.ndarray:
-        """The Observation as the MultiDiscrete vector."""
+        """The Observation as the vector of ``self.observation_name`` (:data:`OBSERVATIONS`)."""
         n_max = self.scenario.demand.n_max
         counts = [min(int(q), n_max) for q in obs.queues]
-        return np.array(counts + [action_of(p) for p in obs.pending], dtype=np.int64)
+        pending = [action_of(p) for p in obs.pending]
+        if self.observation_name == "paper":
+            return np.array(counts + pending, dtype=np.int64)
+        if self.observation_name == "paper-box":
+            return np.array(counts + pending, dtype=np.float32)
+        halting = [min(int(h), n_max) for h in obs.halting]
+        return np.array(counts + halting + [obs.time_since_switch] + pending, dtype=np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if seed is not None:
@@ -157,14 +217,21 @@ class AVSignalEnv(gym.Env):
 
     def step(self, action):
         assert self.loop is not None, "reset() first"
+        before = self.loop.observation
         obs = self.loop.step_block(ACTIONS[int(action)])
         rec = self.loop.blocks[-1]
+        reward = float(rec.reward)
+        if self.reward_fn is not None:
+            value = self.reward_fn(before, obs)
+            if not isinstance(value, numbers.Real) or not math.isfinite(value):
+                raise ValueError(f"reward_fn returned {short(value)}: must be a finite number")
+            reward = float(value)
         # plain, comparable data (the whole record: self.loop.blocks[-1])
         info = {"observation": obs, "block": rec.block, "outflow": rec.outflow,
                 "in_system": rec.in_system, "blocked_arrivals": rec.blocked_arrivals}
         if self.loop.done:
             info.update(self._episode_measures())
-        return self.encode(obs), float(rec.reward), False, self.loop.done, info
+        return self.encode(obs), reward, False, self.loop.done, info
 
     def _episode_measures(self) -> dict[str, float | int]:
         """``TRUNCATION_KEYS`` of the episode just ended; closes SUMO (its records are then

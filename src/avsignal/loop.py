@@ -25,6 +25,7 @@ from avsignal.config import (
     Integration,
     Pair,
     Planning,
+    RewardKind,
     Scenario,
     check_seed,
     run_blocks,
@@ -74,6 +75,30 @@ class Observation:
     halting: tuple[int, int, int, int]  # [veh] of those, halting (speed < 0.1 m/s)
     pending: tuple[Pair, ...]  # decisions already taken for blocks k .. k + d_a - 1
     previous: Pair | None  # pair applied in block k - 1
+    # [s] t_k minus the start of the last block whose applied pair differs from the block
+    # before it (its amber onset), or minus 0 (the first green); from the blocks applied,
+    # not from SUMO: a multiple of T_RL in [0, t_k]
+    time_since_switch: float = 0.0
+    # [veh] E_k: vehicles on each lane's exit zone (out{j}, where its movement leads)
+    outgoing: tuple[int, int, int, int] = (0, 0, 0, 0)
+
+
+def block_reward(kind: RewardKind, weights: tuple[float, ...], before: Observation,
+                 after: Observation, waiting: tuple | None = None) -> float:
+    """The reward g_k of the block from ``before`` (t_k) to ``after`` (t_{k+1}), W =
+    ``weights`` (see :class:`~avsignal.config.RewardKind`); ``waiting``: (A(t_k),
+    A(t_{k+1})), each lane's accumulated CZ waiting [s], for ``RewardKind.WAITING``."""
+    w = weights
+    if kind is RewardKind.PAPER:
+        # Eq. 12: g = ||W X_k||_1 - ||W X_{k+1}||_1 (counts are >= 0, W diagonal >= 0).
+        return float(np.dot(w, before.queues) - np.dot(w, after.queues))
+    if kind is RewardKind.WAITING:
+        return float(np.dot(w, waiting[0]) - np.dot(w, waiting[1]))
+    if kind is RewardKind.PRESSURE:  # (0.0 - x: no -0.0 in blocks.csv)
+        return 0.0 - abs(float(np.dot(w, np.subtract(after.queues, after.outgoing))))
+    if kind is RewardKind.QUEUE:
+        return 0.0 - float(np.dot(w, after.halting))
+    raise AssertionError(f"unhandled reward kind {kind!r}")
 
 
 class Controller(Protocol):
@@ -228,6 +253,10 @@ class ControlLoop:
             outputs = dict(tripinfo=None, additional=tuple(p.resolve() for p in own), extra=())
             self.tripinfo_path = None
         paper = sc.driver.paper
+        # the waiting reward reads SUMO's accumulated waiting time, whose memory (default
+        # 100 s) then spans the whole run (it changes no vehicle's motion: measured)
+        self._waiting = sc.reward.kind is RewardKind.WAITING
+        memory = ("--waiting-time-memory", repr(float(self.duration))) if self._waiting else ()
         self.sumo_run = SumoRun(
             net=net_path.resolve(), routes=self.routes_path.resolve(), step=t.step,
             seed=self.seed, n_max=sc.demand.n_max, tripinfo=outputs["tripinfo"],
@@ -237,7 +266,7 @@ class ControlLoop:
             # sqrt(s0^2 - eps^2) = 1.2 m): only a physical overlap is a collision there
             collision_mingap_factor=0.0 if paper else None,
             additional=outputs["additional"], gui=self.gui,
-            extra=(*outputs["extra"], *self.sumo_extra))
+            extra=(*outputs["extra"], *memory, *self.sumo_extra))
         self._due: dict[int, list[str]] = defaultdict(list)
         self.vehicles: dict[str, VehicleRecord] = {}
         for a in self.arrivals:
@@ -262,6 +291,9 @@ class ControlLoop:
         if self.program is not None:
             self.sim.set_program(self.net.tl_id, self.program.program_id)
         self._cz_lanes = [self.net.cz_lane[j] for j in ARMS]
+        self._ez_lanes = [self.net.ez_lane[j] for j in ARMS]
+        self._switch_time = 0.0  # [s] start of the last block that changed pair (or 0)
+        self._cz_waiting = self.sim.accumulated_waiting(self._cz_lanes) if self._waiting else None
         self._lanes = frame_mod.LaneMap.from_net(self.net)
         self._frames = frame_mod.Frames(self._lanes, sc.driver.length)
         self._frame = self._frames.build(Snapshot.empty())
@@ -396,10 +428,13 @@ class ControlLoop:
     def _observe(self, block: int) -> Observation:
         """What a controller sees at the start of ``block`` (now)."""
         queues, halting = self.sim.lane_counts(self._cz_lanes)
+        outgoing, _ = self.sim.lane_counts(self._ez_lanes)
+        now = self.time
         return Observation(
-            block=block, time=self.time,
+            block=block, time=now,
             queues=tuple(queues), halting=tuple(halting), pending=self.schedule.pending,
-            previous=self.schedule.previous)
+            previous=self.schedule.previous,
+            time_since_switch=round(now - self._switch_time, 3), outgoing=tuple(outgoing))
 
     # --- one block ------------------------------------------------------------------------
     def step_block(self, decision: Pair | None) -> Observation:
@@ -429,11 +464,16 @@ class ControlLoop:
             state = sim.tls_state(self.net.tl_id)
             expected = [None] * t.block_steps
             decided, applied = 0, int(Pair.P13 if state[0] != "r" else Pair.P24)
+        if not self.blocks or self.blocks[-1].applied != applied:
+            self._switch_time = obs.time  # this block switches (block 0: the first green)
         outflow, blocked, waiting, amber = self._run_steps(expected)
         nxt = self._observe(self.block + 1)
-        w = self.scenario.reward.weights
-        # Eq. 12: g = ||W X_k||_1 - ||W X_{k+1}||_1 (counts are >= 0, W diagonal >= 0).
-        reward = float(np.dot(w, obs.queues) - np.dot(w, nxt.queues))
+        r = self.scenario.reward
+        cz_waiting = None
+        if self._waiting:
+            cz_waiting = (self._cz_waiting, self.sim.accumulated_waiting(self._cz_lanes))
+            self._cz_waiting = cz_waiting[1]
+        reward = block_reward(r.kind, r.weights, obs, nxt, cz_waiting)
         self.blocks.append(BlockRecord(
             block=self.block, t_start=obs.time, decided=decided, applied=applied,
             amber=amber if self.program is not None else block.amber, queues=obs.queues,

@@ -357,6 +357,14 @@ class Sumo:
         return ([lane.getLastStepVehicleNumber(ln) for ln in lanes],
                 [lane.getLastStepHaltingNumber(ln) for ln in lanes])
 
+    def accumulated_waiting(self, lanes: Sequence[str]) -> list[float]:
+        """[s] per lane, the sum over the vehicles on it after the last step of SUMO's
+        accumulated waiting time: the time each spent at speed <= 0.1 m/s (stops aside)
+        within the last ``--waiting-time-memory`` seconds (SUMO's default 100 s). One
+        getter per vehicle: for block boundaries, not every step."""
+        wait, ids = self._api.vehicle.getAccumulatedWaitingTime, self._lane_ids
+        return [float(sum(map(wait, ids(ln)))) for ln in lanes]
+
     # --- traffic light --------------------------------------------------------------------
     def tls_state(self, tl: str) -> str:
         """The light's state string in the last step."""

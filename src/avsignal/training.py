@@ -25,7 +25,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from avsignal.config import ConfigError, Scenario, check_seed, run_blocks, scenario_from_dict
+from avsignal.config import (
+    ConfigError,
+    RewardKind,
+    Scenario,
+    check_seed,
+    run_blocks,
+    scenario_from_dict,
+)
 from avsignal.controllers.qlearning import (
     MAX_POLICY_BYTES,
     MAX_Q,
@@ -260,7 +267,8 @@ def _train(sc: Scenario, seed: int, out: Path, resume: bool, overwrite: bool,
     summary.update(training=training, wall_seconds_this_session=wall,
                    states_visited=len(agent.table.values))
     write_json(out / "summary.json", summary)
-    learning_figures(log, out, sc.name)
+    learning_figures(log, out, sc.name,
+                     unit="s" if sc.reward.kind is RewardKind.WAITING else "veh")
     return summary
 
 
@@ -278,9 +286,11 @@ def learning_summary(log: pd.DataFrame) -> dict:
     return {"blocks_logged": int(len(log)), "first_10pct": part(first), "last_10pct": part(last)}
 
 
-def learning_figures(log: pd.DataFrame, out: Path, name: str, window: int = 240) -> None:
+def learning_figures(log: pd.DataFrame, out: Path, name: str, window: int = 240,
+                     unit: str = "veh") -> None:
     """The paper's Fig. 2 (waiting time per lane, average cumulative reward) and Fig. 3
-    (queue length per lane) over training, as PNG; running means over ``window`` blocks."""
+    (queue length per lane) over training, as PNG; running means over ``window`` blocks.
+    ``unit``: the reward's (``reward.kind``: s for waiting, else veh)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -305,7 +315,7 @@ def learning_figures(log: pd.DataFrame, out: Path, name: str, window: int = 240)
     fig, ax = plt.subplots(figsize=(7, 3.5), dpi=110)
     ax.plot(hours, log["average_cumulative_reward"], lw=1, label="cumulative / blocks")
     ax.plot(hours, log["reward"].rolling(**roll).mean(), lw=1, label=f"running mean ({window})")
-    ax.set(xlabel="training time [simulated h]", ylabel="reward [veh / block]",
+    ax.set(xlabel="training time [simulated h]", ylabel=f"reward [{unit} / block]",
            title=f"{name}: average cumulative reward")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
