@@ -203,9 +203,12 @@ class FollowPlanner:
         else:
             plan = crowded = None
             windows = self._windows(t0, light)
-            # the world's driver crosses in the first green (or its amber): then the AV does
-            first = bool(windows) and t_flow - t0 <= (windows[0][1] + pl.end_margin
-                                                      + pl.T_alert)
+            # the world's driver crosses in the green that is open now (or its amber): then
+            # the AV does; with the line closed now it plans a stop instead (handed to SUMO's
+            # IDM near a closed line, it brakes at up to 9 m/s^2)
+            open_now = not any(a <= t0 < b for a, b in light.blocked())
+            first = (open_now and bool(windows)
+                     and t_flow - t0 <= windows[0][1] + pl.end_margin + pl.T_alert)
             for n, (lo, hi) in enumerate(windows):
                 if n and lo > t_flow - t0:  # never a later green than the world's driver's
                     break
