@@ -654,6 +654,11 @@ class AVs:
     follow_time_gap: float = bounded(4.5, 0.0, 30.0, "s")
     # [m] the bumper gap kept to the vehicle ahead at rest. [0, 50]: as driver.s0
     follow_standstill: float = bounded(2.0, 0.0, 50.0, "m")
+    # [m] planning = all: an AV that can use no green stops this far before the line, as
+    # the world's drivers do (the paper's delta_a, planner.stop_offset = 12 m, left the
+    # first 12 m of every queue empty: tau 1.5 s, 50 % AVs, 5 seeds, waiting 39.3 against
+    # 32.6 s at 1 m). [0, 100]: as planner.stop_offset
+    follow_stop_offset: float = bounded(1.0, 0.0, 100.0, "m")
     # [m] planning = all: an AV re-plans as soon as the vehicle ahead is this far from its
     # predicted position (besides every block start). [0.1, 400]
     replan_band: float = bounded(10.0, 0.1, 400.0, "m")

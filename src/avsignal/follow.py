@@ -33,14 +33,18 @@ time, against the alternatives named):
   bisection) if that one does not; the AV crosses at no less than 0.8 of the world's
   driver's speed there (the paper's free end, u(t_cross) = 0, crosses slowly from a queue
   and cost green time).
-* No green can be used (P2, or a queue that does not clear in time): stop at
-  L_C - delta_a, or behind where the vehicle ahead comes to rest, at rest when the line
-  closes (the paper's t_stop) or, if the gap needs it, at the earliest later time that keeps
-  it (arriving later, at rest when the announced plan ends, made queues longer and doubled
-  the waiting; the slower approach also burnt more fuel than a stop).
-* The world's driver would cross in the first green but no plan keeps the gap there
+* No green can be used (P2, or a queue that does not clear in time): stop
+  ``stop_offset`` before the line (``avs.follow_stop_offset`` = 1 m, where the world's
+  drivers stop; the paper's delta_a = 12 m left the head of every queue empty), or behind
+  where the vehicle ahead comes to rest, at rest when the line closes (the paper's t_stop)
+  or, if the gap needs it, at the earliest later time that keeps it (arriving later, at
+  rest when the announced plan ends, made queues longer and doubled the waiting; the
+  slower approach also burnt more fuel than a stop).
+* The world's driver would cross in the green open now but no plan keeps the gap there
   (status ``WORLD``): the AV drives as the world's driver does until it plans again
-  (:class:`avsignal.queue_fleet.QueueFleet` stops it gently before a closure).
+  (:class:`avsignal.queue_fleet.QueueFleet` stops it gently before a closure). With the
+  line closed it plans the stop instead: handed to SUMO's IDM near a closed line it braked
+  at up to 9 m/s^2.
 """
 
 from __future__ import annotations
@@ -182,8 +186,12 @@ class FollowPlanner:
     """P1 / P2 behind a predicted vehicle (module docstring), on a :class:`Planner`'s
     geometry, timing, margins and grid. ``ahead`` None: no vehicle ahead."""
 
-    def __init__(self, planner: Planner, time_gap: float, standstill: float):
+    def __init__(self, planner: Planner, time_gap: float, standstill: float,
+                 stop_offset: float | None = None):
         self.planner, self.gap, self.standstill = planner, float(time_gap), float(standstill)
+        # [m] where a stop before the line ends (the paper's delta_a unless given)
+        self.stop_offset = (planner.config.stop_offset if stop_offset is None
+                            else float(stop_offset))
         c = planner.config
         self._qp = {kind: _FollowQP(kind, c.n_intervals, planner.v_max, c.solver.value)
                     for kind in PlanKind}
@@ -268,12 +276,12 @@ class FollowPlanner:
 
     def _halt(self, t0: float, p0: float, v0: float, light: Light,
               ahead: Ahead | None) -> Plan:
-        """No green can be used: stop at L_C - delta_a, or behind where the vehicle ahead
-        comes to rest. At rest when the line closes (the paper's t_stop) if it is open
-        now, else when it opens again (or the plan's horizon ends); later if the gap needs
-        it (the earliest stop that keeps it, within the prediction)."""
+        """No green can be used: stop ``stop_offset`` before the line, or behind where the
+        vehicle ahead comes to rest. At rest when the line closes (the paper's t_stop) if
+        it is open now, else when it opens again (or the plan's horizon ends); later if
+        the gap needs it (the earliest stop that keeps it, within the prediction)."""
         pl = self.planner
-        line_stop = pl.L_C - pl.config.stop_offset
+        line_stop = pl.L_C - self.stop_offset
         closed = [(a, b) for a, b in sorted(light.blocked()) if b > t0]
         start, end = closed[0]
         t_stop = start if start > t0 else (end if math.isfinite(end) else light.horizon)

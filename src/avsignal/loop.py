@@ -318,7 +318,8 @@ class ControlLoop:
             return Fleet(planner, **common)
         return QueueFleet(
             planner, **common,
-            follow=FollowPlanner(planner, sc.avs.follow_time_gap, sc.avs.follow_standstill),
+            follow=FollowPlanner(planner, sc.avs.follow_time_gap, sc.avs.follow_standstill,
+                                 sc.avs.follow_stop_offset),
             discharge=Discharge.from_driver(sc.driver, sc.geometry.v_max),
             length=sc.driver.length, replan_band=sc.avs.replan_band)
 
