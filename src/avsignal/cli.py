@@ -1,4 +1,5 @@
-"""The ``avsignal`` command: ``simulate``, ``train``, ``replay`` and ``net``."""
+"""The ``avsignal`` command: ``simulate``, ``train``, ``replay``, ``net`` and
+``search-cyclic``."""
 
 from __future__ import annotations
 
@@ -29,6 +30,8 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--overwrite", action="store_true", help="replace an existing run")
     sim.add_argument("--progress", action="store_true", help="show a progress bar")
     sim.add_argument("--policy", type=Path, help="policy.json for --controller qlearning")
+    sim.add_argument("--cyclic-best", type=Path,
+                     help="best.json of search-cyclic: its pattern for --controller cyclic")
 
     tr = sub.add_parser("train", help="train the Q-learning agent (runs/<scenario>/seed<N>)")
     tsrc = tr.add_mutually_exclusive_group()
@@ -52,6 +55,23 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--duration", type=float, default=900.0, help="[s] simulated time")
     rp.add_argument("--screenshot", type=Path, help="save the final view as PNG")
     rp.add_argument("--delay", type=int, default=20, help="[ms] sumo-gui delay per step")
+
+    sc_ = sub.add_parser("search-cyclic", help="the best cyclic fixed-time pattern, searched "
+                         "on training seeds (DIR/best.json, DIR/cyclic_search.csv)")
+    ssrc = sc_.add_mutually_exclusive_group()
+    ssrc.add_argument("--scenario", choices=sorted(SCENARIOS), default="50av")
+    ssrc.add_argument("--config", type=Path, help="TOML file mapping onto the config")
+    sc_.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3],
+                     help="training seeds (never the evaluation seeds 1001-1005)")
+    sc_.add_argument("--duration", type=float, default=3600.0,
+                     help="[s] simulated time of each run, a whole number of blocks")
+    sc_.add_argument("--max-length", type=int, default=4,
+                     help="[blocks] longest pattern tried (2-10)")
+    sc_.add_argument("--out", required=True, help="search directory to write")
+    sc_.add_argument("--overwrite", action="store_true",
+                     help="replace an existing search (its complete runs are reused)")
+    sc_.add_argument("--jobs", type=int, default=1, help="simulations at once, one process each")
+    sc_.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     net = sub.add_parser("net", help="write the plain-XML sources and build the SUMO net")
     net.add_argument("--out", default="sumo_net")
@@ -84,6 +104,14 @@ def main(argv: list[str] | None = None) -> int:
 
             out = out_path(args.out)
             sc = load_toml(args.config) if args.config else scenario(args.scenario)
+            if args.cyclic_best is not None:
+                from avsignal.cyclic_search import load_best
+
+                if args.controller != "cyclic":
+                    raise ConfigError(f"--cyclic-best={str(args.cyclic_best)!r}: is read only "
+                                      f"by --controller cyclic, not {args.controller} "
+                                      "(leave it out)")
+                sc = load_best(args.cyclic_best, sc)
             result = simulate(sc, args.controller, args.seed, args.duration, out,
                               overwrite=args.overwrite, progress=args.progress,
                               policy=args.policy)
@@ -127,6 +155,20 @@ def main(argv: list[str] | None = None) -> int:
             print(f"replayed {result.steps} steps of {sc.name} with {name}")
             for problem in safety_problems(result):
                 print(f"avsignal: warning: {problem}", file=sys.stderr)
+        elif args.command == "search-cyclic":
+            from avsignal.cyclic_search import label, search
+
+            out = out_path(args.out)
+            sc = load_toml(args.config) if args.config else scenario(args.scenario)
+            best = search(sc, args.seeds, args.duration, out, max_length=args.max_length,
+                          overwrite=args.overwrite, jobs=args.jobs,
+                          progress=not args.no_progress)
+            alt, score = best["alternation"], best["score"]
+            print(f"wrote {out}: best {label(best['pattern'])}, waiting "
+                  f"{score['mean_waiting_time']:.1f} s, delay {score['mean_total_delay']:.1f} s "
+                  f"(alternation: {alt['mean_waiting_time']:.1f} s, "
+                  f"{alt['mean_total_delay']:.1f} s), mean of seeds "
+                  f"{' '.join(map(str, best['seeds']))}")
         elif args.command == "net":
             from avsignal.network import build_net
 

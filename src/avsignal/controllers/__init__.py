@@ -11,6 +11,7 @@ from pathlib import Path
 
 from avsignal.config import ConfigError, Scenario
 from avsignal.controllers.actuated import ActuatedController
+from avsignal.controllers.cyclic import CyclicController
 from avsignal.controllers.fixed import FixedTimeController
 from avsignal.controllers.maxpressure import MaxPressureController
 from avsignal.controllers.qlearning import QLearningController, load_policy
@@ -29,6 +30,7 @@ def _qlearning(scenario: Scenario, policy: Path | None = None) -> Controller:
 
 CONTROLLERS: dict[str, Callable[..., Controller]] = {
     "fixed": lambda scenario, policy=None: FixedTimeController.from_scenario(scenario),
+    "cyclic": lambda scenario, policy=None: CyclicController.from_scenario(scenario),
     "actuated": lambda scenario, policy=None: ActuatedController.from_scenario(scenario),
     "maxpressure": lambda scenario, policy=None: MaxPressureController.from_scenario(scenario),
     "qlearning": _qlearning,
