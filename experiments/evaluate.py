@@ -1,23 +1,33 @@
-"""Evaluate controllers on held-out seeds and print mean +- 95 % CI per metric.
+"""Evaluate controllers on held-out seeds: mean +- 95 % CI per metric, and paired by seed.
 
-    python experiments/evaluate.py --scenario 50av --policy runs/50av/seed1/policy.json \
-        --seeds 1001 1002 1003 1004 1005 --out results/eval/50av
+    python experiments/evaluate.py --scenario asym --policy runs/asym/seed1/policy.json \
+        --cyclic-best results/cyclic/asym/best.json --seeds 1001 1002 1003 1004 1005 \
+        --out results/eval/asym
 
 Each (controller, seed) is one ``avsignal simulate`` run directory under ``--out``; a run
 that is already complete there with the same configuration is reused. Seeds a policy was
-trained on are refused (they are listed in its policy.json).
+trained on are refused (they are listed in its policy.json). ``--cyclic-best`` adds the
+``cyclic`` controller with the pattern an ``avsignal search-cyclic`` found. Controllers are
+compared on what users pay: the mean waiting time over all vehicles (those still inside
+too) and the total delay from the scheduled arrival; besides each controller's mean, every
+one is set against the ``--baseline`` seed by seed (the difference's mean +- 95 % CI and the
+seeds it is lower on), since the seeds share their arrivals. Writes evaluation.csv (a row
+per controller and seed) and paired.csv atomically.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import pandas as pd
 
-from avsignal.config import load_toml, scenario
+from avsignal.config import ConfigError, load_toml, scenario
 from avsignal.controllers.qlearning import load_policy
+from avsignal.cyclic_search import load_best
+from avsignal.files import atomic_write
 from avsignal.metrics import ci95_text
 from avsignal.runs import run_is_complete, simulate
 
@@ -28,42 +38,80 @@ METRICS = {
     "throughput [veh/h]": lambda s: s["throughput_per_hour"],
     "blocked arrivals": lambda s: s["blocked_arrivals"],
 }
+PAIRED = ("waiting [s]", "total delay [s]")  # what users pay, compared seed by seed
 
 
-def main() -> None:
+def paired(df: pd.DataFrame, baseline: str) -> pd.DataFrame:
+    """Per controller, its difference to ``baseline`` on each seed: mean +- 95 % CI and the
+    number of seeds on which it is lower (rows: controllers other than the baseline)."""
+    base = df[df["controller"] == baseline].set_index("seed")
+    rows = []
+    for c, g in df[df["controller"] != baseline].groupby("controller", sort=False):
+        g = g.set_index("seed")
+        row = {"controller": c, "against": baseline, "seeds": len(g)}
+        for m in PAIRED:
+            diff = (g[m] - base.loc[g.index, m]).dropna()
+            row[f"{m} difference"] = ci95_text(diff)
+            row[f"{m} lower on"] = f"{int((diff < 0).sum())} of {len(diff)}"
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     src = p.add_mutually_exclusive_group()
     src.add_argument("--scenario", default="50av")
     src.add_argument("--config", type=Path)
     p.add_argument("--policy", type=Path)
+    p.add_argument("--cyclic-best", type=Path, help="best.json of avsignal search-cyclic")
     p.add_argument("--controllers", nargs="+",
-                   default=["qlearning", "fixed", "maxpressure", "actuated"])
+                   default=["qlearning", "cyclic", "fixed", "maxpressure", "actuated"])
+    p.add_argument("--baseline", default="fixed", help="the controller the others are "
+                   "paired against")
     p.add_argument("--seeds", nargs="+", type=int, default=[1001, 1002, 1003, 1004, 1005])
     p.add_argument("--duration", type=float, default=3600.0)
     p.add_argument("--out", type=Path, required=True)
-    args = p.parse_args()
-    sc = load_toml(args.config) if args.config else scenario(args.scenario)
-    controllers = [c for c in args.controllers if c != "qlearning" or args.policy]
-    if args.policy:
-        trained = set(load_policy(args.policy).training.get("episode_seeds", []))
-        if trained & set(args.seeds):
-            raise SystemExit(f"seeds {sorted(trained & set(args.seeds))} were used in training")
-    rows = []
-    for c in controllers:
-        for seed in args.seeds:
-            out = args.out / c / f"seed{seed}"
-            policy = args.policy if c == "qlearning" else None
-            if not run_is_complete(out, sc, c, seed, args.duration, policy):
-                simulate(sc, c, seed, args.duration, out, overwrite=True, policy=policy)
-            s = json.loads((out / "summary.json").read_text())
-            rows.append({"controller": c, "seed": seed, **{k: f(s) for k, f in METRICS.items()}})
+    args = p.parse_args(argv)
+    try:
+        sc = load_toml(args.config) if args.config else scenario(args.scenario)
+        cyclic = load_best(args.cyclic_best, sc) if args.cyclic_best else None
+        controllers = [c for c in args.controllers
+                       if (c != "qlearning" or args.policy) and (c != "cyclic" or cyclic)]
+        if args.baseline not in controllers:
+            raise ConfigError(f"--baseline={args.baseline!r}: must be one of the controllers "
+                              f"evaluated ({', '.join(controllers)})")
+        if args.policy:
+            trained = set(load_policy(args.policy).training.get("episode_seeds", []))
+            if trained & set(args.seeds):
+                raise ConfigError(f"--seeds={args.seeds}: must not include the seeds the "
+                                  f"policy was trained on ({sorted(trained & set(args.seeds))})")
+        rows = []
+        for c in controllers:
+            run_sc = cyclic if c == "cyclic" else sc
+            for seed in args.seeds:
+                out = args.out / c / f"seed{seed}"
+                policy = args.policy if c == "qlearning" else None
+                if not run_is_complete(out, run_sc, c, seed, args.duration, policy):
+                    simulate(run_sc, c, seed, args.duration, out, overwrite=True,
+                             policy=policy)
+                s = json.loads((out / "summary.json").read_text())
+                rows.append({"controller": c, "seed": seed,
+                             **{k: f(s) for k, f in METRICS.items()}})
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     df = pd.DataFrame(rows)
+    pairs = paired(df, args.baseline)
     args.out.mkdir(parents=True, exist_ok=True)
-    df.to_csv(args.out / "evaluation.csv", index=False)
+    atomic_write(args.out / "evaluation.csv", df.to_csv(index=False))
+    atomic_write(args.out / "paired.csv", pairs.to_csv(index=False))
     table = df.groupby("controller", sort=False)[list(METRICS)].agg(ci95_text)
     print(f"{sc.name}, seeds {args.seeds}, {args.duration:.0f} s each (mean +- 95 % CI)")
     print(table.to_string())
+    print(f"\npaired by seed against {args.baseline} (negative: lower)")
+    print(pairs.to_string(index=False))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
