@@ -36,6 +36,7 @@ from avsignal.planner import Plan, PlanKind, PlanStatus
 GRID_STEP = 0.5  # [s] the prediction's time step
 TAKE_BACK_DECEL = 3.0  # [m/s^2] an AV the world drives is stopped for a closure if it can
 # stop at this deceleration (gentler than driver.decel: the check runs every BAND_EVERY steps)
+RED_GUARD_MARGIN = 0.1  # [m] the red guard's stop ends this far before the line
 BAND_EVERY = 5  # [steps] how often the band is checked (0.5 s at the default step)
 TAIL = 30.0  # [s] predicted past the committed plan (all red there), for queues to settle
 
@@ -119,8 +120,8 @@ class QueueFleet(Fleet):
     def _command(self, st: AVState, r: AVReading, t: float,
                  light: Callable[[int, float], str], dt: float) -> float:
         """As :meth:`Fleet._command` without the fall-back for a close leader; a green plan
-        that ran out short of the line plans again; the red guard hands the AV to the
-        world's IDM until it plans again (not for the rest of its trip)."""
+        that ran out short of the line plans again; the red guard stops the AV itself where
+        it can, else hands it to the world's IDM until it plans again."""
         if st.mode is Mode.HOLD:
             v = st.hold_speed
         else:
@@ -132,7 +133,15 @@ class QueueFleet(Fleet):
             if self.hold_to_line and st.mode is Mode.GREEN and t > plan.t_end:
                 v = max(0.0, float(plan.speed_at(plan.t_end)))
         if self._would_run_red(r, v, t, light, dt):
+            # it would reach the line on red: the fleet stops it just before the line if it
+            # can at driver.decel (handed to SUMO's IDM there, it stopped at 9 m/s^2), else
+            # SUMO's full checks take over until it plans again
             st.red_guard += 1
+            target = self.control_zone - RED_GUARD_MARGIN
+            room = target - r.pos
+            if room > RED_GUARD_MARGIN and r.speed * r.speed <= 2.0 * self.guard_decel * room:
+                self._stop_before(st, r.pos, r.speed, t - dt, target)
+                return max(0.0, st.plan.speed_now(t))
             self._set(st, Mode.FREE)
             st.plan = None
             return -1.0
@@ -259,17 +268,21 @@ class QueueFleet(Fleet):
         return out
 
     def _stop_for_closure(self, vid: str, t: float) -> None:
-        """A P2 from where the AV is to just before the line at a constant deceleration."""
-        f, st = self._frame, self.avs[vid]
+        """Stop a FREE AV just before the line (see :meth:`_facing_closure`)."""
+        f = self._frame
         i = f.index[vid]
-        x, v = float(f.x[i]), float(f.speed[i])
-        target = self.control_zone - self.discharge.stop_gap
-        plan = self.follow.planner.solve_fixed(PlanKind.P2, x, v, 2.0 * (target - x) / v,
-                                               t0=t, target=target)
+        self._stop_before(self.avs[vid], float(f.x[i]), float(f.speed[i]), t,
+                          self.control_zone - self.discharge.stop_gap)
+        self.closure_stops += 1
+
+    def _stop_before(self, st: AVState, x: float, v: float, t: float, target: float) -> None:
+        """A P2 from (x, v) at ``t`` to rest at ``target`` [m] at a constant deceleration."""
+        plan = self.follow.planner.solve_fixed(PlanKind.P2, x, v,
+                                               2.0 * (target - x) / max(v, 1e-3), t0=t,
+                                               target=target)
         st.plans += 1
         st.solve_times.append(plan.solve_time)
         st.plan = plan
-        self.closure_stops += 1
         self._set(st, Mode.RED)
 
     def _replan(self, vid: str, t_now: float) -> None:
