@@ -214,9 +214,7 @@ class Fleet:
             st.expired += 1
             self._fall_back(st)
             return -1.0
-        v = st.hold_speed if mode is Mode.HOLD else max(0.0, st.plan.speed_now(t))
-        if self.hold_to_line and mode is Mode.GREEN and t > st.plan.t_end:
-            v = max(0.0, float(st.plan.speed_at(st.plan.t_end)))
+        v = self._planned_speed(st, t)
         if self._would_run_red(r, v, t, light, dt):
             # red guard: at this speed the AV would reach the line on red and could not stop
             # any later; SUMO's full checks take over while it still can
@@ -224,6 +222,17 @@ class Fleet:
             self._fall_back(st)
             return -1.0
         return v
+
+    def _planned_speed(self, st: AVState, t: float) -> float:
+        """[m/s] what a driven AV short of the line is to drive at ``t``: its entry speed
+        (HOLD) or its plan's, a green plan's terminal speed past its horizon with
+        hold_to_line."""
+        if st.mode is Mode.HOLD:
+            return st.hold_speed
+        plan = st.plan
+        if self.hold_to_line and st.mode is Mode.GREEN and t > plan.t_end:
+            return max(0.0, float(plan.speed_at(plan.t_end)))
+        return max(0.0, plan.speed_now(t))
 
     def _past_line(self, st: AVState, r: AVReading, dt: float) -> float | None:
         """The command for an AV past the stop line (REGAIN, then -1: SUMO's IDM); None if

@@ -122,16 +122,10 @@ class QueueFleet(Fleet):
         """As :meth:`Fleet._command` without the fall-back for a close leader; a green plan
         that ran out short of the line plans again; the red guard stops the AV itself where
         it can, else hands it to the world's IDM until it plans again."""
-        if st.mode is Mode.HOLD:
-            v = st.hold_speed
-        else:
-            plan = st.plan
-            if st.mode is Mode.GREEN and t > plan.t_end + self.late_tolerance:
-                st.expired += 1
-                self._due.add(st.vehicle)
-            v = max(0.0, plan.speed_now(t))
-            if self.hold_to_line and st.mode is Mode.GREEN and t > plan.t_end:
-                v = max(0.0, float(plan.speed_at(plan.t_end)))
+        if st.mode is Mode.GREEN and t > st.plan.t_end + self.late_tolerance:
+            st.expired += 1
+            self._due.add(st.vehicle)
+        v = self._planned_speed(st, t)
         if self._would_run_red(r, v, t, light, dt):
             # it would reach the line on red: the fleet stops it just before the line if it
             # can at driver.decel (handed to SUMO's IDM there, it stopped at 9 m/s^2), else
