@@ -104,8 +104,8 @@ BAD_TOML = {  # file -> (content, message)
     (["--duration", "1e12"], "--duration=1000000000000.0: must be at most 604800 s"),
     (["--duration", "1e400"], "--duration=inf: must be a whole positive multiple"),
     (["--seed", "99999999999999999999"], "--seed=99999999999999999999: must be an integer"),
-    (["--policy", "{tmp}/file"], "--policy='{tmp}/file': is read only by --controller qlearning, "
-                                 "not fixed"),
+    (["--policy", "{tmp}/file"], "--policy='{tmp}/file': is read only by --controller "
+                                 "qlearning | dqn | ppo, not fixed"),
     (["--controller", "qlearning", "--policy", "{tmp}/file"],
      "--policy='{tmp}/file': must be a complete JSON policy file (Expecting value"),
     (["--controller", "qlearning", "--policy", "/dev/zero"],

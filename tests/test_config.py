@@ -164,7 +164,7 @@ CASES = [(where, cls, section, f, kind, value)
 def test_the_walk_covers_every_field_and_kind():
     sections = {section for _, _, section, _ in FIELDS}
     assert {"geometry", "driver", "demand", "timing", "reward", "fixed", "avs", "planner",
-            "qlearning", "training", None} == sections
+            "qlearning", "deep", "training", None} == sections
     assert len(FIELDS) >= 60
     for where, *_ in FIELDS:
         kinds = {kind for w, _, _, _, kind, _ in CASES if w == where}

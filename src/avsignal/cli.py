@@ -7,7 +7,14 @@ import argparse
 import sys
 from pathlib import Path
 
-from avsignal.config import SCENARIOS, ConfigError, load_toml, scenario
+from avsignal.config import (
+    SCENARIOS,
+    Agent,
+    ConfigError,
+    load_toml,
+    scenario,
+    scenario_from_dict,
+)
 from avsignal.files import out_path, path_error, reason
 
 
@@ -29,15 +36,20 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", required=True, help="run directory to write")
     sim.add_argument("--overwrite", action="store_true", help="replace an existing run")
     sim.add_argument("--progress", action="store_true", help="show a progress bar")
-    sim.add_argument("--policy", type=Path, help="policy.json for --controller qlearning")
+    sim.add_argument("--policy", type=Path,
+                     help="policy.json of a training, for --controller qlearning | dqn | ppo")
     sim.add_argument("--cyclic-best", type=Path,
                      help="best.json of search-cyclic: its pattern for --controller cyclic")
 
-    tr = sub.add_parser("train", help="train the Q-learning agent (runs/<scenario>/seed<N>)")
+    tr = sub.add_parser("train", help="train the Q-learning agent or, with --agent, a "
+                        "stable-baselines3 one (runs/<scenario>/seed<N>)")
     tsrc = tr.add_mutually_exclusive_group()
     tsrc.add_argument("--scenario", choices=sorted(SCENARIOS), default="50av")
     tsrc.add_argument("--config", type=Path, help="TOML file mapping onto the config")
     tr.add_argument("--seed", type=int, default=1, help="drives SUMO, demand and agent")
+    tr.add_argument("--agent", choices=[a.value for a in Agent],
+                    help="who learns (default: training.agent, the paper's qlearning); dqn "
+                    "and ppo need pip install -e '.[sb3]'")
     tr.add_argument("--blocks", type=int, help="budget in blocks (default: training.blocks)")
     tr.add_argument("--out", help="run directory (default runs/<scenario>/seed<N>)")
     tr.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
@@ -120,15 +132,19 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"avsignal: warning: {problem} (see summary.json: safety)",
                       file=sys.stderr)
         elif args.command == "train":
-            from dataclasses import replace
-
             from avsignal.training import train
 
             sc = load_toml(args.config) if args.config else scenario(args.scenario)
-            if args.blocks is not None:
-                sc = replace(sc, training=replace(sc.training, blocks=args.blocks))
+            changes = {k: v for k, v in (("blocks", args.blocks), ("agent", args.agent))
+                       if v is not None}
+            if changes:
+                sc = scenario_from_dict({"training": changes}, base=sc)
+            deep = sc.training.agent is not Agent.QLEARNING
             out = out_path(args.out) if args.out is not None else (
-                Path("runs") / sc.name / f"seed{args.seed}")
+                Path("runs") / sc.name
+                / f"{sc.training.agent.value + '-' if deep else ''}seed{args.seed}")
+            if deep:
+                from avsignal.deep_training import train_deep as train
             summary = train(sc, args.seed, out, resume=args.resume, overwrite=args.overwrite,
                             progress=not args.no_progress)
             first, last = summary["first_10pct"], summary["last_10pct"]
@@ -136,11 +152,11 @@ def main(argv: list[str] | None = None) -> int:
                   f"waiting {first['mean_waiting']:.1f} -> {last['mean_waiting']:.1f} s "
                   "(first -> last 10 % of training)")
         elif args.command == "replay":
-            from avsignal.controllers.qlearning import load_policy
+            from avsignal.controllers import load_any_policy
             from avsignal.runs import check_display, replay
 
             check_display()  # first: without one, nothing else matters
-            policy = load_policy(args.policy) if args.policy else None
+            kind, policy = load_any_policy(args.policy) if args.policy else (None, None)
             if args.config:
                 sc = load_toml(args.config)
             elif args.scenario or policy is None:
@@ -149,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
                 sc = policy.scenario  # same scenario as in training
             seed = args.seed if args.seed is not None else (
                 policy.training.get("seed", 1) if policy else 1)
-            name = args.controller or ("qlearning" if args.policy else "fixed")
+            name = args.controller or kind or "fixed"
             result = replay(sc, name, seed, args.duration, policy=args.policy,
                             screenshot=args.screenshot, delay_ms=args.delay)
             print(f"replayed {result.steps} steps of {sc.name} with {name}")

@@ -758,6 +758,73 @@ class QLearning:
 MAX_TRAINING_BLOCKS = 200_000
 
 
+class Agent(enum.Enum):
+    """Who learns: the paper's tabular agent, or a stable-baselines3 network."""
+
+    QLEARNING = "qlearning"  # the paper's delayed-action Q-learning (Section III)
+    DQN = "dqn"  # stable-baselines3's DQN (the extra '.[sb3]')
+    PPO = "ppo"  # stable-baselines3's PPO (the extra '.[sb3]')
+
+
+class ObservationKind(enum.Enum):
+    """An agent's observation vector (:mod:`avsignal.observations`). N = demand.n_max,
+    D = the episode's duration [s]."""
+
+    # MultiDiscrete: X_1..X_4 in 0..N [veh], a_{k-d_a}..a_{k-1} in 0..1 (the paper's I_k)
+    PAPER = "paper"
+    # the same as a float32 Box: [0, N] each count, [0, 1] each decision
+    PAPER_BOX = "paper-box"
+    # float32 Box: X_1..X_4 and H_1..H_4 (halting) in [0, N] [veh], the time since the
+    # last switch in [0, D] [s], a_{k-d_a}..a_{k-1} in [0, 1]
+    EXTENDED = "extended"
+
+
+@dataclass(frozen=True)
+class Deep:
+    """The stable-baselines3 agents (``training.agent`` = dqn | ppo).
+
+    Choices (measured against in the README's "Deep agents"): the extended observation,
+    two hidden layers of 64 (SB3's default MLP), gamma = 0.95 per 15 s block (a horizon
+    of ~20 blocks, 5 min, beyond the d_a blocks before an action acts); DQN explores
+    linearly from 1 to 0.05 over its first 2400 blocks (10 simulated hours); PPO collects
+    one episode (240 blocks) per update. One torch thread: runs reproduce exactly.
+    """
+
+    # paper | paper-box | extended; a deep agent sees a Box kind scaled into [0, 1]
+    observation: ObservationKind = ObservationKind.EXTENDED
+    # [-] discount per block. [0, 0.999], as qlearning.gamma
+    gamma: float = bounded(0.95, 0.0, 0.999)
+    # [-] Adam's step size. (0, 1]
+    learning_rate: float = bounded(3e-4, 0.0, 1.0, lo_open=True)
+    # [units] the hidden layers' widths, 1-4 layers of 1-1024
+    net_arch: tuple[int, ...] = bounded((64, 64), 1, 1024, length=(1, 4))
+    # [blocks] minibatch size of every gradient step (60: PPO's 240-block rollout splits
+    # into 4 whole minibatches). [1, 100000]
+    batch_size: int = bounded(60, 1, 100_000, "blocks")
+    # [-] the reward's multiplier before the network sees it: rewards of order one train
+    # best (the paper's is a few vehicles a block, waiting-time drops hundreds of s)
+    reward_scale: float = bounded(0.1, 0.0, 1e3, lo_open=True)
+    # [blocks] DQN: the replay buffer's capacity. [1, MAX_TRAINING_BLOCKS]
+    dqn_buffer: int = bounded(50_000, 1, 200_000, "blocks")
+    # [blocks] DQN: transitions gathered before the first gradient step
+    dqn_learning_starts: int = bounded(480, 0, 200_000, "blocks")
+    # [blocks] DQN: the exploration rate falls linearly from 1 to dqn_epsilon_end over
+    # this many blocks (then stays)
+    dqn_exploration_blocks: int = bounded(2400, 1, 200_000, "blocks")
+    dqn_epsilon_end: float = bounded(0.05, 0.0, 1.0)  # [-] DQN's exploration floor
+    # [blocks] DQN: how often the target network copies the online one
+    dqn_target_update: int = bounded(480, 1, 200_000, "blocks")
+    # [blocks] PPO: blocks gathered per update; checkpoints fall between updates, so
+    # training.checkpoint_every must be a multiple of it. [2, 100000]
+    ppo_n_steps: int = bounded(240, 2, 100_000, "blocks")
+    ppo_n_epochs: int = bounded(10, 1, 1000)  # [-] PPO: passes over each rollout
+    ppo_ent_coef: float = bounded(0.01, 0.0, 1.0)  # [-] PPO: the entropy bonus's weight
+    threads: int = bounded(1, 1, 256)  # [-] torch's CPU threads (1: bit-for-bit repeatable)
+
+    def __post_init__(self) -> None:
+        _validate(self, "deep")
+
+
 @dataclass(frozen=True)
 class Training:
     """The training run: episodes that each start from an empty intersection, or the
@@ -778,6 +845,7 @@ class Training:
     episode_blocks: int = bounded(240, 0, MAX_TRAINING_BLOCKS, "blocks")
     # [blocks] checkpoint interval (240 = 1 simulated hour). [1, MAX_TRAINING_BLOCKS]
     checkpoint_every: int = bounded(240, 1, MAX_TRAINING_BLOCKS, "blocks")
+    agent: Agent = Agent.QLEARNING  # qlearning (the paper) | dqn | ppo (see Deep)
 
     def __post_init__(self) -> None:
         _validate(self, "training")
@@ -797,6 +865,7 @@ class Scenario:
     avs: AVs = field(default_factory=AVs)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     qlearning: QLearning = field(default_factory=QLearning)
+    deep: Deep = field(default_factory=Deep)
     training: Training = field(default_factory=Training)
 
     def __post_init__(self) -> None:
@@ -810,6 +879,19 @@ class Scenario:
         if self.demand.entry_speed_max > self.geometry.v_max:
             _fail("demand.entry_speed_max", self.demand.entry_speed_max,
                   f"<= geometry.v_max ({self.geometry.v_max} m/s)")
+        t = self.training
+        if t.agent is not Agent.QLEARNING and not t.episode_blocks:
+            _fail("training.episode_blocks", 0, f"at least 1 with training.agent = "
+                  f"{t.agent.value} (a deep agent resumes at an episode's start)")
+        if t.agent is not Agent.QLEARNING and t.checkpoint_every % t.episode_blocks:
+            _fail("training.checkpoint_every", t.checkpoint_every,
+                  f"a multiple of training.episode_blocks ({t.episode_blocks}) with "
+                  f"training.agent = {t.agent.value} (a deep agent resumes at an episode's "
+                  "start)")
+        if t.agent is Agent.PPO and t.checkpoint_every % self.deep.ppo_n_steps:
+            _fail("training.checkpoint_every", t.checkpoint_every,
+                  f"a multiple of deep.ppo_n_steps ({self.deep.ppo_n_steps} blocks) with "
+                  "training.agent = ppo (checkpoints fall between PPO's updates)")
         if self.planner.stop_offset >= self.geometry.control_zone:
             _fail("planner.stop_offset", self.planner.stop_offset,
                   f"< geometry.control_zone ({self.geometry.control_zone} m)")

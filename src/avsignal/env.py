@@ -46,9 +46,12 @@ from avsignal.config import (
     short,
 )
 from avsignal.config import scenario as named_scenario
-from avsignal.controllers.qlearning import ACTIONS, action_of
+from avsignal.controllers.qlearning import ACTIONS
 from avsignal.files import LockedFolder
 from avsignal.loop import ControlLoop, Observation
+from avsignal.observations import OBSERVATIONS, ObservationKind
+from avsignal.observations import encode as encode_observation
+from avsignal.observations import space as observation_space
 from avsignal.sumo import Sumo, SumoRun
 
 TEMP_PREFIX = "avsignal-env-"  # the environment's own temporary folders
@@ -58,16 +61,6 @@ TEMP_PREFIX = "avsignal-env-"  # the environment's own temporary folders
 # never inserted included), [veh] vehicles that left the box
 TRUNCATION_KEYS = ("mean_waiting_time", "mean_total_delay", "total_delay", "throughput")
 RENDER_WINDOW = "800,800"  # [px] sumo-gui's window for "rgb_array"; a frame is its view
-# observation= : the layout of each (N = demand.n_max, D = the episode's duration [s])
-OBSERVATIONS = {
-    # MultiDiscrete: X_1..X_4 in 0..N [veh], a_{k-d_a}..a_{k-1} in 0..1 (today's, default)
-    "paper": "X_1..X_4, a_{k-d_a}..a_{k-1} (MultiDiscrete)",
-    # the same as a float32 Box: [0, N] each count, [0, 1] each decision
-    "paper-box": "X_1..X_4, a_{k-d_a}..a_{k-1} (float32 Box)",
-    # float32 Box: X_1..X_4 and H_1..H_4 in [0, N] [veh], the time since the last switch
-    # in [0, D] [s], a_{k-d_a}..a_{k-1} in [0, 1]
-    "extended": "X_1..X_4, H_1..H_4, time since switch, a_{k-d_a}..a_{k-1} (float32 Box)",
-}
 RewardFn = Callable[[Observation, Observation], float]  # (before: t_k, after: t_{k+1}) -> g
 
 
@@ -157,15 +150,9 @@ class AVSignalEnv(gym.Env):
         self.work_dir = Path(work_dir)
         d_a, n_max = scenario.timing.delay_blocks, scenario.demand.n_max
         self.action_space = gym.spaces.Discrete(len(ACTIONS))
-        if observation == "paper":
-            self.observation_space = gym.spaces.MultiDiscrete([n_max + 1] * 4 + [2] * d_a)
-        else:
-            high = [n_max] * (8 if observation == "extended" else 4)
-            if observation == "extended":
-                high.append(episode_blocks * block)  # [s] the episode's duration
-            high += [1] * d_a
-            self.observation_space = gym.spaces.Box(
-                low=0.0, high=np.array(high, dtype=np.float32), dtype=np.float32)
+        self.observation_kind = ObservationKind(observation)
+        self.observation_space = observation_space(self.observation_kind, n_max, d_a,
+                                                   episode_blocks * block)
         self.loop: ControlLoop | None = None
         self.episode = -1
         self._screen = None
@@ -175,15 +162,7 @@ class AVSignalEnv(gym.Env):
 
     def encode(self, obs: Observation) -> np.ndarray:
         """The Observation as the vector of ``self.observation_name`` (:data:`OBSERVATIONS`)."""
-        n_max = self.scenario.demand.n_max
-        counts = [min(int(q), n_max) for q in obs.queues]
-        pending = [action_of(p) for p in obs.pending]
-        if self.observation_name == "paper":
-            return np.array(counts + pending, dtype=np.int64)
-        if self.observation_name == "paper-box":
-            return np.array(counts + pending, dtype=np.float32)
-        halting = [min(int(h), n_max) for h in obs.halting]
-        return np.array(counts + halting + [obs.time_since_switch] + pending, dtype=np.float32)
+        return encode_observation(self.observation_kind, self.scenario.demand.n_max, obs)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if seed is not None:

@@ -28,7 +28,7 @@ from avsignal.config import (
     scenario_from_dict,
     short,
 )
-from avsignal.controllers import make_controller
+from avsignal.controllers import check_policy_arg, make_controller
 from avsignal.files import PathError, Staging, out_path, path_error, reason
 from avsignal.loop import ControlLoop, RunResult, run
 from avsignal.sumo import sumo_version
@@ -193,9 +193,7 @@ def simulate(scenario: Scenario, controller_name: str, seed: int, duration: floa
     except OSError:
         pass  # an unreadable folder: check_out_dir says what is wrong with it
     check_out_dir(out, overwrite)
-    if policy is not None and controller_name != "qlearning":
-        raise ConfigError(f"--policy={str(policy)!r}: is read only by --controller qlearning, "
-                          f"not {controller_name} (leave it out)")
+    check_policy_arg(policy, controller_name)
     check_seed(seed)
     run_blocks(scenario, duration)
     controller = make_controller(controller_name, scenario, policy=policy)
@@ -307,9 +305,7 @@ def replay(scenario: Scenario, controller_name: str, seed: int, duration: float,
     Checks the display first (:func:`check_display`), then every argument, before
     sumo-gui starts."""
     check_display()
-    if policy is not None and controller_name != "qlearning":
-        raise ConfigError(f"--policy={str(policy)!r}: is read only by --controller qlearning, "
-                          f"not {controller_name} (leave it out)")
+    check_policy_arg(policy, controller_name)
     if isinstance(delay_ms, bool) or not isinstance(delay_ms, int) or not (
             0 <= delay_ms <= MAX_GUI_DELAY):
         raise ConfigError(f"--delay={short(delay_ms)}: must be an integer in "

@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 
 from avsignal.config import (
+    Agent,
     ConfigError,
     RewardKind,
     Scenario,
@@ -161,9 +162,17 @@ def _csv_rows(rows: list[dict]) -> str:
 def train(sc: Scenario, seed: int, out: Path, resume: bool = False, overwrite: bool = False,
           progress: bool = True) -> dict:
     """Train on ``sc`` with ``seed`` into ``out``; returns the training summary."""
+    if sc.training.agent is not Agent.QLEARNING:
+        raise ConfigError(f"training.agent={sc.training.agent.value!r}: must be qlearning "
+                          "here (avsignal.deep_training.train_deep trains the others)")
+    return guarded(_train, sc, seed, out, resume, overwrite, progress)
+
+
+def guarded(trainer, sc: Scenario, seed: int, out: Path, *args) -> dict:
+    """``trainer(sc, seed, out, *args)`` once the seed and the longest single run (an
+    episode, or the whole budget) are checked; a file-system error as a PathError."""
     out = out_path(out)
     check_seed(seed)
-    # the longest single run (an episode, or the whole budget) within the run limits
     t = sc.training
     key, n = ("episode_blocks", t.episode_blocks) if t.episode_blocks else ("blocks", t.blocks)
     try:
@@ -173,14 +182,15 @@ def train(sc: Scenario, seed: int, out: Path, resume: bool = False, overwrite: b
         raise ConfigError(f"training.{key}={n}: must keep one run ({n} x timing.block = "
                           f"{n * sc.timing.block:g} s) {detail}") from None
     try:
-        return _train(sc, seed, out, resume, overwrite, progress)
+        return trainer(sc, seed, out, *args)
     except OSError as exc:
         raise PathError(f"--out={str(out)!r}: the training could not be written "
                         f"({reason(exc)})") from None
 
 
-def _train(sc: Scenario, seed: int, out: Path, resume: bool, overwrite: bool,
-           progress: bool) -> dict:
+def prepare_run_dir(out: Path, resume: bool, overwrite: bool) -> None:
+    """Checks ``out`` for a new training (empty or absent; with ``overwrite``, emptied) or
+    for ``resume`` (a training run's), then makes ``out/checkpoints``."""
     where = f"--out={str(out)!r}"
     if out.exists() and not out.is_dir():
         raise ConfigError(f"{where}: must be a directory, not a file")
@@ -193,23 +203,33 @@ def _train(sc: Scenario, seed: int, out: Path, resume: bool, overwrite: bool,
         # temp files of writes a kill interrupted (the run itself is never half-written)
         remove_temp_files(out)
         remove_temp_files(out / "checkpoints")
+    if not resume and overwrite and out.exists():
+        shutil.rmtree(out)
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+
+
+def logged_before(out: Path, block: int) -> str:
+    """training.csv's header and its first ``block`` rows, where a resume goes on from."""
+    csv_path = out / "training.csv"
+    lines = csv_path.read_text().splitlines(keepends=True) if csv_path.exists() else []
+    head, rows_text = (lines[0] if lines else ",".join(COLUMNS) + "\n"), lines[1:block + 1]
+    if len(rows_text) != block:
+        raise ConfigError(f"--resume: training.csv has {len(rows_text)} rows before the "
+                          f"checkpoint at block {block}")
+    return head + "".join(rows_text)
+
+
+def _train(sc: Scenario, seed: int, out: Path, resume: bool, overwrite: bool,
+           progress: bool) -> dict:
+    prepare_run_dir(out, resume, overwrite)
     if resume:
         st, rng, table, steps, actions = _load_checkpoint(out, sc, seed)
         agent = QLearningAgent(sc.qlearning, sc.timing.delay_blocks, rng, table, steps)
-        csv_path = out / "training.csv"
-        lines = csv_path.read_text().splitlines(keepends=True) if csv_path.exists() else []
-        head, rows_text = (lines[0] if lines else ",".join(COLUMNS) + "\n"), lines[1:st.block + 1]
-        if len(rows_text) != st.block:
-            raise ConfigError(f"--resume: training.csv has {len(rows_text)} rows before the "
-                              f"checkpoint at block {st.block}")
-        logged = head + "".join(rows_text)
+        logged = logged_before(out, st.block)
     else:
-        if overwrite and out.exists():
-            shutil.rmtree(out)
         st, actions = TrainState(), []
         agent = QLearningAgent(sc.qlearning, sc.timing.delay_blocks, rng_streams(seed)["agent"])
         logged = ",".join(COLUMNS) + "\n"
-    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
     total, ep_len, every = sc.training.blocks, st.episode_length(sc), sc.training.checkpoint_every
     env = AVSignalEnv(sc, seed=seed, episode_blocks=ep_len)
     env.episode = st.episode - 1

@@ -9,14 +9,16 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from avsignal.config import ConfigError, Scenario
+from avsignal.config import Agent, ConfigError, Scenario
 from avsignal.controllers.actuated import ActuatedController
 from avsignal.controllers.cyclic import CyclicController
+from avsignal.controllers.deep import DeepController
 from avsignal.controllers.fixed import FixedTimeController
 from avsignal.controllers.maxpressure import MaxPressureController
 from avsignal.controllers.qlearning import QLearningController, load_policy
 
-__all__ = ["CONTROLLERS", "Controller", "make_controller"]
+__all__ = ["CONTROLLERS", "POLICY_CONTROLLERS", "Controller", "check_policy_arg",
+           "make_controller"]
 from avsignal.loop import Controller
 
 
@@ -34,7 +36,33 @@ CONTROLLERS: dict[str, Callable[..., Controller]] = {
     "actuated": lambda scenario, policy=None: ActuatedController.from_scenario(scenario),
     "maxpressure": lambda scenario, policy=None: MaxPressureController.from_scenario(scenario),
     "qlearning": _qlearning,
+    # stable-baselines3 networks (`avsignal train --agent dqn|ppo`), from their policy.json
+    "dqn": lambda scenario, policy=None: DeepController.load(policy, scenario, Agent.DQN),
+    "ppo": lambda scenario, policy=None: DeepController.load(policy, scenario, Agent.PPO),
 }
+
+
+POLICY_CONTROLLERS = ("qlearning", "dqn", "ppo")  # the controllers that read --policy
+
+
+def check_policy_arg(policy: Path | None, name: str) -> None:
+    """A ConfigError if ``--policy`` is given to a controller that does not read one."""
+    if policy is not None and name not in POLICY_CONTROLLERS:
+        raise ConfigError(f"--policy={str(policy)!r}: is read only by --controller "
+                          f"{' | '.join(POLICY_CONTROLLERS)}, not {name} (leave it out)")
+
+
+def load_any_policy(path: Path):
+    """(the controller that reads it, the policy) of a policy.json of any agent."""
+    from avsignal.controllers.deep import DEEP_POLICY_SCHEMA, load_deep_policy
+    from avsignal.controllers.qlearning import MAX_POLICY_BYTES
+    from avsignal.files import read_json
+
+    data = read_json(Path(path), "--policy", MAX_POLICY_BYTES, "a complete JSON policy file")
+    if isinstance(data, dict) and data.get("schema") == DEEP_POLICY_SCHEMA:
+        policy = load_deep_policy(path)
+        return policy.agent.value, policy
+    return "qlearning", load_policy(path)
 
 
 def make_controller(name: str, scenario: Scenario, policy: Path | None = None) -> Controller:

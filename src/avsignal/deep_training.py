@@ -1,0 +1,285 @@
+"""Training a stable-baselines3 agent (``training.agent`` = dqn | ppo), with exact resume.
+
+The run directory is the tabular agent's: ``policy.json`` (schema
+``avsignal.deep-policy``, naming ``model.zip``, SB3's format, and its sha256),
+``training.csv`` (one row per block), the learning-curve figures, ``summary.json`` and
+``checkpoints/``. A checkpoint falls at an episode's start between two updates
+(``training.checkpoint_every``, a multiple of the episode): ``blockNNNNNNN.zip`` (the
+network and the optimiser, SB3's format, read back weights only), ``blockNNNNNNN.json``
+(counters, the generators' states) and, for DQN, ``blockNNNNNNN.npz`` (the replay buffer
+and torch's generator). ``--resume`` rebuilds the model from them and learns on: the same
+``policy.json`` and ``model.zip`` as an uninterrupted training (tested).
+
+stable-baselines3 draws from numpy's and torch's global generators; they are seeded from
+the run seed (``seed=`` of SB3) and their states are checkpointed, so runs reproduce.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import random
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+import avsignal
+from avsignal.config import Agent, ConfigError, RewardKind, Scenario, scenario_from_dict
+from avsignal.controllers.deep import DEEP_POLICY_SCHEMA, DEEP_POLICY_VERSION, MAX_JSON_BYTES
+from avsignal.deep import (
+    OPTIMIZER_MEMBER,
+    POLICY_MEMBER,
+    AgentView,
+    make_model,
+    read_weights,
+    require_sb3,
+)
+from avsignal.deep import save_model as save_zip
+from avsignal.env import AVSignalEnv, episode_seed
+from avsignal.files import atomic_write, read_json
+from avsignal.metrics import write_json
+from avsignal.sumo import sumo_version
+from avsignal.training import (
+    COLUMNS,
+    TrainState,
+    _csv_rows,
+    _row,
+    guarded,
+    learning_figures,
+    learning_summary,
+    logged_before,
+    prepare_run_dir,
+)
+
+DEEP_CHECKPOINT_SCHEMA = "avsignal.deep-checkpoint"
+DEEP_VERSION = 1
+MODEL_FILE = "model.zip"
+_REPLAY = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+
+
+@dataclass
+class _Run:
+    """What the callback writes as the model learns."""
+
+    sc: Scenario
+    seed: int
+    out: Path
+    st: TrainState
+    logged: str
+    rows: list
+    bar: object = None
+
+
+def _make_callback(run: _Run):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Recorder(BaseCallback):
+        """One training.csv row per block; a checkpoint at each due rollout start (the
+        last update done, the next rollout not begun)."""
+
+        def _on_step(self) -> bool:
+            st, rec = run.st, self.locals["infos"][0]["record"]
+            eps = getattr(self.model, "exploration_rate", math.nan)
+            st.cumulative_reward += rec.reward
+            run.rows.append(_row(st, int(self.locals["actions"][0]), rec.reward, rec,
+                                 float(eps), math.nan))
+            st.block += 1
+            if self.locals["dones"][0]:  # truncated: the vector env began the next one
+                st.episode += 1
+                st.episode_start = st.block
+            if run.bar is not None:
+                run.bar.update(1)
+            return True
+
+        def _on_rollout_start(self) -> None:
+            if run.st.block and run.st.block % run.sc.training.checkpoint_every == 0:
+                _checkpoint(run, self.model)
+
+    return Recorder()
+
+
+def _flush(run: _Run) -> None:
+    run.logged += _csv_rows(run.rows)
+    run.rows = []
+    atomic_write(run.out / "training.csv", run.logged)
+
+
+def _checkpoint(run: _Run, model) -> None:
+    """training.csv so far, then the checkpoint's zip, NPZ and (last: it marks the
+    checkpoint complete) JSON."""
+    import torch
+
+    _flush(run)
+    stem = run.out / "checkpoints" / f"block{run.st.block:07d}"
+    save_zip(model, stem.with_suffix(".zip"))
+    arrays = {"torch_rng": torch.get_rng_state().numpy()}
+    buf = getattr(model, "replay_buffer", None)
+    if buf is not None:
+        arrays |= {k: getattr(buf, k) for k in _REPLAY}
+        arrays |= {"pos": np.array(buf.pos), "full": np.array(buf.full)}
+    _save_npz(stem.with_suffix(".npz"), arrays)
+    legacy = np.random.get_state()
+    py = random.getstate()
+    data = {
+        "schema": DEEP_CHECKPOINT_SCHEMA, "schema_version": DEEP_VERSION,
+        "scenario": run.sc.to_dict(), "seed": run.seed, "block": run.st.block,
+        "episode": run.st.episode, "cumulative_reward": run.st.cumulative_reward,
+        "sb3": {"num_timesteps": int(model.num_timesteps), "n_updates": int(model._n_updates),
+                "n_calls": int(getattr(model, "_n_calls", 0)),
+                "episode_num": int(model._episode_num),
+                # DQN's rate for the next action (it is set after each step)
+                "exploration_rate": float(getattr(model, "exploration_rate", 0.0))},
+        "rng": {"numpy": [legacy[0], legacy[1].tolist(), *map(_plain, legacy[2:])],
+                "python": [py[0], list(py[1]), py[2]],
+                "action_space": model.action_space.np_random.bit_generator.state},
+    }
+    atomic_write(stem.with_suffix(".json"), json.dumps(data) + "\n")
+
+
+def _plain(x):
+    return x.item() if isinstance(x, np.generic) else x
+
+
+def _save_npz(path: Path, arrays: dict) -> None:
+    import io
+
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    atomic_write(path, buf.getvalue())
+
+
+def _restore(run: _Run, model, stem: Path, data: dict) -> None:
+    """The model, its optimiser, its counters and every generator as at the checkpoint."""
+    import torch
+
+    where = f"--resume={str(stem.with_suffix('.zip'))!r}"
+    policy, optim = read_weights(stem.with_suffix(".zip"), where,
+                                 (POLICY_MEMBER, OPTIMIZER_MEMBER))
+    model.policy.load_state_dict(policy)
+    model.policy.optimizer.load_state_dict(optim)
+    s = data["sb3"]
+    model.num_timesteps, model._n_updates = s["num_timesteps"], s["n_updates"]
+    model._episode_num = s["episode_num"]
+    if hasattr(model, "_n_calls"):
+        model._n_calls, model.exploration_rate = s["n_calls"], s["exploration_rate"]
+    with np.load(stem.with_suffix(".npz"), allow_pickle=False) as z:
+        torch.set_rng_state(torch.from_numpy(z["torch_rng"].copy()))
+        buf = getattr(model, "replay_buffer", None)
+        if buf is not None:
+            for k in _REPLAY:
+                getattr(buf, k)[...] = z[k]
+            buf.pos, buf.full = int(z["pos"]), bool(z["full"])
+    r = data["rng"]
+    np.random.set_state((r["numpy"][0], np.array(r["numpy"][1], dtype=np.uint32),
+                         *r["numpy"][2:]))
+    random.setstate((r["python"][0], tuple(r["python"][1]), r["python"][2]))
+    model.action_space.np_random.bit_generator.state = r["action_space"]
+
+
+def _load_checkpoint(out: Path, sc: Scenario, seed: int) -> tuple[Path, dict]:
+    files = sorted((out / "checkpoints").glob("block*.json"))
+    if not files:
+        raise ConfigError(f"--resume: {str(out)!r} has no checkpoints to resume from")
+    where = f"--resume={str(files[-1])!r}"
+    data = read_json(files[-1], "--resume", MAX_JSON_BYTES, "a complete checkpoint")
+    if not isinstance(data, dict) or data.get("schema") != DEEP_CHECKPOINT_SCHEMA or \
+            data.get("schema_version") != DEEP_VERSION:
+        raise ConfigError(f"{where}: must be an avsignal deep-agent checkpoint, version "
+                          f"{DEEP_VERSION}")
+    try:
+        made = scenario_from_dict(data.get("scenario"), base=Scenario())
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: scenario.{exc}") from None
+    block = data.get("block")
+    # the budget may grow on resume, as the tabular agent's (DQN's exploration, a
+    # fraction of the budget, is then spread over the new one); nothing else may
+    same = replace(made, training=replace(made.training, blocks=sc.training.blocks)) == sc
+    if not same or data.get("seed") != seed or type(block) is not int or \
+            not 0 < block <= sc.training.blocks:
+        raise ConfigError(f"{where}: was made with another configuration or seed")
+    return files[-1].with_suffix(""), data
+
+
+def train_deep(sc: Scenario, seed: int, out: Path, resume: bool = False,
+               overwrite: bool = False, progress: bool = True) -> dict:
+    """Train ``sc.training.agent`` (dqn | ppo) on ``sc`` with ``seed`` into ``out``;
+    returns the training summary."""
+    if sc.training.agent is Agent.QLEARNING:
+        raise ConfigError("training.agent='qlearning': must be dqn or ppo here "
+                          "(avsignal.training.train trains the paper's agent)")
+    require_sb3(sc.training.agent)
+    return guarded(_train_deep, sc, seed, out, resume, overwrite, progress)
+
+
+def _train_deep(sc: Scenario, seed: int, out: Path, resume: bool, overwrite: bool,
+                progress: bool) -> dict:
+    prepare_run_dir(out, resume, overwrite)
+    total = sc.training.blocks
+    env = AgentView(AVSignalEnv(sc, seed=seed, episode_blocks=sc.training.episode_blocks,
+                                observation=sc.deep.observation.value))
+    try:
+        if resume:
+            stem, data = _load_checkpoint(out, sc, seed)
+            st = TrainState(data["block"], data["episode"], data["block"],
+                            float(data["cumulative_reward"]))
+            run = _Run(sc, seed, out, st, logged_before(out, st.block), [])
+            env.unwrapped.episode = st.episode - 1  # learn() resets into episode st.episode
+            model = make_model(sc, env, seed=None)
+            _restore(run, model, stem, data)
+        else:
+            run = _Run(sc, seed, out, TrainState(), ",".join(COLUMNS) + "\n", [])
+            model = make_model(sc, env, seed=seed)
+        wall0 = time.perf_counter()
+        if progress:
+            from tqdm import tqdm
+
+            run.bar = tqdm(initial=run.st.block, total=total, unit="block",
+                           desc=f"train {sc.training.agent.value} {sc.name} seed{seed}")
+        try:
+            model.learn(total - run.st.block, callback=_make_callback(run),
+                        reset_num_timesteps=not resume)
+        finally:
+            if run.bar is not None:
+                run.bar.close()
+        if run.st.block % sc.training.checkpoint_every == 0:
+            _checkpoint(run, model)
+        _flush(run)
+    finally:
+        env.close()
+    wall = time.perf_counter() - wall0
+    training = {"seed": seed, "blocks": total, "episode_blocks": sc.training.episode_blocks,
+                "episodes": run.st.episode,
+                "episode_seeds": [episode_seed(seed, e) for e in range(run.st.episode)],
+                "simulated_hours": total * sc.timing.block / 3600.0}
+    digest = save_zip(model, out / MODEL_FILE)
+    save_policy(out / "policy.json", sc, training, digest)
+    log = pd.read_csv(out / "training.csv")
+    summary = learning_summary(log)
+    summary.update(training=training, wall_seconds_this_session=wall,
+                   agent=sc.training.agent.value)
+    write_json(out / "summary.json", summary)
+    learning_figures(log, out, f"{sc.name} ({sc.training.agent.value})",
+                     unit="s" if sc.reward.kind is RewardKind.WAITING else "veh")
+    return summary
+
+
+def policy_json(sc: Scenario, training: dict, digest: str) -> dict:
+    import stable_baselines3
+    import torch
+
+    return {
+        "schema": DEEP_POLICY_SCHEMA, "schema_version": DEEP_POLICY_VERSION,
+        "versions": {"avsignal": avsignal.__version__, "sumo": sumo_version(),
+                     "stable_baselines3": stable_baselines3.__version__,
+                     "torch": torch.__version__},
+        "agent": sc.training.agent.value, "scenario": sc.to_dict(), "training": training,
+        "model": MODEL_FILE, "model_sha256": digest,
+        "observation": sc.deep.observation.value,
+    }
+
+
+def save_policy(path: Path, sc: Scenario, training: dict, digest: str) -> None:
+    atomic_write(path, json.dumps(policy_json(sc, training, digest), indent=1) + "\n")
