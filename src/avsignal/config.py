@@ -709,6 +709,12 @@ class AVs:
     # [m/s] mode glosa: the lowest speed GLOSA coasts at towards a red light (SUMO's
     # default). [0, 50]: as geometry.v_max
     glosa_min_speed: float = bounded(5.0, 0.0, 50.0, "m/s")
+    # [-] V2I loss: each broadcast reaches each AV independently with probability 1 -
+    # v2i_loss (seeded); an AV that misses one keeps its plan, or drives as IDM. [0, 1]
+    v2i_loss: float = bounded(0.0, 0.0, 1.0)
+    # [s] V2I latency: a broadcast reaches the AVs this long after t_k. [0, 300]: as
+    # timing.block; a whole number of timing.step, at most one block (Scenario)
+    v2i_latency: float = bounded(0.0, 0.0, 300.0, "s")
 
     def __post_init__(self) -> None:
         _validate(self, "avs")
@@ -876,6 +882,18 @@ class Scenario:
         if self.driver.paper and self.avs.mode is AVMode.GLOSA:
             _fail("avs.mode", "glosa", "planner or idm with driver.model = paper (the loop "
                   "commands every speed there; SUMO's GLOSA device would be overridden)")
+        avs, t = self.avs, self.timing
+        if avs.mode is AVMode.GLOSA and (avs.v2i_loss > 0 or avs.v2i_latency > 0):
+            _fail("avs.v2i_loss" if avs.v2i_loss > 0 else "avs.v2i_latency",
+                  avs.v2i_loss if avs.v2i_loss > 0 else avs.v2i_latency,
+                  "0 with avs.mode = glosa (SUMO's device reads the installed plan itself)")
+        latency_steps = round(avs.v2i_latency / t.step)
+        if abs(latency_steps * t.step - avs.v2i_latency) > 1e-9 * max(1.0, avs.v2i_latency):
+            _fail("avs.v2i_latency", avs.v2i_latency, f"in [0, {_num(t.block)}] s and a "
+                  f"whole number of timing.step ({_num(t.step)} s)")
+        if latency_steps > t.block_steps:
+            _fail("avs.v2i_latency", avs.v2i_latency, f"in [0, {_num(t.block)}] s: at most "
+                  "one block (timing.block)")
         if self.demand.entry_speed_max > self.geometry.v_max:
             _fail("demand.entry_speed_max", self.demand.entry_speed_max,
                   f"<= geometry.v_max ({self.geometry.v_max} m/s)")

@@ -20,6 +20,11 @@ The rules are the paper's (Section II-C):
 - Red guard: a planned or holding AV that, at its commanded speed, would reach the line
   on red and could not stop any later is handed to SUMO's full checks while it can still
   stop (never expected: plans cross inside the announced green; counted).
+- Lossy, late V2I (``avs.v2i_loss``, ``avs.v2i_latency``; :mod:`avsignal.v2i`): a
+  broadcast is heard when it arrives (``t_now``), by the AVs in ``heard`` only. An AV that
+  would plan at it and misses it keeps the plan it holds (a red plan stands), or, holding
+  none, drives as the world's IDM (an entering AV's hold ends; ``unplanned``) until a
+  broadcast it hears. A committed decision never changes, so a kept plan stays valid.
 """
 
 from __future__ import annotations
@@ -28,9 +33,12 @@ import enum
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import TYPE_CHECKING, ClassVar, NamedTuple
 
 from avsignal.planner import Plan, Planner, PlanStatus
+
+if TYPE_CHECKING:
+    from avsignal.v2i import Channel
 
 
 class Mode(enum.Enum):
@@ -76,6 +84,7 @@ class AVState:
     planned_t_cross: float = math.nan  # [s] t_cross of the last green plan
     red_guard: int = 0  # times the red guard stopped a plan from crossing on red
     expired: int = 0  # green plans that ran out short of the line (the AV was held up)
+    unplanned: bool = False  # missed a broadcast it would have planned at, holding no plan
     solve_times: list[float] = field(default_factory=list)
 
 
@@ -101,6 +110,12 @@ class Fleet:
     _commanded: dict[str, float] = field(default_factory=dict)  # last step's commands
     _overridden_now: set[str] = field(default_factory=set)  # overridden in the last step
     _free: set[str] = field(default_factory=set)  # FREE: SUMO's IDM drives them for now
+    v2i: Channel | None = None  # lossy or late V2I (None: every AV hears every broadcast)
+    v2i_kept: int = 0  # broadcasts an AV that would plan missed, keeping its plan
+    v2i_unplanned: int = 0  # the same with no plan: it drove as IDM for want of one
+
+    # an AV entering mid-block catches up on the last broadcast (the loop draws whether)
+    HEARS_ON_ENTRY: ClassVar[bool] = False
 
     @property
     def hold_to_line(self) -> bool:
@@ -131,15 +146,19 @@ class Fleet:
         """AVs that may plan at the next broadcast (sorted)."""
         return sorted(self._listening)
 
-    def enter(self, reading: AVReading) -> None:
-        """A new AV inserted mid-block keeps its entry speed until the next broadcast."""
+    def enter(self, reading: AVReading, heard: bool = True) -> None:
+        """A new AV inserted mid-block keeps its entry speed until the next broadcast
+        (``heard``, whether it caught up on the last one, is for the all-AV fleet)."""
         st = self.avs[reading.vehicle] = AVState(reading.vehicle, Mode.HOLD,
                                                  hold_speed=reading.speed)
         self._set(st, Mode.HOLD)
 
     def broadcast(self, t_k: float, green_lanes: tuple[int, ...], amber: bool,
-                  readings: list[AVReading], lights: dict | None = None) -> None:
-        """The decision for block k + d_a, heard at ``t_k`` by the AVs in ``readings``.
+                  readings: list[AVReading], lights: dict | None = None, *,
+                  t_now: float | None = None, heard: set[str] | None = None) -> None:
+        """The decision for block k + d_a, sent at ``t_k`` and heard at ``t_now`` (default
+        ``t_k``; later with V2I latency) by the AVs in ``readings`` that are in ``heard``
+        (None: all of them).
 
         ``green_lanes`` are green in block k + d_a; ``amber``: that block opens with amber
         (so T_alert delays the green of the lanes that change to it). ``lights`` (each
@@ -161,11 +180,14 @@ class Fleet:
                 else:
                     self._set(st, Mode.FREE)  # a follower: IDM, may lead and plan later
                 continue
+            if heard is not None and r.vehicle not in heard:
+                self._missed(st)
+                continue
             green = r.lane in green_lanes
             if st.mode is Mode.RED and not green:
                 continue  # red again: the stop plan stands
-            plan = (self.planner.green(t_k, r.pos, r.speed, amber) if green
-                    else self.planner.red(t_k, r.pos, r.speed))
+            plan = (self.planner.green(t_k, r.pos, r.speed, amber, t_now=t_now) if green
+                    else self.planner.red(t_k, r.pos, r.speed, t_now=t_now))
             st.plans += 1
             st.solve_times.append(plan.solve_time)
             if plan.status is PlanStatus.SOLVER_FAILED:
@@ -283,6 +305,28 @@ class Fleet:
         if v <= 0.0 or to_line > stopping:
             return False
         return light(r.lane, t + to_line / v) == "r"
+
+    def _missed(self, st: AVState) -> None:
+        """``st`` would plan at this broadcast and missed it: its plan stands, or, with
+        none, the world's IDM drives it (a hold ends) until a broadcast it hears."""
+        if st.plan is not None and st.mode in (Mode.GREEN, Mode.RED):
+            self.v2i_kept += 1
+            return
+        self.v2i_unplanned += 1
+        st.unplanned = True
+        if st.mode is Mode.HOLD:
+            self._set(st, Mode.FREE)
+
+    def v2i_summary(self) -> dict | None:
+        """The channel's counts and what the AVs did with what they missed (None: ideal
+        V2I)."""
+        if self.v2i is None:
+            return None
+        heard = self.v2i.heard_by
+        return {**self.v2i.summary(),
+                "avs_never_heard": sum(vid not in heard for vid in self.avs),
+                "plans_kept": int(self.v2i_kept), "unplanned": int(self.v2i_unplanned),
+                "avs_unplanned": sum(st.unplanned for st in self.avs.values())}
 
     def leave(self, vehicle: str) -> None:
         """The AV left the network."""

@@ -55,14 +55,17 @@ from avsignal.sumo import (
     SumoRun,
 )
 from avsignal.tally import Tally
+from avsignal.v2i import Channel
 
 ARMS = (1, 2, 3, 4)
 
 
 def rng_streams(seed: int) -> dict[str, np.random.Generator]:
-    """Independent generators derived from the one run seed (SUMO gets the seed itself)."""
-    demand_ss, agent_ss = np.random.SeedSequence(seed).spawn(2)
-    return {"demand": np.random.default_rng(demand_ss), "agent": np.random.default_rng(agent_ss)}
+    """Independent generators derived from the one run seed (SUMO gets the seed itself).
+    A new stream is spawned after the others: spawn keys are positional, so none moves."""
+    demand_ss, agent_ss, v2i_ss = np.random.SeedSequence(seed).spawn(3)
+    return {"demand": np.random.default_rng(demand_ss), "agent": np.random.default_rng(agent_ss),
+            "v2i": np.random.default_rng(v2i_ss)}
 
 
 @dataclass(frozen=True)
@@ -280,6 +283,10 @@ class ControlLoop:
         self._amber = AmberRule(d.d_follow)
         self.box_yields = 0  # vehicle-steps held at the line by a crossing vehicle in the box
         self.fleet = self._make_fleet()
+        self.v2i = None  # lossy or late V2I (avsignal.v2i); None: ideal, as before it existed
+        if self.fleet is not None and (sc.avs.v2i_loss > 0 or sc.avs.v2i_latency > 0):
+            self.v2i = self.fleet.v2i = Channel(
+                sc.avs.v2i_loss, round(sc.avs.v2i_latency / t.step), rngs["v2i"])
         self._av_speed = {a.vehicle: a.speed for a in self.arrivals if a.vtype == "av"}
         self.schedule = SignalSchedule(t)
         self.monitor = SignalMonitor(t.amber_steps)
@@ -341,8 +348,24 @@ class ControlLoop:
         start, phases = self._light_plan
         lights = predict.lights(start, [(ph.steps, ph.state) for ph in phases],
                                 self.scenario.timing.step, ARMS)
-        self.fleet.broadcast(t_k, block.decided.lanes, block.decided_amber, readings,
-                             lights=lights)
+        if self.v2i is None:
+            self.fleet.broadcast(t_k, block.decided.lanes, block.decided_amber, readings,
+                                 lights=lights)
+            return
+        self.v2i.send(self.sim.steps, t_k, block.decided.lanes, block.decided_amber, lights)
+        self._deliver()
+
+    def _deliver(self) -> None:
+        """Lossy or late V2I: the broadcasts arriving now, each heard by the AVs on the
+        network that the channel's draws pick (every one with v2i_loss = 0)."""
+        v2i, now = self.v2i, self.sim.steps
+        for msg in v2i.arrivals(now):
+            heard = v2i.deliver(self._running_avs)
+            self.fleet.broadcast(
+                msg.t_sent, msg.green_lanes, msg.amber,
+                self._av_readings(self.fleet.listening), lights=msg.lights,
+                t_now=self.time if msg.sent_step != now else None,
+                heard=heard if v2i.loss > 0 else None)
 
     def _light_at(self, lane: int, t: float) -> str:
         """The committed plan's state for ``lane`` at time ``t`` [s]; red past its end."""
@@ -500,7 +523,10 @@ class ControlLoop:
         red_of: dict[str, np.ndarray] = {}  # per state: red[arm] for the tally
         emissions = self.outputs  # fuel and CO2 past the line (training needs none)
         state = None  # the light as the last step left it (the block's program is new)
+        v2i = self.v2i
         for i in range(len(expected)):
+            if v2i is not None:
+                self._deliver()  # a late broadcast arriving at this step
             commands = self._fleet_commands((sim.steps + 1) * dt) if fleet is not None else {}
             if paper:
                 self._command_paper(commands, state if state is not None else sim.tls_state(tl))
@@ -524,8 +550,12 @@ class ControlLoop:
                         sim.set_speed_mode(vid, COMMANDED_SPEED_MODE)
                     if fleet is not None and vid in self._av_speed:
                         self._running_avs.add(vid)
-                        fleet.enter(AVReading(vid, vehicles[vid].lane, 0.0,
-                                              self._av_speed[vid], math.inf))
+                        reading = AVReading(vid, vehicles[vid].lane, 0.0,
+                                            self._av_speed[vid], math.inf)
+                        if v2i is not None and v2i.loss > 0 and fleet.HEARS_ON_ENTRY:
+                            fleet.enter(reading, heard=v2i.hears_last(vid))
+                        else:
+                            fleet.enter(reading)
             for vid in sim.arrived():
                 vehicles[vid].arrival = now
                 if fleet is not None:

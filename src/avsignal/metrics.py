@@ -204,6 +204,8 @@ def planner_summary(result: RunResult, vehicles: pd.DataFrame) -> dict | None:
                     & vehicles["planned_t_cross"].notna() & vehicles["box_enter"].notna()]
     # box_enter is SUMO's label of the step in which the AV entered the box
     err = (kept["box_enter"] - kept["planned_t_cross"]).to_numpy()
+    # lossy or late V2I only (avs.v2i_loss, v2i_latency): ideal V2I writes what it always did
+    v2i = result.fleet.v2i_summary()
     return {
         "plans_solved": int(sum(st.plans for st in avs)),
         "plans_failed": int(sum(st.failed for st in avs)),
@@ -220,6 +222,7 @@ def planner_summary(result: RunResult, vehicles: pd.DataFrame) -> dict | None:
             "p5": float(np.percentile(err, 5)), "p95": float(np.percentile(err, 95)),
             "max_abs": float(np.abs(err).max()),
             "within_1s": float(np.mean(np.abs(err) <= 1.0))} if err.size else None),
+        **({"v2i": v2i} if v2i is not None else {}),
     }
 
 
@@ -371,6 +374,14 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
                                  "with duration - scheduled_depart",
         },
     }
+    if (out["planner"] or {}).get("v2i") is not None:  # lossy or late V2I only
+        out["definitions"]["v2i"] = (
+            "broadcasts sent, arrived (latency_steps later) and still in flight at the end; "
+            "receptions and missed: (AV, broadcast) pairs over the AVs on the network at an "
+            "arrival (and an all-AV fleet's catch-up on entry); avs_never_heard: AVs that "
+            "heard none; plans_kept: broadcasts an AV that would plan missed, keeping its "
+            "plan; unplanned: the same holding none, so it drove as the world's IDM; "
+            "avs_unplanned: AVs that ever did")
     return _nan_to_none(out)
 
 

@@ -17,6 +17,11 @@ broadcast. The rules beyond the paper's (:mod:`avsignal.fleet` has the paper's):
   (counted per AV, in steps and in events: runs of consecutive steps).
 - Red guard as in :class:`~avsignal.fleet.Fleet`; the AV then drives by the world's IDM
   until the next block start, when it plans again.
+- Lossy V2I (``heard`` given): each AV plans against the lights of the last broadcast it
+  heard (an AV entering mid-block catches up on the last one only if the loop's draw says
+  so); at a broadcast it misses it keeps its plan (predicted to the others by it, V2V), or,
+  with none, drives as the world's IDM; one that has heard none never plans. The
+  prediction of the vehicles ahead uses the last broadcast to arrive (the world obeys it).
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -68,6 +74,11 @@ class QueueFleet(Fleet):
     _rows: dict[str, np.ndarray] = field(default_factory=dict)  # predicted front, on grid
     _ahead_of: dict[str, str] = field(default_factory=dict)  # planned AV -> vehicle ahead
     _due: set[str] = field(default_factory=set)  # AVs to (re-)plan at the next step
+    # lossy V2I: the last broadcast each AV heard (used once a broadcast came with ``heard``)
+    _heard_by: dict[str, _Heard] = field(default_factory=dict)
+    _per_av: bool = False
+
+    HEARS_ON_ENTRY: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
         assert self.follow is not None and self.discharge is not None
@@ -77,20 +88,35 @@ class QueueFleet(Fleet):
         """The traffic after the last step (every vehicle)."""
         self._frame = frame
 
-    def enter(self, reading: AVReading) -> None:
+    def enter(self, reading: AVReading, heard: bool = True) -> None:
+        """As :meth:`Fleet.enter`; it plans at once from the last broadcast if it caught up
+        on it (``heard``), else it holds its speed until the next one."""
         super().enter(reading)
-        if self._heard is not None:
+        if self._heard is not None and heard:
             self._due.add(reading.vehicle)
+            if self._per_av:
+                self._heard_by[reading.vehicle] = self._heard
+
+    def _own(self, vid: str) -> _Heard | None:
+        """The last broadcast ``vid`` heard (None: none)."""
+        return self._heard_by.get(vid) if self._per_av else self._heard
 
     def broadcast(self, t_k: float, green_lanes: tuple[int, ...], amber: bool,
                   readings: list[AVReading],
-                  lights: dict[int, predict.Light] | None = None) -> None:
-        """Block k's decision for block k + d_a: every AV in a control zone plans, arm by
-        arm from the front. ``readings`` is unused (the frame has every vehicle)."""
+                  lights: dict[int, predict.Light] | None = None, *,
+                  t_now: float | None = None, heard: set[str] | None = None) -> None:
+        """Block k's decision for block k + d_a, heard at ``t_now`` (default ``t_k``) by
+        the AVs in ``heard`` (None: all): every AV in a control zone that heard it plans,
+        arm by arm from the front. ``readings`` is unused (the frame has every vehicle)."""
         assert lights is not None, "the all-AV fleet needs the announced lights"
+        t_k = t_k if t_now is None else t_now  # the lights are absolute: plan from now
         horizon = max(light.horizon for light in lights.values())
         times = predict.grid(t_k, horizon - t_k + TAIL, GRID_STEP)
         self._heard = _Heard(t_k, tuple(green_lanes), bool(amber), lights, times)
+        if heard is not None:
+            self._per_av = True
+            for vid in heard:
+                self._heard_by[vid] = self._heard
         self._rows, self._ahead_of = {}, {}
         self._due.clear()
         f = self._frame
@@ -100,7 +126,7 @@ class QueueFleet(Fleet):
             rows = np.flatnonzero(f.arm == arm)[::-1]  # from the front
             prev = None
             for i in rows:
-                prev = self._predict_or_plan(int(i), prev, t_k, plan_avs=True)
+                prev = self._predict_or_plan(int(i), prev, t_k, plan_avs=True, heard=heard)
 
     def _before_speeds(self, t: float, dt: float) -> None:
         """Plan the AVs due: entered, off the band, facing a closure, or out of plan."""
@@ -143,10 +169,11 @@ class QueueFleet(Fleet):
 
     # ---- internals -------------------------------------------------------------------
     def _predict_or_plan(self, i: int, prev: int | None, t0: float, *,
-                         plan_avs: bool) -> int:
+                         plan_avs: bool, heard: set[str] | None = None) -> int:
         """Vehicle row ``i`` of the frame behind row ``prev`` (None: none ahead): its
-        predicted front on the grid, planning it first if it is an AV in a control zone.
-        Returns ``i``, the next vehicle's ``prev``."""
+        predicted front on the grid, planning it first if it is an AV in a control zone
+        that heard a broadcast (``heard``: the AVs that heard this one; None: mid-block,
+        any it heard). Returns ``i``, the next vehicle's ``prev``."""
         f, h = self._frame, self._heard
         vid = f.ids[i]
         times = h.times[h.times >= t0 - 1e-9] if t0 > h.times[0] else h.times
@@ -161,11 +188,18 @@ class QueueFleet(Fleet):
         own = predict.follower(times, float(f.x[i]), float(f.speed[i]), lead_row, v_lead,
                                light, self.control_zone, self.discharge,
                                eager=st is not None)  # an AV's own counterfactual
-        if (not plan_avs and st is not None and st.plan is not None
+        missed = False
+        if (self._per_av and plan_avs and in_cz and st is not None
+                and st.mode not in (Mode.REGAIN, Mode.CROSSED)
+                and vid not in (heard if heard is not None else self._heard_by)):
+            missed = True  # lossy V2I: it keeps its plan, or the world's IDM drives it
+            if heard is not None:
+                self._missed(st)
+        if ((not plan_avs or missed) and st is not None and st.plan is not None
                 and st.mode in (Mode.GREEN, Mode.RED)):
             own = np.asarray(st.plan.position_at(times), dtype=float)  # V2V: its plan
-        elif plan_avs and in_cz and st is not None and st.mode not in (Mode.REGAIN,
-                                                                       Mode.CROSSED):
+        elif plan_avs and not missed and in_cz and st is not None and st.mode not in (
+                Mode.REGAIN, Mode.CROSSED):
             ahead = None if lead_row is None else Ahead(times, lead_row - self.length, v_lead)
             t_flow = predict.crossing_time(times, own, self.control_zone)
             v_flow = predict.speed_at(times, own, t_flow)
@@ -198,8 +232,8 @@ class QueueFleet(Fleet):
 
     def _plan(self, st: AVState, arm: int, pos: float, speed: float, ahead: Ahead | None,
               t_flow: float, v_flow: float, t_now: float) -> None:
-        plan: Plan = self.follow.plan(t_now, pos, speed, self._heard.lights[arm], ahead,
-                                      t_flow, v_flow)
+        plan: Plan = self.follow.plan(t_now, pos, speed, self._own(st.vehicle).lights[arm],
+                                      ahead, t_flow, v_flow)
         st.plans += 1
         st.solve_times.append(plan.solve_time)
         if plan.status is PlanStatus.SOLVER_FAILED:
@@ -242,7 +276,7 @@ class QueueFleet(Fleet):
         while it is closed and can still stop gently (at TAKE_BACK_DECEL): the fleet stops
         them, so that no AV brakes for a light it was told about as SUMO's IDM does at
         amber (measured: at up to emergencyDecel, 9 m/s^2)."""
-        f, h = self._frame, self._heard
+        f = self._frame
         out = []
         dt_check = BAND_EVERY * dt  # [s] the time to the next check
         for vid in sorted(self._free):
@@ -257,7 +291,10 @@ class QueueFleet(Fleet):
             # even accelerating as the world's driver may, at accel, it arrives on closed
             a = self.discharge.accel
             arrive = t + (math.sqrt(v * v + 2.0 * a * to_line) - v) / a
-            if any(lo <= arrive < hi for lo, hi in h.lights[int(f.arm[i])].blocked()):
+            own = self._own(vid)  # lossy V2I: the lights it heard, if any
+            if own is None:
+                continue
+            if any(lo <= arrive < hi for lo, hi in own.lights[int(f.arm[i])].blocked()):
                 out.append(vid)
         return out
 
