@@ -525,6 +525,11 @@ class RewardKind(enum.Enum):
     # minus the halting vehicles at the block end [veh] (sumo-rl's queue): -||W H_{k+1}||_1,
     # H_j the CZ vehicles of lane j slower than 0.1 m/s
     QUEUE = "queue"
+    # minus the vehicles in the control zones at the block end [veh]: -||W X_{k+1}||_1.
+    # Summed over an episode it is minus the vehicle-time spent in the CZs over T_RL, so
+    # it prices waiting and delay of every vehicle, the starved lane's too (the paper's
+    # difference of counts telescopes to the final count instead)
+    COUNT = "count"
 
 
 @dataclass(frozen=True)
@@ -535,7 +540,7 @@ class Reward:
     # [-] per lane 1..4. [0, 100] each: relative lane priorities (the scale only scales the
     # reward), bounded so that |g| <= 4 x 100 x N_max keeps Q-values far from overflow
     weights: tuple[float, float, float, float] = bounded((1.0, 1.0, 1.0, 1.0), 0.0, 100.0)
-    kind: RewardKind = RewardKind.PAPER  # paper | waiting | pressure | queue
+    kind: RewardKind = RewardKind.PAPER  # paper | waiting | pressure | queue | count
 
     def __post_init__(self) -> None:
         _validate(self, "reward")

@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import io
 import os
+import pickle  # for its exception class only: nothing is unpickled
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -143,8 +144,9 @@ def read_weights(path: Path, where: str, members=(POLICY_MEMBER,)) -> list[dict]
         return out
     except ConfigError:
         raise
-    except (OSError, KeyError, zipfile.BadZipFile, RuntimeError, ValueError, EOFError,
-            AttributeError, TypeError) as exc:
+    except (OSError, KeyError, zipfile.BadZipFile, pickle.UnpicklingError, RuntimeError,
+            ValueError, EOFError, AttributeError, TypeError) as exc:  # (weights_only refuses
+        # any other object than tensors and plain containers with UnpicklingError)
         why = str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
         raise ConfigError(f"{where}: must be a stable-baselines3 model zip with "
                           f"{', '.join(members)} ({why})") from None

@@ -82,7 +82,11 @@ def _make_callback(run: _Run):
 
         def _on_step(self) -> bool:
             st, rec = run.st, self.locals["infos"][0]["record"]
+            # DQN's exploration rate this block's action was drawn with (uniform before
+            # its first gradient step); PPO samples its policy instead: nan
             eps = getattr(self.model, "exploration_rate", math.nan)
+            if st.block < getattr(self.model, "learning_starts", -1):
+                eps = 1.0
             st.cumulative_reward += rec.reward
             run.rows.append(_row(st, int(self.locals["actions"][0]), rec.reward, rec,
                                  float(eps), math.nan))

@@ -101,6 +101,8 @@ def block_reward(kind: RewardKind, weights: tuple[float, ...], before: Observati
         return 0.0 - abs(float(np.dot(w, np.subtract(after.queues, after.outgoing))))
     if kind is RewardKind.QUEUE:
         return 0.0 - float(np.dot(w, after.halting))
+    if kind is RewardKind.COUNT:
+        return 0.0 - float(np.dot(w, after.queues))
     raise AssertionError(f"unhandled reward kind {kind!r}")
 
 
