@@ -198,6 +198,6 @@ def test_sb3s_subprocess_vector_env_recipe_trains_ppo(tmp_path):
         model.learn(32)  # two iterations of 2 x 8 blocks
         assert model.num_timesteps == 32
         obs = envs.reset()
-        assert obs.shape == (2, 11) and np.isfinite(obs).all()
+        assert obs.shape == (2, 15) and np.isfinite(obs).all()
     finally:
         envs.close()

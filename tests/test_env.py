@@ -81,7 +81,7 @@ def test_the_box_observations_pass_gymnasiums_checker(observation):
     try:
         space = env.observation_space
         assert isinstance(space, gym.spaces.Box) and space.dtype == np.float32
-        assert space.shape == ((6,) if observation == "paper-box" else (11,))
+        assert space.shape == ((6,) if observation == "paper-box" else (15,))
         with warnings.catch_warnings():
             warnings.simplefilter("error")  # not even a warning
             check_env(env.unwrapped, skip_render_check=True)
@@ -95,8 +95,8 @@ def test_the_extended_box_is_the_records_and_stays_in_its_bounds(tmp_path):
     env = AVSignalEnv("paper-50av", seed=2, episode_blocks=n, observation="extended")
     paper = AVSignalEnv("paper-50av", seed=2, episode_blocks=n, observation="paper-box")
     space = env.observation_space
-    assert space.low.tolist() == [0.0] * 11
-    assert space.high.tolist() == [100.0] * 8 + [n * 15.0, 1.0, 1.0]  # N_max, duration
+    assert space.low.tolist() == [0.0] * 15
+    assert space.high.tolist() == [100.0] * 12 + [n * 15.0, 1.0, 1.0]  # N_max, duration
     seen = []
     try:
         obs, info = env.reset()
@@ -106,10 +106,10 @@ def test_the_extended_box_is_the_records_and_stays_in_its_bounds(tmp_path):
             seen.append((obs, info["observation"]))
         blocks = env.loop.blocks
         short, _ = paper.reset()
-        assert short.tolist() == seen[0][0][[0, 1, 2, 3, 9, 10]].tolist()
+        assert short.tolist() == seen[0][0][[0, 1, 2, 3, 13, 14]].tolist()
         for k, a in enumerate(actions):
             short, *_ = paper.step(a)
-            assert short.tolist() == seen[k + 1][0][[0, 1, 2, 3, 9, 10]].tolist()
+            assert short.tolist() == seen[k + 1][0][[0, 1, 2, 3, 13, 14]].tolist()
     finally:
         env.close()
         paper.close()
@@ -119,10 +119,10 @@ def test_the_extended_box_is_the_records_and_stays_in_its_bounds(tmp_path):
         # the last switch: the last block before k whose pair differs from its predecessor
         last = max([j for j in range(k) if j == 0 or applied[j] != applied[j - 1]],
                    default=0)
-        assert o.time_since_switch == 15.0 * (k - last) == vec[8]
-        assert vec[:8].tolist() == [*o.queues, *o.halting]
-        assert vec[9:].tolist() == [ACTIONS.index(p) for p in o.pending]
-    assert max(v[8] for v, _ in seen) >= 4 * 15.0 and sum(v[4:8].sum() for v, _ in seen) > 0
+        assert o.time_since_switch == 15.0 * (k - last) == vec[12]
+        assert vec[:12].tolist() == [*o.queues, *o.halting, *o.backlog]
+        assert vec[13:].tolist() == [ACTIONS.index(p) for p in o.pending]
+    assert max(v[12] for v, _ in seen) >= 4 * 15.0 and sum(v[4:8].sum() for v, _ in seen) > 0
 
 
 def test_a_reward_by_name_or_callable_replaces_the_step_reward():
@@ -155,7 +155,7 @@ def test_a_reward_by_name_or_callable_replaces_the_step_reward():
      "paper-box, extended"),
     (dict(observation=None), "observation=None: must be one of"),
     (dict(reward_fn="queu"), "reward_fn='queu': must be None, one of paper, waiting, "
-     "pressure, queue, or a callable (before, after) -> float"),
+     "pressure, queue, count, or a callable (before, after) -> float"),
     (dict(reward_fn=3), "reward_fn=3: must be None, one of"),
 ])
 def test_bad_observation_or_reward_names_are_one_line(kwargs, message):

@@ -320,6 +320,22 @@ def test_the_pressure_reward_is_minus_cz_minus_exit_zone_counts_at_the_block_end
     assert (blocks["reward"] < 0).all() and blocks["reward"].nunique() > 2
 
 
+def test_the_count_reward_is_minus_the_cz_and_backlog_at_the_block_end(tmp_path):
+    """SUMO's world at the paper's demand (its entries fill): B_k from vehicles.csv, the
+    arrivals scheduled by t_k that had not departed by then."""
+    out = tmp_path / "count"
+    simulate(_with_reward("50av", "count"), "fixed", seed=1, duration=300.0, out=out)
+    blocks, v = pd.read_csv(out / "blocks.csv"), pd.read_csv(out / "vehicles.csv")
+    x = _cols(blocks, "queue").sum(axis=1)
+    backlog = []
+    for t in blocks["t_start"]:  # (a step's events carry the time the step starts)
+        last = t - T_S + 1e-9
+        backlog.append(int(((v["scheduled_depart"] <= last)
+                            & ~(v["depart"] <= last)).sum()))
+    assert (blocks["reward"].to_numpy()[:-1] == -(x[1:] + np.array(backlog[1:]))).all()
+    assert max(backlog) > 0  # not a run without a backlog
+
+
 def test_the_paper_reward_is_eq_12_whatever_the_weights(tmp_path):
     blocks, _ = _kind_run(tmp_path, "paper")
     x = _cols(blocks, "queue").sum(axis=1)
@@ -329,6 +345,8 @@ def test_the_paper_reward_is_eq_12_whatever_the_weights(tmp_path):
     after = Observation(1, 15.0, (1, 2, 6, 9), (1, 2, 3, 4), (), None, 15.0, (2, 0, 1, 3))
     assert block_reward(RewardKind.PAPER, w, before, after) == (4 + 6 + 1) - (1 + 4 + 3)
     assert block_reward(RewardKind.QUEUE, w, before, after) == -(1 + 4 + 1.5)
+    late = dataclasses.replace(after, backlog=(0, 1, 0, 7))
+    assert block_reward(RewardKind.COUNT, w, before, late) == -(1 + 6 + 3 + 0)
     assert block_reward(RewardKind.PRESSURE, w, before, after) == -abs(-1 + 4 + 2.5)
     assert block_reward(RewardKind.WAITING, w, before, after,
                         ((10.0, 1.0, 4.0, 7.0), (2.0, 3.0, 0.0, 1.0))) == 8.0 - 4.0 + 2.0
@@ -378,7 +396,7 @@ def test_the_waiting_reward_moves_no_vehicle(tmp_path):
 
 
 def test_a_misspelt_reward_kind_is_one_line_naming_field_value_and_choices(tmp_path, capsys):
-    message = "reward.kind='queu': must be one of paper, waiting, pressure, queue"
+    message = "reward.kind='queu': must be one of paper, waiting, pressure, queue, count"
     with pytest.raises(ConfigError) as exc:
         scenario_from_dict({"reward": {"kind": "queu"}})
     assert str(exc.value) == message

@@ -525,10 +525,12 @@ class RewardKind(enum.Enum):
     # minus the halting vehicles at the block end [veh] (sumo-rl's queue): -||W H_{k+1}||_1,
     # H_j the CZ vehicles of lane j slower than 0.1 m/s
     QUEUE = "queue"
-    # minus the vehicles in the control zones at the block end [veh]: -||W X_{k+1}||_1.
-    # Summed over an episode it is minus the vehicle-time spent in the CZs over T_RL, so
-    # it prices waiting and delay of every vehicle, the starved lane's too (the paper's
-    # difference of counts telescopes to the final count instead)
+    # minus the vehicles in the control zones and in SUMO's insertion queues at the block
+    # end [veh]: -||W (X_{k+1} + B_{k+1})||_1, B_j the arrivals due on lane j not yet
+    # inserted. Summed over an episode it is minus the vehicle-time from the scheduled
+    # arrival to the CZ's end over T_RL (Little's law): the total delay plus a constant,
+    # the starved lane's included (the paper's difference telescopes to the last count;
+    # X alone saturates at the CZ's jam capacity while the lane's backlog grows)
     COUNT = "count"
 
 
@@ -785,8 +787,9 @@ class ObservationKind(enum.Enum):
     PAPER = "paper"
     # the same as a float32 Box: [0, N] each count, [0, 1] each decision
     PAPER_BOX = "paper-box"
-    # float32 Box: X_1..X_4 and H_1..H_4 (halting) in [0, N] [veh], the time since the
-    # last switch in [0, D] [s], a_{k-d_a}..a_{k-1} in [0, 1]
+    # float32 Box: X_1..X_4, H_1..H_4 (halting) and B_1..B_4 (due, not yet inserted) in
+    # [0, N] [veh], the time since the last switch in [0, D] [s], a_{k-d_a}..a_{k-1} in
+    # [0, 1]
     EXTENDED = "extended"
 
 

@@ -4,7 +4,8 @@ Observation (``observation=``, :data:`OBSERVATIONS`): by default ("paper") the p
 information state I_k = (X_k, a_{k-d_a}, ..., a_{k-1}) as a ``MultiDiscrete``: the vehicle
 count of each lane's control zone (0..N_max), then the d_a decisions already taken (0: pair
 (1,3), 1: pair (2,4)); "paper-box" the same as a float32 ``Box``; "extended" a float32
-``Box`` of X_k, the halting counts H_k (0..N_max), the time since the last switch [s]
+``Box`` of X_k, the halting counts H_k and the arrivals not yet inserted B_k (0..N_max
+each), the time since the last switch [s]
 (0..the episode's duration) and the d_a decisions. Action: ``Discrete(2)``, the pair green
 in block k + d_a. Reward: the scenario's ``reward.kind`` of the block just run (default
 the paper's ||W X_k||_1 - ||W X_{k+1}||_1, the augmented MDP's g_a(I_k, a_k, I_{k+1}) =

@@ -84,6 +84,10 @@ class Observation:
     time_since_switch: float = 0.0
     # [veh] E_k: vehicles on each lane's exit zone (out{j}, where its movement leads)
     outgoing: tuple[int, int, int, int] = (0, 0, 0, 0)
+    # [veh] B_k: arrivals due on each lane by t_k that SUMO has not inserted yet (its
+    # insertion queue: the lane's entry is full, or N_max vehicles run). They wait outside
+    # the CZ count X_k, which saturates at the CZ's jam capacity while they pile up
+    backlog: tuple[int, int, int, int] = (0, 0, 0, 0)
 
 
 def block_reward(kind: RewardKind, weights: tuple[float, ...], before: Observation,
@@ -102,7 +106,7 @@ def block_reward(kind: RewardKind, weights: tuple[float, ...], before: Observati
     if kind is RewardKind.QUEUE:
         return 0.0 - float(np.dot(w, after.halting))
     if kind is RewardKind.COUNT:
-        return 0.0 - float(np.dot(w, after.queues))
+        return 0.0 - float(np.dot(w, np.add(after.queues, after.backlog)))
     raise AssertionError(f"unhandled reward kind {kind!r}")
 
 
@@ -309,6 +313,7 @@ class ControlLoop:
         self._plan_moded: set[str] = set()  # AVs in PLANNED_SPEED_MODE
         self._running_avs: set[str] = set()
         self._unflagged_waiting: set[str] = set()  # due, not inserted, not yet held by N_max
+        self._backlog = [0, 0, 0, 0]  # [veh] per lane: due, not yet inserted (B_k)
         self._obs = self._observe(0)
         return self._obs
 
@@ -460,7 +465,8 @@ class ControlLoop:
             block=block, time=now,
             queues=tuple(queues), halting=tuple(halting), pending=self.schedule.pending,
             previous=self.schedule.previous,
-            time_since_switch=round(now - self._switch_time, 3), outgoing=tuple(outgoing))
+            time_since_switch=round(now - self._switch_time, 3), outgoing=tuple(outgoing),
+            backlog=tuple(self._backlog))
 
     # --- one block ------------------------------------------------------------------------
     def step_block(self, decision: Pair | None) -> Observation:
@@ -545,6 +551,11 @@ class ControlLoop:
             if self.on_step is not None:
                 self.on_step(sim, state)
             departed = sim.departed()
+            backlog = self._backlog
+            for vid in self._due.get(step - 1, ()):
+                backlog[vehicles[vid].lane - 1] += 1
+            for vid in departed:
+                backlog[vehicles[vid].lane - 1] -= 1
             if departed:
                 for vid in departed:
                     vehicles[vid].depart = now

@@ -18,7 +18,8 @@ from avsignal.loop import Observation
 OBSERVATIONS = {
     "paper": "X_1..X_4, a_{k-d_a}..a_{k-1} (MultiDiscrete)",
     "paper-box": "X_1..X_4, a_{k-d_a}..a_{k-1} (float32 Box)",
-    "extended": "X_1..X_4, H_1..H_4, time since switch, a_{k-d_a}..a_{k-1} (float32 Box)",
+    "extended": "X_1..X_4, H_1..H_4, B_1..B_4, time since switch, a_{k-d_a}..a_{k-1} "
+                "(float32 Box)",
 }
 # [s] the time since the last switch at which a scaled observation saturates (at 1):
 # 20 blocks, longer than any green a sensible plan holds on a 4-arm junction
@@ -33,7 +34,7 @@ def space(kind: ObservationKind, n_max: int, d_a: int, duration: float) -> gym.S
 
 
 def _high(kind: ObservationKind, n_max: int, d_a: int, switch: float) -> np.ndarray:
-    high = [float(n_max)] * (8 if kind is ObservationKind.EXTENDED else 4)
+    high = [float(n_max)] * (12 if kind is ObservationKind.EXTENDED else 4)
     if kind is ObservationKind.EXTENDED:
         high.append(float(switch))
     return np.array(high + [1.0] * d_a, dtype=np.float32)
@@ -48,7 +49,9 @@ def encode(kind: ObservationKind, n_max: int, obs: Observation) -> np.ndarray:
     if kind is ObservationKind.PAPER_BOX:
         return np.array(counts + pending, dtype=np.float32)
     halting = [min(int(h), n_max) for h in obs.halting]
-    return np.array(counts + halting + [obs.time_since_switch] + pending, dtype=np.float32)
+    backlog = [min(int(b), n_max) for b in obs.backlog]
+    return np.array(counts + halting + backlog + [obs.time_since_switch] + pending,
+                    dtype=np.float32)
 
 
 def scaled_space(kind: ObservationKind, d_a: int) -> gym.Space:
@@ -64,6 +67,6 @@ def scale(kind: ObservationKind, n_max: int, vector: np.ndarray) -> np.ndarray:
     """A Box kind's vector divided by its range, clipped into [0, 1]: counts by N_max,
     the time since the last switch by SWITCH_SCALE (not the episode's duration, so that a
     network means the same on an evaluation run of another length)."""
-    d_a = len(vector) - (9 if kind is ObservationKind.EXTENDED else 4)
+    d_a = len(vector) - (13 if kind is ObservationKind.EXTENDED else 4)
     high = _high(kind, n_max, d_a, SWITCH_SCALE)
     return np.clip(np.asarray(vector, dtype=np.float32) / high, 0.0, 1.0)
