@@ -57,6 +57,15 @@ paper: $(STAMP)
 paper-quick: $(STAMP)
 	$(BIN)/python experiments/paper.py --quick --out results/paper-quick
 
+# One sweep of experiments/sweeps/$(SWEEP).toml (delay, av_share, demand, v2i) on a local Ray
+# instance, or a cluster with ADDRESS=host:port -> results/sweeps/$(SWEEP)/; complete cells
+# are skipped when run again. Then results/sweeps/REPORT.md from every sweep there.
+SWEEP ?= delay
+.PHONY: sweep
+sweep: $(STAMP)
+	$(BIN)/avsignal sweep experiments/sweeps/$(SWEEP).toml $(if $(ADDRESS),--address $(ADDRESS))
+	$(BIN)/python experiments/sweeps_report.py --root results/sweeps
+
 bench: bench-planner bench-loop
 
 bench-planner: $(STAMP)

@@ -2,12 +2,14 @@
 
     python experiments/paper.py --out results/paper            # make paper
     python experiments/paper.py --quick --out results/paper-quick  # make paper-quick
+    python experiments/paper.py --out results/paper --address HEAD:6379  # on a Ray cluster
 
 One TOML per result lives in experiments/paper/. The Q-learning agent is trained on each
 scenario that has a ``train`` entry below (seed 1, the scenario's own budget); every
 controller is then evaluated on seeds training never saw. The "AVs in real queues" grid
 (AV share x world x AV behaviour, fixed time only) is generated from three of those TOMLs
-with overrides (``av_cells``). Runs already complete under
+with overrides (``av_cells``). Every job is a task of avsignal.executor (Ray: a local
+instance on the cores or ``--jobs``, or a cluster by ``--address``). Runs already complete under
 ``--out`` with the same configuration (and the same policy file) are reused. The report
 (REPORT.md, its PNG figures and results.csv) is built from the run directories only.
 """
@@ -15,15 +17,16 @@ with overrides (``av_cells``). Runs already complete under
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from collections.abc import Callable, Mapping
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from avsignal.config import ConfigError, Scenario, load_toml, scenario_from_dict
 from avsignal.controllers.qlearning import load_policy
+from avsignal.executor import Outcome, Task, run_tasks
 from avsignal.runs import run_is_complete, simulate
 from avsignal.training import train
 
@@ -178,14 +181,20 @@ def training_is_complete(out: Path, sc: Scenario, seed: int) -> bool:
             and (out / "training.csv").exists() and (out / "summary.json").exists())
 
 
-# --- the jobs (run in worker processes; each writes only its own directory) ---------------
+# --- the jobs (Ray tasks, one process each; each writes only its own directory) -----------
 def train_job(study: Study, proto: Protocol, out: Path) -> bool:
-    """Train unless a complete training is there; True if it ran."""
+    """Train unless a complete training is there; True if it ran. A policy trained on an
+    evaluation seed is an error (its evaluations are then not run)."""
     sc = scenario_for(study, proto)
-    if training_is_complete(out, sc, proto.train_seed):
-        return False
-    train(sc, proto.train_seed, out, overwrite=True, progress=False)
-    return True
+    ran = not training_is_complete(out, sc, proto.train_seed)
+    if ran:
+        train(sc, proto.train_seed, out, overwrite=True, progress=False)
+    policy = out / "policy.json"
+    trained_on = set(load_policy(policy).training.get("episode_seeds", []))
+    if trained_on & set(proto.eval_seeds):
+        raise PipelineError(f"{policy}: trained on evaluation seeds "
+                            f"{sorted(trained_on & set(proto.eval_seeds))}")
+    return ran
 
 
 def eval_job(study: Study, proto: Protocol, controller: str, seed: int, out: Path,
@@ -210,11 +219,15 @@ class PipelineError(Exception):
     """A study the pipeline cannot run as configured (a one-line message)."""
 
 
-def run_all(proto: Protocol, out: Path, jobs: int, log: Callable[[str], None]) -> dict:
-    """Every training and evaluation, trainings first, on ``jobs`` worker processes.
+def run_all(proto: Protocol, out: Path, jobs: int | None, log: Callable[[str], None],
+            address: str | None = None, progress: bool = True) -> dict:
+    """Every training and evaluation on the executor (avsignal.executor: Ray, one process
+    per job, at most ``jobs`` at once; ``address``: a Ray cluster's): trainings first, the
+    evaluations of a trained policy once its training is done.
 
-    Returns how many jobs ran and how many were reused. On the first failure the queued
-    jobs are cancelled and the error is raised."""
+    Returns how many jobs ran and how many were reused. A failed job does not stop the
+    others (the evaluations of a failed training are skipped); once all are done, a
+    PipelineError names the failures."""
     studies = studies_for(proto)
     trained = {s.name for s in studies if s.train}
     for s in studies:
@@ -223,57 +236,47 @@ def run_all(proto: Protocol, out: Path, jobs: int, log: Callable[[str], None]) -
                                 "trained")
     if set(proto.eval_seeds) & {proto.train_seed}:
         raise PipelineError(f"evaluation seeds {proto.eval_seeds} include the training seed")
-    counts = {"ran": 0, "reused": 0}
-    pool = ProcessPoolExecutor(max_workers=jobs)
-    try:
-        pending: dict[Future, str] = {}
-        for s in studies:
-            if s.train:
-                pending[pool.submit(train_job, s, proto, train_dir(out, s.name))] = \
-                    f"train {s.name}"
-        for s in studies:
-            for c in s.controllers:
-                if c == "qlearning":
-                    continue
-                for seed in proto.eval_seeds:
-                    f = pool.submit(eval_job, s, proto, c, seed,
-                                    eval_dir(out, s.name, c, seed), None)
-                    pending[f] = f"eval {s.name} {c} seed{seed}"
-        while pending:
-            done = wait(list(pending), return_when=FIRST_COMPLETED).done.pop()
-            what = pending.pop(done)
-            ran = done.result()  # a failed job stops the pipeline with its error
-            counts["ran" if ran else "reused"] += 1
-            log(f"{'done' if ran else 'reused'}: {what}")
-            if what.startswith("train "):
-                name = what.split()[1]
-                policy = train_dir(out, name) / "policy.json"
-                trained_on = set(load_policy(policy).training.get("episode_seeds", []))
-                if trained_on & set(proto.eval_seeds):
-                    raise PipelineError(f"{policy}: trained on evaluation seeds "
-                                        f"{sorted(trained_on & set(proto.eval_seeds))}")
-                for s in studies:
-                    if s.policy_from == name and "qlearning" in s.controllers:
-                        for seed in proto.eval_seeds:
-                            f = pool.submit(eval_job, s, proto, "qlearning", seed,
-                                            eval_dir(out, s.name, "qlearning", seed), policy)
-                            pending[f] = f"eval {s.name} qlearning seed{seed}"
-    except BaseException:
-        pool.shutdown(wait=True, cancel_futures=True)  # the running jobs finish their files
-        raise
-    pool.shutdown(wait=True)
-    return counts
+    out = out.resolve()  # the workers' directory need not be ours
+    tasks = [Task(f"train {s.name}", train_job, (s, proto, train_dir(out, s.name)))
+             for s in studies if s.train]
+    tasks += [Task(f"eval {s.name} {c} seed{seed}", eval_job,
+                   (s, proto, c, seed, eval_dir(out, s.name, c, seed), None))
+              for s in studies for c in s.controllers if c != "qlearning"
+              for seed in proto.eval_seeds]
+    tasks += [Task(f"eval {s.name} qlearning seed{seed}", eval_job,
+                   (s, proto, "qlearning", seed, eval_dir(out, s.name, "qlearning", seed),
+                    train_dir(out, s.policy_from) / "policy.json"),
+                   after=(f"train {s.policy_from}",))
+              for s in studies if "qlearning" in s.controllers for seed in proto.eval_seeds]
+
+    def done(o: Outcome) -> None:
+        log(f"{'done' if o.value else 'reused'}: {o.key}" if o.ok else
+            f"{'skipped' if o.skipped else 'failed'}: {o.key}: {o.error}")
+
+    outcomes = run_tasks(tasks, jobs=jobs, address=address, progress=progress, on_done=done,
+                         desc="paper")
+    failed = [o for o in outcomes if not o.ok]
+    if failed:
+        first = next((o for o in failed if not o.skipped), failed[0])
+        raise PipelineError(f"{len(failed)} of {len(outcomes)} jobs failed or were skipped; "
+                            f"first: {first.key}: {first.error}")
+    ran = sum(bool(o.value) for o in outcomes)
+    workers = jobs or (os.cpu_count() if address is None else "all the Ray cluster's")
+    return {"ran": ran, "reused": len(outcomes) - ran, "jobs": workers}
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, required=True, help="results directory (report + runs)")
     p.add_argument("--quick", action="store_true", help="tiny budgets: checks the pipeline")
-    p.add_argument("--jobs", type=int, default=2, help="worker processes")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="jobs at once (default: the cores, or a cluster's CPUs)")
+    p.add_argument("--address", help="a Ray cluster's address (ray start --head prints it); "
+                   "default: a local Ray instance")
     p.add_argument("--report-only", action="store_true",
                    help="rebuild REPORT.md from the runs already under --out")
     args = p.parse_args(argv)
-    if args.jobs < 1:
+    if args.jobs is not None and args.jobs < 1:
         print(f"error: --jobs={args.jobs}: must be an integer >= 1", file=sys.stderr)
         return 2
     proto = QUICK if args.quick else FULL
@@ -283,9 +286,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         counts = None
         if not args.report_only:
-            counts = run_all(proto, args.out, args.jobs, lambda m: print(m, flush=True))
+            counts = run_all(proto, args.out, args.jobs, lambda m: print(m, flush=True),
+                             address=args.address)
         pipeline = None if counts is None else {
-            **counts, "wall_seconds": time.perf_counter() - wall0, "jobs": args.jobs}
+            **counts, "wall_seconds": time.perf_counter() - wall0}
         studies = studies_for(proto)
         write_report(args.out, proto, studies,
                      {s.name: scenario_for(s, proto) for s in studies}, pipeline,

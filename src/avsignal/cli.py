@@ -1,5 +1,5 @@
-"""The ``avsignal`` command: ``simulate``, ``train``, ``replay``, ``net`` and
-``search-cyclic``."""
+"""The ``avsignal`` command: ``simulate``, ``train``, ``replay``, ``net``,
+``search-cyclic`` and ``sweep``."""
 
 from __future__ import annotations
 
@@ -84,6 +84,17 @@ def _parser() -> argparse.ArgumentParser:
                      help="replace an existing search (its complete runs are reused)")
     sc_.add_argument("--jobs", type=int, default=1, help="simulations at once, one process each")
     sc_.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    sw = sub.add_parser("sweep", help="a grid of configuration overrides x seeds: train, "
+                        "evaluate, tabulate (results/sweeps/NAME), on Ray")
+    sw.add_argument("file", type=Path, help="sweep TOML (experiments/sweeps/NAME.toml)")
+    sw.add_argument("--address", help="a Ray cluster's address (ray start --head prints it); "
+                    "default: a local Ray instance on this machine's cores")
+    sw.add_argument("--jobs", type=int, help="tasks at once (default: the cores or CPUs)")
+    sw.add_argument("--out", help="sweep directory (default results/sweeps/NAME)")
+    sw.add_argument("--overwrite", action="store_true",
+                    help="take over a folder holding another sweep (complete runs reused)")
+    sw.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     net = sub.add_parser("net", help="write the plain-XML sources and build the SUMO net")
     net.add_argument("--out", default="sumo_net")
@@ -185,6 +196,21 @@ def main(argv: list[str] | None = None) -> int:
                   f"(alternation: {alt['mean_waiting_time']:.1f} s, "
                   f"{alt['mean_total_delay']:.1f} s), mean of seeds "
                   f"{' '.join(map(str, best['seeds']))}")
+        elif args.command == "sweep":
+            from avsignal.sweep import load_sweep, run_sweep
+
+            sweep = load_sweep(args.file)
+            out = out_path(args.out) if args.out is not None else (
+                Path("results") / "sweeps" / sweep.name)
+            r = run_sweep(sweep, out, jobs=args.jobs, address=args.address,
+                          overwrite=args.overwrite, progress=not args.no_progress)
+            print(f"wrote {out / 'results.csv'} and results.parquet: {r['rows']} of "
+                  f"{r['expected_rows']} runs; {r['ran']} tasks ran, {r['reused']} reused, "
+                  f"{r['failed']} failed, {r['skipped']} skipped ({r['wall_seconds']:.0f} s)")
+            for key, error in r["failures"]:
+                print(f"avsignal: error: {key}: {error}", file=sys.stderr)
+            if r["failures"]:
+                return 1
         elif args.command == "net":
             from avsignal.network import build_net
 

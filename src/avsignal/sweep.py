@@ -1,0 +1,584 @@
+"""Sweeps: a grid of configuration overrides x seeds, trained and evaluated on Ray.
+
+``avsignal sweep experiments/sweeps/NAME.toml`` reads a sweep file::
+
+    description = "the price of announcing ahead"
+    controllers = ["qlearning", "fixed", "maxpressure"]  # evaluated in every cell
+    train_seeds = [1]                                     # one policy per cell and seed
+    eval_seeds = [1001, 1002, 1003, 1004, 1005]           # held out (the default)
+    duration = 3600.0                                     # [s] each evaluation run
+    x = "timing.delay_blocks"                             # the figures' x (default: first)
+
+    [scenario]            # the base scenario, as a --config TOML (or scenario = "50av")
+    base = "50av"
+
+    [grid]                # every combination of these dotted-key overrides is one cell
+    "timing.delay_blocks" = [0, 1, 2, 3, 4]
+    "driver.model" = ["sumo", "paper"]                    # both worlds
+
+validated into a frozen :class:`Sweep` (every cell's scenario built and checked before
+anything runs; an error is one line naming the field, the value and what is allowed).
+
+Each cell trains the tabular Q-learning agent (:func:`avsignal.training.train`, the cell's
+``training`` budget) on each training seed if ``qlearning`` is asked for, and evaluates
+every controller on every held-out seed (:func:`avsignal.runs.simulate`). All of it runs
+on :mod:`avsignal.executor` (Ray: local by default, a cluster with ``address``). A
+training or run already complete under the output folder (same configuration, seed,
+duration, policy file and versions: :func:`avsignal.runs.run_is_complete`) is reused
+without starting it, so a sweep stopped and started again skips what is done. A failed
+task is reported and the others go on; the evaluations of a failed training are skipped.
+
+Output (``results/sweeps/NAME/`` by default)::
+
+    sweep.json                       the resolved sweep (what the folder holds)
+    cells/<cell>/train/seed<N>/      a training run directory (policy.json, ...)
+    cells/<cell>/eval/<controller>/seed<S>/           a run directory
+    cells/<cell>/eval/qlearning/train<N>/seed<S>/     the policy of training seed N
+    results.csv, results.parquet     the tidy table: a row per cell x controller x
+                                     (training seed) x evaluation seed (:data:`METRICS`)
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import itertools
+import json
+import math
+import re
+import time
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from avsignal.config import (
+    MAX_TOML_BYTES,
+    NAME_PATTERN,
+    NAME_RULE,
+    ConfigError,
+    Scenario,
+    check_seed,
+    run_blocks,
+    scenario,
+    scenario_from_dict,
+    short,
+)
+
+LEARNED = ("qlearning",)  # the controllers a sweep trains (tabular Q-learning)
+DEFAULT_CONTROLLERS = ("qlearning", "fixed", "maxpressure", "actuated")
+DEFAULT_EVAL_SEEDS = (1001, 1002, 1003, 1004, 1005)
+MAX_VALUES = 100  # values of one grid key
+MAX_CELLS = 1000  # cells of one sweep
+MAX_SEEDS = 100  # training or evaluation seeds
+MAX_TASKS = 100_000  # trainings + runs of one sweep
+KEYS = ("name", "description", "scenario", "grid", "controllers", "train_seeds",
+        "eval_seeds", "duration", "x")
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One combination of the grid's values and the scenario it makes."""
+
+    label: str  # its folder under cells/: 'delay_blocks=0,model=paper'
+    values: tuple[tuple[str, Any], ...]  # (dotted key, value) per grid key, in grid order
+    scenario: Scenario
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A validated sweep file."""
+
+    name: str  # NAME_PATTERN: results/sweeps/<name>
+    description: str
+    base: Scenario  # the scenario every cell starts from
+    grid: tuple[tuple[str, tuple[Any, ...]], ...]  # (dotted key, its values), in file order
+    cells: tuple[Cell, ...]  # the grid's product, the last key fastest
+    controllers: tuple[str, ...]
+    train_seeds: tuple[int, ...]
+    eval_seeds: tuple[int, ...]
+    duration: float  # [s] each evaluation run
+    x: str | None  # the grid key on the figures' x axis (None: no grid)
+
+    @property
+    def learned(self) -> tuple[str, ...]:
+        return tuple(c for c in self.controllers if c in LEARNED)
+
+    def to_dict(self) -> dict:
+        """sweep.json: plain JSON-ready data (the cells' scenarios in full)."""
+        return {"schema": "avsignal.sweep", "schema_version": 1, "name": self.name,
+                "description": self.description, "base": self.base.to_dict(),
+                "grid": {k: list(v) for k, v in self.grid},
+                "controllers": list(self.controllers), "train_seeds": list(self.train_seeds),
+                "eval_seeds": list(self.eval_seeds), "duration": self.duration, "x": self.x,
+                "cells": [{"label": c.label, "values": dict(c.values),
+                           "scenario": c.scenario.to_dict()} for c in self.cells]}
+
+
+# --- reading and validating a sweep file -------------------------------------------------
+def _fail(where: str, value: Any, allowed: str):
+    raise ConfigError(f"{where}={short(value)}: must be {allowed}")
+
+
+def _nested(key: str, value: Any) -> dict:
+    section, _, field = key.partition(".")
+    return {section: {field: value}} if field else {key: value}
+
+
+def _flatten(table: dict, prefix: str = "") -> dict[str, Any]:
+    """{"timing": {"delay_blocks": [...]}} and {"timing.delay_blocks": [...]} alike."""
+    out: dict[str, Any] = {}
+    for k, v in table.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _seeds(data: dict, key: str, default: tuple[int, ...]) -> tuple[int, ...]:
+    value = data.get(key, list(default))
+    if not isinstance(value, list) or not 1 <= len(value) <= MAX_SEEDS:
+        _fail(key, value, f"a list of 1 to {MAX_SEEDS} seeds")
+    for s in value:
+        check_seed(s, where=key)
+    if len(set(value)) != len(value):
+        _fail(key, value, "distinct seeds")
+    return tuple(value)
+
+
+def _text(value: Any) -> str:
+    """A grid value in a folder name: letters, digits, '.', '-', '_' and '+' only."""
+    if isinstance(value, bool):
+        text = str(value).lower()
+    elif isinstance(value, float):
+        text = f"{value:g}"
+    elif isinstance(value, list | tuple):
+        text = "_".join(_text(v) for v in value)
+    else:
+        text = str(value)
+    return re.sub(r"[^A-Za-z0-9.+_-]", "_", text)[:40]
+
+
+def _labels(keys: list[str]) -> list[str]:
+    """Each key's name in a cell label: its field, or the whole key where two share one."""
+    last = [k.rsplit(".", 1)[-1] for k in keys]
+    return [f if last.count(f) == 1 else k for f, k in zip(last, keys)]
+
+
+def _cell_name(sweep: str, label: str) -> str:
+    name = f"{sweep}-{re.sub(r'[^A-Za-z0-9._-]', '', label.replace(',', '-'))}"
+    if NAME_PATTERN.fullmatch(name):
+        return name
+    return f"{sweep[:40]}-{hashlib.sha256(label.encode()).hexdigest()[:12]}"
+
+
+def sweep_from_dict(data: Any, name: str) -> Sweep:
+    """A :class:`Sweep` from the parsed TOML (``name``: the file's stem, unless it sets
+    one); every cell's scenario is built and validated here."""
+    from avsignal.controllers import CONTROLLERS, POLICY_CONTROLLERS
+
+    if not isinstance(data, dict):
+        _fail("sweep", data, "a table")
+    bad = [k for k in data if k not in KEYS]
+    if bad:
+        _fail(bad[0], data[bad[0]], f"a known key; known: {', '.join(KEYS)}")
+    name = data.get("name", name)
+    if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
+        _fail("name", name, f"{NAME_RULE}; it is the file's name unless the file sets "
+              "name = \"...\"")
+    description = data.get("description", "")
+    if not isinstance(description, str) or len(description) > 500:
+        _fail("description", description, "a string of at most 500 characters")
+
+    base_data = data.get("scenario", "50av")
+    if isinstance(base_data, str):
+        base = scenario(base_data, where="scenario")
+    elif isinstance(base_data, dict):
+        try:
+            base = scenario_from_dict({"name": name, **base_data})
+        except ConfigError as exc:
+            raise ConfigError(f"scenario.{exc}") from None
+    else:
+        _fail("scenario", base_data, "a named scenario or a table like a --config TOML")
+
+    grid_data = data.get("grid", {})
+    if not isinstance(grid_data, dict):
+        _fail("grid", grid_data, "a table of dotted keys (\"timing.delay_blocks\") to lists")
+    grid = []
+    for key, values in _flatten(grid_data).items():
+        where = f"grid.{key}"
+        if key in ("name", "base") or "." not in key:
+            _fail(where, values, "a dotted key section.field of the configuration (as "
+                  "\"timing.delay_blocks\"), not a whole section or the name")
+        if not isinstance(values, list) or not 1 <= len(values) <= MAX_VALUES:
+            _fail(where, values, f"a list of 1 to {MAX_VALUES} values")
+        texts = [json.dumps(v, sort_keys=True) for v in values]
+        if len(set(texts)) != len(texts):
+            _fail(where, values, "distinct values")
+        for v in values:  # each value on its own, so the error names it
+            try:
+                scenario_from_dict(_nested(key, v), base=base)
+            except ConfigError as exc:
+                raise ConfigError(f"grid.{exc}") from None
+        grid.append((key, tuple(values)))
+    n_cells = math.prod(len(v) for _, v in grid)
+    if n_cells > MAX_CELLS:
+        _fail("grid", {k: len(v) for k, v in grid}, f"at most {MAX_CELLS} cells (here "
+              f"{n_cells})")
+
+    controllers = data.get("controllers", list(DEFAULT_CONTROLLERS))
+    allowed = [c for c in CONTROLLERS if c in LEARNED or c not in POLICY_CONTROLLERS]
+    if not isinstance(controllers, list) or not controllers:
+        _fail("controllers", controllers, f"a non-empty list of {', '.join(allowed)}")
+    for c in controllers:
+        if c not in allowed:
+            _fail("controllers", c, f"one of {', '.join(allowed)} (a sweep trains only "
+                  f"{', '.join(LEARNED)})")
+    if len(set(controllers)) != len(controllers):
+        _fail("controllers", controllers, "distinct controllers")
+    train_seeds = _seeds(data, "train_seeds", (1,))
+    eval_seeds = _seeds(data, "eval_seeds", DEFAULT_EVAL_SEEDS)
+    if set(train_seeds) & set(eval_seeds):
+        _fail("eval_seeds", eval_seeds, "held out: none of train_seeds "
+              f"{list(train_seeds)}")
+
+    keys = [k for k, _ in grid]
+    x = data.get("x", keys[0] if keys else None)
+    if x is not None and x not in keys:
+        _fail("x", x, f"one of the grid's keys ({', '.join(keys) or 'none'})")
+
+    duration = data.get("duration", 3600.0)
+    names = _labels(keys)
+    cells = []
+    for combo in itertools.product(*(v for _, v in grid)):
+        values = tuple(zip(keys, combo))
+        label = ",".join(f"{n}={_text(v)}" for n, v in zip(names, combo)) or "base"
+        over: dict = {}
+        for k, v in values:
+            section, _, field = k.partition(".")
+            over.setdefault(section, {})[field] = v
+        try:
+            sc = scenario_from_dict({**over, "name": _cell_name(name, label)}, base=base)
+        except ConfigError as exc:
+            raise ConfigError(f"grid cell {label}: {exc}") from None
+        try:
+            run_blocks(sc, duration, where="duration")
+        except ConfigError as exc:
+            raise ConfigError(str(exc) if not grid else f"grid cell {label}: {exc}") from None
+        cells.append(Cell(label, values, sc))
+    if len({c.label for c in cells}) != len(cells):
+        _fail("grid", {k: list(v) for k, v in grid}, "values that differ in a folder name "
+              "(letters, digits, '.', '-', '_', '+')")
+    n_learned = sum(c in LEARNED for c in controllers)
+    n_tasks = len(cells) * (len(train_seeds) * n_learned + len(eval_seeds) * (
+        len(controllers) - n_learned + n_learned * len(train_seeds)))
+    if n_tasks > MAX_TASKS:
+        _fail("grid", {k: len(v) for k, v in grid}, f"at most {MAX_TASKS} trainings and "
+              f"runs (here {n_tasks})")
+    return Sweep(name, description, base, tuple(grid), tuple(cells), tuple(controllers),
+                 train_seeds, eval_seeds, float(duration), x)
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    """A :class:`Sweep` from a TOML file (its name: the file's stem unless it sets one)."""
+    from avsignal.files import read_limited
+
+    path = Path(path)
+    raw = read_limited(path, "sweep", MAX_TOML_BYTES, "a readable TOML file")
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        why = str(exc).splitlines()[0].split("; use sys.")[0][:160]
+        _fail("sweep", str(path), f"valid TOML ({why})")
+    return sweep_from_dict(data, path.stem)
+
+
+# --- where things go ---------------------------------------------------------------------
+def train_dir(out: Path, cell: Cell, seed: int) -> Path:
+    return out / "cells" / cell.label / "train" / f"seed{seed}"
+
+
+def eval_dir(out: Path, cell: Cell, controller: str, seed: int,
+             train_seed: int | None = None) -> Path:
+    d = out / "cells" / cell.label / "eval" / controller
+    return (d if train_seed is None else d / f"train{train_seed}") / f"seed{seed}"
+
+
+@dataclass(frozen=True)
+class Run:
+    """One evaluation run of the sweep: a row of the tidy table."""
+
+    cell: Cell
+    controller: str
+    seed: int
+    train_seed: int | None  # the policy's training seed (learned controllers only)
+    out: Path
+
+
+def runs_of(sweep: Sweep, out: Path) -> list[Run]:
+    runs = []
+    for cell in sweep.cells:
+        for c in sweep.controllers:
+            for ts in (sweep.train_seeds if c in LEARNED else (None,)):
+                runs += [Run(cell, c, s, ts, eval_dir(out, cell, c, s, ts))
+                         for s in sweep.eval_seeds]
+    return runs
+
+
+# --- the tasks (Ray workers; each writes only its own directory) --------------------------
+def training_is_complete(out: Path, sc: Scenario, seed: int) -> bool:
+    """``out`` holds a finished training of this configuration and seed."""
+    from avsignal.controllers.qlearning import load_policy
+
+    try:
+        policy = load_policy(out / "policy.json")
+    except Exception:  # noqa: BLE001 - any unreadable policy is simply trained again
+        return False
+    return (policy.scenario == sc and policy.training.get("seed") == seed
+            and policy.training.get("blocks") == sc.training.blocks
+            and (out / "training.csv").exists() and (out / "summary.json").exists())
+
+
+def train_task(sc: Scenario, seed: int, out: Path, eval_seeds: tuple[int, ...]) -> bool:
+    """Train unless a complete training is there; True if it ran. A policy whose episodes
+    used an evaluation seed is an error (its evaluations are then skipped)."""
+    from avsignal.training import train
+
+    ran = not training_is_complete(out, sc, seed)
+    if ran:
+        train(sc, seed, out, overwrite=True, progress=False)
+    check_held_out(out / "policy.json", seed, eval_seeds)
+    return ran
+
+
+def check_held_out(policy: Path, seed: int, eval_seeds: tuple[int, ...]) -> None:
+    """A ConfigError if the episodes of the training behind ``policy`` used an evaluation
+    seed (episode e > 0 of seed N runs on a seed drawn from N and e)."""
+    from avsignal.controllers.qlearning import load_policy
+
+    used = set(load_policy(policy).training.get("episode_seeds", []))
+    if used & set(eval_seeds):
+        raise ConfigError(f"train_seeds={seed}: its episodes used the evaluation seeds "
+                          f"{sorted(used & set(eval_seeds))}; must be held out (another "
+                          "training seed)")
+
+
+def eval_task(sc: Scenario, controller: str, seed: int, duration: float, out: Path,
+              policy: Path | None) -> bool:
+    """Run unless a complete run is there; True if it ran."""
+    from avsignal.runs import run_is_complete, simulate
+
+    if run_is_complete(out, sc, controller, seed, duration, policy):
+        return False
+    simulate(sc, controller, seed, duration, out, overwrite=True, policy=policy)
+    return True
+
+
+# --- the tidy table ----------------------------------------------------------------------
+def _vt(s: dict, vt: str, key: str) -> float | None:
+    return ((s.get("vtypes") or {}).get(vt, {}).get(key) or {}).get("mean")
+
+
+def _plaus(s: dict, key: str, agg) -> float | None:
+    vals = [d[key] for d in (s.get("plausibility") or {}).values() if d.get(key) is not None]
+    return agg(vals) if vals else None
+
+
+def _planner(s: dict, key: str) -> float | None:
+    return (s.get("planner") or {}).get(key)
+
+
+def _kept(s: dict) -> float | None:
+    p = s.get("planner") or {}
+    return None if not p.get("avs_planned") else 100.0 * (1 - p["avs_fell_back"]
+                                                          / p["avs_planned"])
+
+
+# column -> its value from a run's summary.json: the controllers table of
+# experiments/report.py (METRICS), in snake case, per-vehicle means where a mean. Units in
+# the names; u2: the integral of u^2 over the trip (av_u2) or the control zone (_cz)
+# [m^2/s^3]; fuel and CO2 [g per vehicle]; wall_s: the run's wall time
+METRICS: dict[str, Callable[[dict], Any]] = {
+    "waiting_s": lambda s: s["mean_waiting_time"]["all"],  # all vehicles, mean
+    "delay_s": lambda s: s["mean_total_delay"],
+    "served_pct": lambda s: (100.0 * s["throughput"] / s["vehicles_scheduled"]
+                             if s["vehicles_scheduled"] else None),
+    "queue_veh": lambda s: s["mean_queue"]["all"],
+    "throughput_veh_h": lambda s: s["throughput_per_hour"],
+    "blocked_arrivals": lambda s: s["blocked_arrivals"],
+    "av_u2": lambda s: _vt(s, "av", "u2_integral"),
+    "hdv_u2": lambda s: _vt(s, "hdv", "u2_integral"),
+    "av_u2_cz": lambda s: _vt(s, "av", "u2_cz"),  # over the control zone
+    "hdv_u2_cz": lambda s: _vt(s, "hdv", "u2_cz"),
+    "peak_decel_m_s2": lambda s: _plaus(s, "peak_decel", max),
+    "steps_beyond_emergency_decel": lambda s: _plaus(s, "steps_beyond_emergency_decel", sum),
+    "min_gap_m": lambda s: _plaus(s, "min_gap", min),
+    "collisions": lambda s: s["safety"]["collisions"],
+    "entered_on_red": lambda s: sum(s["safety"]["entered_on_red"].values()),
+    "box_yield_steps": lambda s: s["safety"].get("box_yield_steps", 0),
+    "av_fuel_g": lambda s: _vt(s, "av", "fuel_g"),
+    "hdv_fuel_g": lambda s: _vt(s, "hdv", "fuel_g"),
+    "av_co2_g": lambda s: _vt(s, "av", "co2_g"),
+    "hdv_co2_g": lambda s: _vt(s, "hdv", "co2_g"),
+    "avs_planned": lambda s: _planner(s, "avs_planned"),
+    "avs_kept_plan_pct": _kept,
+    "plans_expired": lambda s: _planner(s, "plans_expired"),
+    "wall_s": lambda s: s.get("wall_seconds"),
+}
+
+
+def _number(x: Any) -> float:
+    try:
+        return math.nan if x is None else float(x)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def table(sweep: Sweep, out: Path):
+    """The tidy table of every complete run: sweep, cell, each grid key, controller,
+    train_seed (learned controllers), seed, run (folder relative to ``out``), METRICS."""
+    import pandas as pd
+
+    from avsignal.runs import run_is_complete
+
+    rows = []
+    for r in runs_of(sweep, out):
+        policy = None if r.train_seed is None else (
+            train_dir(out, r.cell, r.train_seed) / "policy.json")
+        if policy is not None and not policy.exists():
+            continue
+        if not run_is_complete(r.out, r.cell.scenario, r.controller, r.seed, sweep.duration,
+                               policy):
+            continue
+        summ = json.loads((r.out / "summary.json").read_text())
+        row: dict[str, Any] = {"sweep": sweep.name, "cell": r.cell.label}
+        row.update({k: (_text(v) if isinstance(v, list | tuple) else v)
+                    for k, v in r.cell.values})
+        row.update(controller=r.controller,
+                   train_seed=pd.NA if r.train_seed is None else r.train_seed,
+                   seed=r.seed, run=str(r.out.relative_to(out)))
+        for k, f in METRICS.items():
+            try:
+                row[k] = _number(f(summ))
+            except (KeyError, TypeError, ValueError, ZeroDivisionError):
+                row[k] = math.nan
+        rows.append(row)
+    cols = (["sweep", "cell"] + [k for k, _ in sweep.grid]
+            + ["controller", "train_seed", "seed", "run"] + list(METRICS))
+    frame = pd.DataFrame(rows, columns=cols)
+    frame["train_seed"] = frame["train_seed"].astype("Int64")
+    return frame
+
+
+def write_table(frame, out: Path) -> None:
+    """results.csv and results.parquet, each through a temp file and a rename."""
+    from avsignal.files import atomic_write
+
+    atomic_write(out / "results.csv", frame.to_csv(index=False, float_format="%.9g"))
+    buf = io.BytesIO()
+    frame.to_parquet(buf, index=False)
+    atomic_write(out / "results.parquet", buf.getvalue())
+
+
+# --- running a sweep ---------------------------------------------------------------------
+def check_sweep_out(out: Path, sweep: Sweep, overwrite: bool) -> None:
+    """``out`` is new, empty, this sweep's, or may be taken over (``overwrite``)."""
+    from avsignal.files import out_path
+
+    out = out_path(out)
+    where = f"--out={str(out)!r}"
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{where}: must be a directory, not a file")
+    if overwrite or not out.is_dir() or not any(out.iterdir()):
+        return
+    try:
+        held = json.loads((out / "sweep.json").read_text())
+    except (OSError, ValueError):
+        raise ConfigError(f"{where}: must be a new or empty directory or a sweep's (or pass "
+                          "--overwrite)") from None
+    if held != json.loads(json.dumps(sweep.to_dict())):
+        raise ConfigError(f"{where}: holds another sweep ({held.get('name')!r}, other cells "
+                          "or seeds); pass --overwrite to replace it (its complete runs "
+                          "are reused)")
+
+
+def run_sweep(sweep: Sweep, out: Path, jobs: int | None = None, address: str | None = None,
+              overwrite: bool = False, progress: bool = True,
+              log: Callable[[str], None] | None = print) -> dict:
+    """Train and evaluate every cell (see the module's docstring) into ``out``; then write
+    sweep.json and the tidy table. Returns counts: ran, reused, failed, skipped, rows,
+    wall_seconds, and the failures as (task, error)."""
+    from avsignal.executor import Task, check_address, check_jobs, run_tasks
+    from avsignal.files import atomic_write, out_path
+    from avsignal.runs import run_is_complete
+
+    check_jobs(jobs)
+    check_address(address)
+    check_sweep_out(out, sweep, overwrite)
+    out = out_path(out).resolve()  # Ray workers may start elsewhere
+    wall0 = time.perf_counter()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write(out / "sweep.json", json.dumps(sweep.to_dict(), indent=2) + "\n")
+    except OSError as exc:
+        from avsignal.files import path_error
+
+        raise path_error("--out", out, "a writable directory", exc) from None
+
+    tasks, reused = [], 0
+    trained_ok: set[str] = set()
+    for cell in sweep.cells:
+        for ts in sweep.train_seeds if sweep.learned else ():
+            key = f"train {cell.label} seed{ts}"
+            d = train_dir(out, cell, ts)
+            if training_is_complete(d, cell.scenario, ts):
+                check_held_out(d / "policy.json", ts, sweep.eval_seeds)
+                reused += 1
+                trained_ok.add(key)
+            else:
+                tasks.append(Task(key, train_task, (cell.scenario, ts, d, sweep.eval_seeds)))
+    for r in runs_of(sweep, out):
+        key = f"eval {r.cell.label} {r.controller}"
+        key += f" train{r.train_seed} seed{r.seed}" if r.train_seed is not None else \
+            f" seed{r.seed}"
+        after: tuple[str, ...] = ()
+        policy = None
+        if r.train_seed is not None:
+            policy = train_dir(out, r.cell, r.train_seed) / "policy.json"
+            tkey = f"train {r.cell.label} seed{r.train_seed}"
+            if tkey not in trained_ok:
+                after = (tkey,)
+        if not after and run_is_complete(r.out, r.cell.scenario, r.controller, r.seed,
+                                         sweep.duration, policy):
+            reused += 1
+            continue
+        tasks.append(Task(key, eval_task, (r.cell.scenario, r.controller, r.seed,
+                                           sweep.duration, r.out, policy), after=after))
+
+    def done(o) -> None:
+        if log is None:
+            return
+        if o.ok:
+            log(f"{'done' if o.value else 'reused'}: {o.key} ({o.seconds:.1f} s)")
+        else:
+            log(f"{'skipped' if o.skipped else 'failed'}: {o.key}: {o.error}")
+
+    outcomes = run_tasks(tasks, jobs=jobs, address=address, progress=progress, on_done=done,
+                         desc=f"sweep {sweep.name}") if tasks else []
+    frame = table(sweep, out)
+    try:
+        write_table(frame, out)
+    except OSError as exc:
+        from avsignal.files import path_error
+
+        raise path_error("--out", out, "a writable directory", exc) from None
+    ran = sum(bool(o.ok and o.value) for o in outcomes)
+    return {"ran": ran, "reused": reused + sum(bool(o.ok and not o.value) for o in outcomes),
+            "failed": sum(not o.ok and not o.skipped for o in outcomes),
+            "skipped": sum(o.skipped for o in outcomes), "rows": len(frame),
+            "expected_rows": len(runs_of(sweep, out)),
+            "wall_seconds": time.perf_counter() - wall0,
+            "failures": [(o.key, o.error) for o in outcomes if not o.ok]}

@@ -1,0 +1,217 @@
+"""`avsignal sweep`: a tiny sweep on the real SUMO, on a local Ray instance the test starts,
+and by address on a Ray head the test starts."""
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from avsignal.cli import main
+from avsignal.sweep import load_sweep, run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+RAY = Path(sys.executable).with_name("ray")
+
+# 2 cells x (a 8-block training + qlearning + fixed) x 1 seed, 60 s runs
+TINY = """
+controllers = ["qlearning", "fixed"]
+eval_seeds = [1001]
+duration = 60.0
+[scenario]
+base = "50av"
+[scenario.training]
+blocks = 8
+episode_blocks = 4
+checkpoint_every = 8
+[grid]
+"timing.delay_blocks" = [0, 2]
+"""
+
+
+@pytest.fixture(scope="module")
+def ray_local():
+    import ray
+
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+
+
+def _file(tmp_path, text, name="tiny"):
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text)
+    return path
+
+
+def _stamps(folder: Path) -> dict:
+    return {p: p.stat().st_mtime_ns for p in (folder / "cells").rglob("*") if p.is_file()}
+
+
+def test_a_tiny_sweep_writes_its_table_and_skips_complete_cells_when_run_again(
+        ray_local, tmp_path):
+    sweep = load_sweep(_file(tmp_path, TINY))
+    assert [c.label for c in sweep.cells] == ["delay_blocks=0", "delay_blocks=2"]
+    assert sweep.eval_seeds == (1001,) and sweep.x == "timing.delay_blocks"
+    out = tmp_path / "out"
+    r = run_sweep(sweep, out, progress=False, log=None)
+    assert (r["ran"], r["failed"], r["skipped"], r["rows"]) == (6, 0, 0, 4), r["failures"]
+    csv = pd.read_csv(out / "results.csv")
+    pq = pd.read_parquet(out / "results.parquet")
+    assert list(csv.columns) == list(pq.columns) and len(pq) == 4
+    assert set(zip(pq["timing.delay_blocks"], pq["controller"])) == {
+        (0, "qlearning"), (0, "fixed"), (2, "qlearning"), (2, "fixed")}
+    for col in ("waiting_s", "delay_s", "throughput_veh_h", "av_fuel_g", "hdv_fuel_g",
+                "av_u2_cz", "collisions"):
+        assert col in pq.columns
+    row = pq[(pq["timing.delay_blocks"] == 2) & (pq["controller"] == "fixed")].iloc[0]
+    summ = json.loads((out / row["run"] / "summary.json").read_text())
+    assert row["waiting_s"] == pytest.approx(summ["mean_waiting_time"]["all"])
+    assert row["av_u2_cz"] == pytest.approx(summ["vtypes"]["av"]["u2_cz"]["mean"])
+    assert row["delay_s"] == pytest.approx(summ["mean_total_delay"])
+    cfg = json.loads((out / row["run"] / "config.json").read_text())
+    assert cfg["scenario"]["timing"]["delay_blocks"] == 2 and cfg["duration"] == 60.0
+    q = pq[pq["controller"] == "qlearning"]
+    assert set(q["train_seed"]) == {1} and pq.loc[pq["controller"] == "fixed",
+                                                  "train_seed"].isna().all()
+    # run again: every training and run is complete, nothing is started or rewritten
+    stamps = _stamps(out)
+    r2 = run_sweep(load_sweep(_file(tmp_path, TINY)), out, progress=False, log=None)
+    assert (r2["ran"], r2["reused"], r2["rows"]) == (0, 6, 4)
+    assert _stamps(out) == stamps
+    # the report: a section with its figure (95 % bands) and table
+    report = _sweeps_report()
+    assert report.main(["--root", str(tmp_path)]) == 0
+    md = (tmp_path / "REPORT.md").read_text()
+    assert "## tiny" in md and "![tiny](tiny.png)" in md and "| fixed | 2 | 1 |" in md
+    assert (tmp_path / "tiny.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _sweeps_report():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "sweeps_report", ROOT / "experiments" / "sweeps_report.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_a_failed_cell_is_reported_and_the_others_complete(ray_local, tmp_path):
+    sweep = load_sweep(_file(tmp_path, TINY))
+    out = tmp_path / "out"
+    # a file where a training and a run directory should go: both fail when they start
+    blocked_train = out / "cells" / "delay_blocks=2" / "train" / "seed1"
+    blocked_run = out / "cells" / "delay_blocks=0" / "eval" / "fixed" / "seed1001"
+    for p in (blocked_train, blocked_run):
+        p.parent.mkdir(parents=True)
+        p.write_text("in the way\n")
+    lines = []
+    r = run_sweep(sweep, out, overwrite=True, progress=False, log=lines.append)
+    assert (r["failed"], r["skipped"], r["rows"]) == (2, 1, 2)
+    errors = dict(r["failures"])
+    assert errors["train delay_blocks=2 seed1"].endswith("must be a directory, not a file")
+    assert errors["eval delay_blocks=2 qlearning train1 seed1001"] == (
+        "not run: train delay_blocks=2 seed1 failed")
+    assert "must be a directory, not a file" in errors["eval delay_blocks=0 fixed seed1001"]
+    assert all("\n" not in e for e in errors.values())
+    assert sum(ln.startswith("failed: ") for ln in lines) == 2
+    done = pd.read_csv(out / "results.csv")
+    assert set(zip(done["cell"], done["controller"])) == {
+        ("delay_blocks=0", "qlearning"), ("delay_blocks=2", "fixed")}
+
+
+@pytest.mark.parametrize("text, message", [
+    (TINY.replace("[0, 2]", "[0, 11]"),
+     "grid.timing.delay_blocks=11: must be an integer in [0, 10] blocks"),
+    (TINY.replace('"timing.delay_blocks"', '"timing.no_such"'),
+     "grid.timing.no_such=0: must be a known key; known: "),
+    (TINY.replace('"fixed"]', '"fixd"]'), "controllers='fixd': must be one of "),
+    (TINY.replace("eval_seeds = [1001]", "eval_seeds = [1]"),
+     "eval_seeds=(1,): must be held out: none of train_seeds [1]"),
+    (TINY.replace("duration = 60.0", "duration = 61.0"), "grid cell delay_blocks=0: duration="),
+    ("colour = 1\n" + TINY, "colour=1: must be a known key; known: name, "),
+    (TINY.replace("blocks = 8", "blocks = -8"), "scenario.training.blocks=-8: must be "),
+    ("grid = [", "sweep="),
+])
+def test_a_bad_sweep_file_is_one_line_and_exit_2(tmp_path, capsys, text, message):
+    out = tmp_path / "out"
+    assert main(["sweep", str(_file(tmp_path, text)), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    line, = err.strip().splitlines()
+    assert line.startswith("avsignal: error: ") and message in line, line
+    assert not out.exists()
+
+
+def test_another_sweeps_folder_needs_overwrite(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "sweep.json").write_text('{"name": "other"}\n')
+    assert main(["sweep", str(_file(tmp_path, TINY)), "--out", str(out), "--jobs", "1"]) == 2
+    line, = capsys.readouterr().err.strip().splitlines()
+    assert "holds another sweep ('other'" in line and "--overwrite" in line
+
+
+def test_the_default_sweeps_validate():
+    names = {p.stem: load_sweep(p) for p in sorted((ROOT / "experiments/sweeps").glob("*.toml"))}
+    assert set(names) >= {"delay", "av_share", "demand", "v2i"}
+    delay = names["delay"]
+    assert [v for k, v in delay.grid] == [(0, 1, 2, 3, 4), ("sumo", "paper")]
+    assert delay.eval_seeds == (1001, 1002, 1003, 1004, 1005)
+    assert len(names["av_share"].cells) == 10 and len(names["v2i"].cells) == 12
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_sweep_runs_on_a_ray_cluster_by_address(tmp_path):
+    """A Ray head the test starts (one CPU, its own temp folder), the CLI sending the tasks
+    there with --address. `ray start --block` is stopped by its pid (not `ray stop`, which
+    would end every Ray instance on the machine)."""
+    port = _free_port()
+    temp = tempfile.mkdtemp(prefix="rayt", dir="/tmp")  # short: Ray's socket paths
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    head = subprocess.Popen(
+        [str(RAY), "start", "--head", "--block", f"--port={port}", "--num-cpus=1",
+         "--include-dashboard=false", f"--temp-dir={temp}", "--disable-usage-stats"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while True:  # wait for the head's GCS port
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                break
+            except OSError:
+                assert head.poll() is None, head.stderr.read().decode()[-2000:]
+                assert time.monotonic() < deadline, "the Ray head did not start"
+                time.sleep(0.5)
+        text = TINY.replace('["qlearning", "fixed"]', '["fixed"]')
+        out = tmp_path / "out"
+        proc = subprocess.run(
+            [sys.executable, "-m", "avsignal.cli", "sweep", str(_file(tmp_path, text)),
+             "--out", str(out), "--address", f"127.0.0.1:{port}", "--no-progress"],
+            capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        assert "2 of 2 runs; 2 tasks ran" in proc.stdout
+        assert len(pd.read_parquet(out / "results.parquet")) == 2
+    finally:
+        head.terminate()  # ray start --block stops the head's processes, then exits
+        try:
+            head.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)  # the group this test started, only
+            head.wait()
+        shutil.rmtree(temp, ignore_errors=True)
