@@ -1,12 +1,14 @@
 """Evaluate controllers on held-out seeds: mean +- 95 % CI per metric, and paired by seed.
 
-    python experiments/evaluate.py --scenario asym --policy runs/asym/seed1/policy.json \
+    python experiments/evaluate.py --scenario asym --policy runs/asym/dqn-seed1/policy.json \
         --cyclic-best results/cyclic/asym/best.json --seeds 1001 1002 1003 1004 1005 \
         --out results/eval/asym
 
 Each (controller, seed) is one ``avsignal simulate`` run directory under ``--out``; a run
-that is already complete there with the same configuration is reused. Seeds a policy was
-trained on are refused (they are listed in its policy.json). ``--cyclic-best`` adds the
+that is already complete there with the same configuration is reused. ``--policy`` (the
+tabular agent's or a deep one's policy.json) adds its controller (``qlearning``, ``dqn``
+or ``ppo``, read from the file); seeds it was trained on are refused (they are listed in
+its policy.json). ``--cyclic-best`` adds the
 ``cyclic`` controller with the pattern an ``avsignal search-cyclic`` found. Controllers are
 compared on what users pay: the mean waiting time over all vehicles (those still inside
 too) and the total delay from the scheduled arrival; besides each controller's mean, every
@@ -25,7 +27,7 @@ from pathlib import Path
 import pandas as pd
 
 from avsignal.config import ConfigError, load_toml, scenario
-from avsignal.controllers.qlearning import load_policy
+from avsignal.controllers import POLICY_CONTROLLERS, load_any_policy
 from avsignal.cyclic_search import load_best
 from avsignal.files import atomic_write
 from avsignal.metrics import ci95_text
@@ -65,7 +67,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--policy", type=Path)
     p.add_argument("--cyclic-best", type=Path, help="best.json of avsignal search-cyclic")
     p.add_argument("--controllers", nargs="+",
-                   default=["qlearning", "cyclic", "fixed", "maxpressure", "actuated"])
+                   default=["policy", "cyclic", "fixed", "maxpressure", "actuated"],
+                   help="'policy': the --policy file's own controller")
     p.add_argument("--baseline", default="fixed", help="the controller the others are "
                    "paired against")
     p.add_argument("--seeds", nargs="+", type=int, default=[1001, 1002, 1003, 1004, 1005])
@@ -75,13 +78,16 @@ def main(argv: list[str] | None = None) -> int:
     try:
         sc = load_toml(args.config) if args.config else scenario(args.scenario)
         cyclic = load_best(args.cyclic_best, sc) if args.cyclic_best else None
-        controllers = [c for c in args.controllers
-                       if (c != "qlearning" or args.policy) and (c != "cyclic" or cyclic)]
+        kind, policy = load_any_policy(args.policy) if args.policy else (None, None)
+        named = [kind if c == "policy" else c for c in args.controllers]
+        controllers = [c for c in dict.fromkeys(named) if c is not None
+                       and (c not in POLICY_CONTROLLERS or c == kind)
+                       and (c != "cyclic" or cyclic)]
         if args.baseline not in controllers:
             raise ConfigError(f"--baseline={args.baseline!r}: must be one of the controllers "
                               f"evaluated ({', '.join(controllers)})")
-        if args.policy:
-            trained = set(load_policy(args.policy).training.get("episode_seeds", []))
+        if policy is not None:
+            trained = set(policy.training.get("episode_seeds", []))
             if trained & set(args.seeds):
                 raise ConfigError(f"--seeds={args.seeds}: must not include the seeds the "
                                   f"policy was trained on ({sorted(trained & set(args.seeds))})")
@@ -90,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
             run_sc = cyclic if c == "cyclic" else sc
             for seed in args.seeds:
                 out = args.out / c / f"seed{seed}"
-                policy = args.policy if c == "qlearning" else None
+                policy = args.policy if c == kind else None
                 if not run_is_complete(out, run_sc, c, seed, args.duration, policy):
                     simulate(run_sc, c, seed, args.duration, out, overwrite=True,
                              policy=policy)

@@ -45,3 +45,29 @@ def test_a_baseline_not_evaluated_is_a_one_line_error(tmp_path, capsys):
     assert rc == 2 and err.count("\n") == 0
     assert "--baseline='maxpressure': must be one of the controllers evaluated (fixed)" in err
     assert not (tmp_path / "e").exists()  # nothing written
+
+
+def test_a_deep_policy_is_evaluated_under_its_own_name_and_its_seeds_are_refused(
+        tmp_path, capsys):
+    import pytest
+
+    pytest.importorskip("stable_baselines3")
+    from avsignal.config import scenario_from_dict
+    from avsignal.deep_training import train_deep
+
+    sc = scenario_from_dict({"name": "tiny", "training": {
+        "agent": "dqn", "blocks": 4, "episode_blocks": 4, "checkpoint_every": 4},
+        "deep": {"batch_size": 4, "dqn_learning_starts": 2}}, base=scenario("asym"))
+    train_deep(sc, 5, tmp_path / "dqn", progress=False)
+    policy = str(tmp_path / "dqn" / "policy.json")
+    out = tmp_path / "eval"
+    assert evaluate.main(["--scenario", "asym", "--policy", policy, "--controllers",
+                          "policy", "fixed", "--seeds", "1001", "--duration", "60",
+                          "--out", str(out)]) == 0
+    runs = pd.read_csv(out / "evaluation.csv")
+    assert runs["controller"].tolist() == ["dqn", "fixed"]
+    capsys.readouterr()
+    assert evaluate.main(["--scenario", "asym", "--policy", policy, "--seeds", "5",
+                          "--duration", "60", "--out", str(tmp_path / "e2")]) == 2
+    err = capsys.readouterr().err
+    assert "--seeds=[5]: must not include the seeds the policy was trained on ([5])" in err
