@@ -40,9 +40,11 @@ simulate: $(STAMP)
 	    $(if $(filter qlearning,$(CONTROLLER)),--policy $(POLICY))
 
 # Ratios against baselines measured in the same run; never timed assertions.
-# Train the Q-learning agent (default budget: 40 simulated hours) -> runs/$(SCENARIO)/seed$(SEED)/
+# Train the Q-learning agent (default budget: 40 simulated hours) -> runs/$(SCENARIO)/seed$(SEED)/,
+# or with AGENT=dqn|ppo a stable-baselines3 agent -> runs/$(SCENARIO)/$(AGENT)-seed$(SEED)/
 train: $(STAMP)
-	$(BIN)/avsignal train --scenario $(SCENARIO) --seed $(SEED) $(if $(RESUME),--resume)
+	$(BIN)/avsignal train --scenario $(SCENARIO) --seed $(SEED) $(if $(RESUME),--resume) \
+	    $(if $(AGENT),--agent $(AGENT))
 
 # Watch a policy in sumo-gui (needs a display; headless: xvfb-run make replay POLICY=...)
 replay: $(STAMP)

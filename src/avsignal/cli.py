@@ -155,7 +155,14 @@ def main(argv: list[str] | None = None) -> int:
                 Path("runs") / sc.name
                 / f"{sc.training.agent.value + '-' if deep else ''}seed{args.seed}")
             if deep:
+                from avsignal.config import RewardKind
                 from avsignal.deep_training import train_deep as train
+
+                if sc.reward.kind is RewardKind.PAPER:
+                    print("avsignal: warning: reward.kind = paper telescopes to minus the "
+                          "last count; a network trained on it starves lanes (README: "
+                          "Deep agents); reward.kind = count prices every vehicle's delay",
+                          file=sys.stderr)
             summary = train(sc, args.seed, out, resume=args.resume, overwrite=args.overwrite,
                             progress=not args.no_progress)
             first, last = summary["first_10pct"], summary["last_10pct"]
