@@ -66,8 +66,14 @@ class Outcome:
 
 
 def one_line(exc: BaseException) -> str:
-    """An exception as one line: a ConfigError's own message, else 'Type: first line'."""
-    text = str(exc).strip().splitlines()
+    """An exception as one line: a ConfigError's own message, else 'Type: first line'; a
+    Ray task error by its cause (its own first line is the task's name and pid)."""
+    cause = getattr(exc, "cause", None)
+    if isinstance(cause, BaseException) and cause is not exc:
+        return one_line(cause)
+    text = [t for t in str(exc).strip().splitlines() if t.strip()]
+    if type(exc).__name__.startswith("Ray") and len(text) > 1:
+        text = text[-1:]  # (the last line says why: a traceback's final line)
     msg = text[0] if text else ""
     if not isinstance(exc, ConfigError):
         msg = f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__
