@@ -60,7 +60,7 @@ class Plan:
     blocks: int = 9600  # [blocks] training budget (40 simulated hours)
     scenarios: tuple[str, ...] = SCENARIOS
     # the scenarios whose agent is also trained at the other d_a of ABLATION
-    ablate: tuple[str, ...] = ("asym", "paper-50av")
+    ablate: tuple[str, ...] = ("asym",)
     seeds: tuple[int, ...] = EVALUATION_SEEDS
     duration: float = 3600.0  # [s] each evaluation run
     search_duration: float = 3600.0  # [s] each run of the cyclic search
@@ -142,14 +142,17 @@ def eval_task(plan: Plan, name: str, d_a: int, controller: str, seed: int) -> di
 
 
 def tasks(plan: Plan) -> list[Task]:
-    """The searches and the d_a = 2 trainings, their evaluations, then the ablation's
-    (in this order: the tasks start in list order as their dependencies finish)."""
-    out = [Task(f"search {name}", search_task, (plan, name)) for name in plan.scenarios]
+    """The d_a = 2 trainings, the searches, their evaluations, then the ablation's (in
+    this order: the tasks start in list order as their dependencies finish)."""
+    out = []
     for first in (True, False):
         for name in plan.scenarios:
             for d_a in plan.delays_for(name):
                 if (d_a == 2) == first:
                     out.append(Task(f"train {name} d_a={d_a}", train_task, (plan, name, d_a)))
+        if first:  # the long trainings first, the searches beside them
+            out += [Task(f"search {name}", search_task, (plan, name))
+                    for name in plan.scenarios]
         for name in plan.scenarios:
             for d_a in plan.delays_for(name):
                 if (d_a == 2) != first:
@@ -241,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--agent", choices=["dqn", "ppo"], default="dqn")
     p.add_argument("--blocks", type=int, default=9600, help="[blocks] training budget")
-    p.add_argument("--ablate", nargs="*", default=["asym", "paper-50av"],
+    p.add_argument("--ablate", nargs="*", default=["asym"],
                    help="scenarios whose agent is also trained at d_a = 0 and 1")
     p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
     p.add_argument("--jobs", type=int, default=None, help="tasks at once (default: cores)")
