@@ -94,7 +94,8 @@ def section(folder: Path, root: Path) -> str | None:
     head = f"## {name}\n\n" + (f"{spec['description']}.\n\n" if spec.get("description")
                                  else "")
     expected = len(spec["cells"]) * len(spec["eval_seeds"]) * sum(
-        len(spec["train_seeds"]) if c == "qlearning" else 1 for c in spec["controllers"])
+        len(spec["train_seeds"]) if c in ("qlearning", "dqn", "ppo") else 1
+        for c in spec["controllers"])
     head += (f"{len(frame)} of {expected} runs complete ({spec['duration']:g} s each, "
              f"evaluation seeds {', '.join(map(str, spec['eval_seeds']))}; "
              f"`{folder.name}/results.csv`).\n\n")

@@ -1,6 +1,7 @@
 """`avsignal sweep`: a tiny sweep on the real SUMO, on a local Ray instance the test starts,
 and by address on a Ray head the test starts."""
 
+import hashlib
 import json
 import os
 import shutil
@@ -97,6 +98,73 @@ def test_a_tiny_sweep_writes_its_table_and_skips_complete_cells_when_run_again(
     assert (tmp_path / "tiny.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+# 1 cell x (a 4-block DQN training + dqn + fixed) x 1 seed, 60 s runs; the scenario's deep
+# table shrinks the network's batches, the agent's table sets its reward only
+DEEP = """
+controllers = ["dqn", "fixed"]
+eval_seeds = [1001]
+duration = 60.0
+[scenario]
+base = "50av"
+[scenario.training]
+blocks = 4
+episode_blocks = 4
+checkpoint_every = 4
+[scenario.deep]
+batch_size = 4
+dqn_learning_starts = 2
+[grid]
+"timing.delay_blocks" = [2]
+[agents.dqn]
+"reward.kind" = "count"
+"""
+
+
+def test_a_sweep_trains_and_evaluates_dqn_and_reuses_its_training(ray_local, tmp_path):
+    sweep = load_sweep(_file(tmp_path, DEEP, "deep"))
+    assert sweep.learned == ("dqn",) and sweep.agents == (("dqn", (("reward.kind", "count"),)),)
+    cell, = sweep.cells
+    trained = cell.trained("dqn")
+    assert trained.training.agent.value == "dqn" and trained.reward.kind.value == "count"
+    assert trained.deep.batch_size == 4 and cell.scenario.reward.kind.value == "paper"
+    out = tmp_path / "out"
+    lines = []
+    r = run_sweep(sweep, out, progress=False, log=lines.append)
+    assert (r["ran"], r["failed"], r["skipped"], r["rows"]) == (3, 0, 0, 2), r["failures"]
+    assert "done: train delay_blocks=2 dqn-seed1" in "\n".join(lines)
+    train = out / "cells" / "delay_blocks=2" / "train" / "dqn-seed1"
+    policy = json.loads((train / "policy.json").read_text())
+    assert policy["agent"] == "dqn" and policy["training"]["seed"] == 1
+    assert policy["scenario"] == trained.to_dict() and (train / "model.zip").exists()
+    pq = pd.read_parquet(out / "results.parquet")
+    assert set(pq["controller"]) == {"dqn", "fixed"} and len(pq) == 2
+    row = pq[pq["controller"] == "dqn"].iloc[0]
+    assert row["train_seed"] == 1 and row["run"] == "cells/delay_blocks=2/eval/dqn/train1/seed1001"
+    cfg = json.loads((out / row["run"] / "config.json").read_text())
+    assert cfg["controller"] == "dqn" and cfg["scenario"]["reward"]["kind"] == "paper"
+    assert cfg["policy"]["sha256"] == hashlib.sha256(
+        (train / "policy.json").read_bytes()).hexdigest()
+    assert set(json.loads((out / "sweep.json").read_text())["cells"][0]["trainings"]) == {"dqn"}
+    # run again: the training and both runs are complete, nothing is started or rewritten
+    stamps = _stamps(out)
+    r2 = run_sweep(load_sweep(_file(tmp_path, DEEP, "deep")), out, progress=False, log=None)
+    assert (r2["ran"], r2["reused"], r2["rows"]) == (0, 3, 2), r2["failures"]
+    assert _stamps(out) == stamps
+
+
+def test_a_sweeps_scenario_may_set_reward_and_deep_for_every_agent(tmp_path):
+    text = TINY.replace('["qlearning", "fixed"]', '["qlearning", "ppo", "fixed"]').replace(
+        "[grid]", '[scenario.reward]\nkind = "count"\n[scenario.deep]\nppo_n_steps = 4\n'
+        "[grid]").replace("checkpoint_every = 8", "checkpoint_every = 4")
+    sweep = load_sweep(_file(tmp_path, text))
+    for cell in sweep.cells:
+        q, ppo = cell.trained("qlearning"), cell.trained("ppo")
+        assert cell.scenario.reward.kind.value == "count" == q.reward.kind.value
+        assert ppo.reward.kind.value == "count" and ppo.deep.ppo_n_steps == 4
+        assert (q.training.agent.value, ppo.training.agent.value) == ("qlearning", "ppo")
+        assert q == cell.scenario  # the paper's agent trains on the cell's own scenario
+
+
 def _sweeps_report():
     import importlib.util
 
@@ -143,6 +211,19 @@ def test_a_failed_cell_is_reported_and_the_others_complete(ray_local, tmp_path):
     ("colour = 1\n" + TINY, "colour=1: must be a known key; known: name, "),
     (TINY.replace("blocks = 8", "blocks = -8"), "scenario.training.blocks=-8: must be "),
     ("grid = [", "sweep="),
+    (TINY + '[agents.qlearning]\n"reward.kind" = "cnt"\n',
+     "agents.qlearning.reward.kind='cnt': must be one of paper, "),
+    (TINY + '[agents.dqn]\n"reward.kind" = "count"\n',
+     "agents.dqn={'reward.kind': 'count'}: must be a table for a learned controller the "
+     "sweep lists (qlearning)"),
+    (TINY + '[agents.qlearning]\n"timing.block" = 10.0\n',
+     "agents.qlearning.timing.block=10.0: must be a dotted key section.field of reward, "),
+    (TINY + '[agents.qlearning]\n"training.agent" = "dqn"\n',
+     "agents.qlearning.training.agent='dqn': must be left out"),
+    (TINY + "[agents]\nqlearning = 1\n", "agents.qlearning=1: must be a non-empty table"),
+    (TINY.replace('["qlearning", "fixed"]', '["ppo", "fixed"]'),
+     "grid cell delay_blocks=0: agents.ppo: training.checkpoint_every=8: must be a multiple "
+     "of deep.ppo_n_steps (240 blocks)"),
 ])
 def test_a_bad_sweep_file_is_one_line_and_exit_2(tmp_path, capsys, text, message):
     out = tmp_path / "out"
@@ -168,6 +249,11 @@ def test_the_default_sweeps_validate():
     delay = names["delay"]
     assert [v for k, v in delay.grid] == [(0, 1, 2, 3, 4), ("sumo", "paper")]
     assert delay.eval_seeds == (1001, 1002, 1003, 1004, 1005)
+    assert delay.learned == ("qlearning", "dqn")  # the paper's agent and DQN
+    for cell in delay.cells:  # DQN on the count reward, the paper's agent on the paper's
+        assert cell.trained("dqn").reward.kind.value == "count"
+        assert cell.trained("qlearning") == cell.scenario
+        assert cell.scenario.reward.kind.value == "paper"
     assert len(names["av_share"].cells) == 10 and len(names["v2i"].cells) == 12
 
 

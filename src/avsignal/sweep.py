@@ -3,7 +3,7 @@
 ``avsignal sweep experiments/sweeps/NAME.toml`` reads a sweep file::
 
     description = "the price of announcing ahead"
-    controllers = ["qlearning", "fixed", "maxpressure"]  # evaluated in every cell
+    controllers = ["qlearning", "dqn", "fixed", "maxpressure"]  # evaluated in every cell
     train_seeds = [1]                                     # one policy per cell and seed
     eval_seeds = [1001, 1002, 1003, 1004, 1005]           # held out (the default)
     duration = 3600.0                                     # [s] each evaluation run
@@ -16,12 +16,19 @@
     "timing.delay_blocks" = [0, 1, 2, 3, 4]
     "driver.model" = ["sumo", "paper"]                    # both worlds
 
+    [agents.dqn]          # optional, per learned controller: what it trains with beyond
+    "reward.kind" = "count"  # the cell's scenario (reward, training, deep / qlearning keys)
+
 validated into a frozen :class:`Sweep` (every cell's scenario built and checked before
 anything runs; an error is one line naming the field, the value and what is allowed).
 
-Each cell trains the tabular Q-learning agent (:func:`avsignal.training.train`, the cell's
-``training`` budget) on each training seed if ``qlearning`` is asked for, and evaluates
-every controller on every held-out seed (:func:`avsignal.runs.simulate`). All of it runs
+Each cell trains every learned controller it lists (:data:`LEARNED`) on each training
+seed: ``qlearning`` the paper's tabular agent (:func:`avsignal.training.train`), ``dqn``
+and ``ppo`` stable-baselines3's (:func:`avsignal.deep_training.train_deep`), each on the
+cell's scenario with ``training.agent`` set to it and its ``[agents.NAME]`` overrides (the
+cell's ``training`` budget unless they set one). It then evaluates every controller on
+every held-out seed (:func:`avsignal.runs.simulate`), on the cell's own scenario: the
+overrides change what an agent learns from, not the world it is judged in. All of it runs
 on :mod:`avsignal.executor` (Ray: local by default, a cluster with ``address``). A
 training or run already complete under the output folder (same configuration, seed,
 duration, policy file and versions: :func:`avsignal.runs.run_is_complete`) is reused
@@ -31,9 +38,10 @@ task is reported and the others go on; the evaluations of a failed training are 
 Output (``results/sweeps/NAME/`` by default)::
 
     sweep.json                       the resolved sweep (what the folder holds)
-    cells/<cell>/train/seed<N>/      a training run directory (policy.json, ...)
+    cells/<cell>/train/seed<N>/      qlearning's training run directory (policy.json, ...)
+    cells/<cell>/train/<agent>-seed<N>/  dqn's or ppo's (policy.json, model.zip, ...)
     cells/<cell>/eval/<controller>/seed<S>/           a run directory
-    cells/<cell>/eval/qlearning/train<N>/seed<S>/     the policy of training seed N
+    cells/<cell>/eval/<learned>/train<N>/seed<S>/     the policy of training seed N
     results.csv, results.parquet     the tidy table: a row per cell x controller x
                                      (training seed) x evaluation seed (:data:`METRICS`)
 """
@@ -49,7 +57,7 @@ import re
 import time
 import tomllib
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -66,7 +74,11 @@ from avsignal.config import (
     short,
 )
 
-LEARNED = ("qlearning",)  # the controllers a sweep trains (tabular Q-learning)
+LEARNED = ("qlearning", "dqn", "ppo")  # the controllers a sweep trains (the agents)
+# the sections an [agents.NAME] table may override: what the agent learns from, not the
+# world (its evaluation runs are the cell's)
+AGENT_SECTIONS = {"qlearning": ("reward", "training", "qlearning"),
+                  "dqn": ("reward", "training", "deep"), "ppo": ("reward", "training", "deep")}
 DEFAULT_CONTROLLERS = ("qlearning", "fixed", "maxpressure", "actuated")
 DEFAULT_EVAL_SEEDS = (1001, 1002, 1003, 1004, 1005)
 MAX_VALUES = 100  # values of one grid key
@@ -74,7 +86,7 @@ MAX_CELLS = 1000  # cells of one sweep
 MAX_SEEDS = 100  # training or evaluation seeds
 MAX_TASKS = 100_000  # trainings + runs of one sweep
 KEYS = ("name", "description", "scenario", "grid", "controllers", "train_seeds",
-        "eval_seeds", "duration", "x")
+        "eval_seeds", "duration", "x", "agents")
 
 
 @dataclass(frozen=True)
@@ -84,6 +96,12 @@ class Cell:
     label: str  # its folder under cells/: 'delay_blocks=0,model=paper'
     values: tuple[tuple[str, Any], ...]  # (dotted key, value) per grid key, in grid order
     scenario: Scenario
+    # (learned controller, the scenario it trains on: training.agent and its overrides)
+    trainings: tuple[tuple[str, Scenario], ...] = ()
+
+    def trained(self, agent: str) -> Scenario:
+        """The scenario ``agent`` trains on in this cell."""
+        return dict(self.trainings)[agent]
 
 
 @dataclass(frozen=True)
@@ -100,20 +118,30 @@ class Sweep:
     eval_seeds: tuple[int, ...]
     duration: float  # [s] each evaluation run
     x: str | None  # the grid key on the figures' x axis (None: no grid)
+    # (learned controller, its (dotted key, value) overrides), in file order
+    agents: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
 
     @property
     def learned(self) -> tuple[str, ...]:
         return tuple(c for c in self.controllers if c in LEARNED)
 
     def to_dict(self) -> dict:
-        """sweep.json: plain JSON-ready data (the cells' scenarios in full)."""
-        return {"schema": "avsignal.sweep", "schema_version": 1, "name": self.name,
+        """sweep.json: plain JSON-ready data (the cells' scenarios in full; ``agents`` and
+        each cell's ``trainings`` only where a deep agent or an override is there, so a
+        qlearning-only sweep's file is as before)."""
+        data = {"schema": "avsignal.sweep", "schema_version": 1, "name": self.name,
                 "description": self.description, "base": self.base.to_dict(),
                 "grid": {k: list(v) for k, v in self.grid},
                 "controllers": list(self.controllers), "train_seeds": list(self.train_seeds),
                 "eval_seeds": list(self.eval_seeds), "duration": self.duration, "x": self.x,
                 "cells": [{"label": c.label, "values": dict(c.values),
                            "scenario": c.scenario.to_dict()} for c in self.cells]}
+        if self.agents:
+            data["agents"] = {a: dict(over) for a, over in self.agents}
+        if self.agents or set(self.learned) - {"qlearning"}:
+            for c, d in zip(self.cells, data["cells"]):
+                d["trainings"] = {a: sc.to_dict() for a, sc in c.trainings}
+        return data
 
 
 # --- reading and validating a sweep file -------------------------------------------------
@@ -235,8 +263,8 @@ def sweep_from_dict(data: Any, name: str) -> Sweep:
         _fail("controllers", controllers, f"a non-empty list of {', '.join(allowed)}")
     for c in controllers:
         if c not in allowed:
-            _fail("controllers", c, f"one of {', '.join(allowed)} (a sweep trains only "
-                  f"{', '.join(LEARNED)})")
+            _fail("controllers", c, f"one of {', '.join(allowed)} (a sweep trains "
+                  f"{', '.join(LEARNED)} itself)")
     if len(set(controllers)) != len(controllers):
         _fail("controllers", controllers, "distinct controllers")
     train_seeds = _seeds(data, "train_seeds", (1,))
@@ -246,6 +274,8 @@ def sweep_from_dict(data: Any, name: str) -> Sweep:
               f"{list(train_seeds)}")
 
     keys = [k for k, _ in grid]
+    agents = _agents(data.get("agents", {}), [c for c in controllers if c in LEARNED], keys,
+                     base)
     x = data.get("x", keys[0] if keys else None)
     if x is not None and x not in keys:
         _fail("x", x, f"one of the grid's keys ({', '.join(keys) or 'none'})")
@@ -268,7 +298,18 @@ def sweep_from_dict(data: Any, name: str) -> Sweep:
             run_blocks(sc, duration, where="duration")
         except ConfigError as exc:
             raise ConfigError(str(exc) if not grid else f"grid cell {label}: {exc}") from None
-        cells.append(Cell(label, values, sc))
+        trainings = []
+        for agent in (c for c in controllers if c in LEARNED):
+            over = {"training": {"agent": agent}}
+            for k, v in dict(agents).get(agent, ()):
+                section, _, field = k.partition(".")
+                over.setdefault(section, {})[field] = v
+            try:
+                trainings.append((agent, scenario_from_dict(over, base=sc)))
+            except ConfigError as exc:
+                where = f"grid cell {label}: " if grid else ""
+                raise ConfigError(f"{where}agents.{agent}: {exc}") from None
+        cells.append(Cell(label, values, sc, tuple(trainings)))
     if len({c.label for c in cells}) != len(cells):
         _fail("grid", {k: list(v) for k, v in grid}, "values that differ in a folder name "
               "(letters, digits, '.', '-', '_', '+')")
@@ -279,7 +320,52 @@ def sweep_from_dict(data: Any, name: str) -> Sweep:
         _fail("grid", {k: len(v) for k, v in grid}, f"at most {MAX_TASKS} trainings and "
               f"runs (here {n_tasks})")
     return Sweep(name, description, base, tuple(grid), tuple(cells), tuple(controllers),
-                 train_seeds, eval_seeds, float(duration), x)
+                 train_seeds, eval_seeds, float(duration), x, agents)
+
+
+def _agents(data: Any, learned: list[str], grid_keys: list[str], base: Scenario
+            ) -> tuple[tuple[str, tuple[tuple[str, Any], ...]], ...]:
+    """The ``[agents.NAME]`` tables: per learned controller, dotted-key overrides of the
+    scenario it trains on (its AGENT_SECTIONS only), each value checked on its own here;
+    the whole training scenario is checked per cell."""
+    from avsignal.config import Agent
+
+    if not isinstance(data, dict):
+        _fail("agents", data, "a table of learned controllers' overrides, as [agents.dqn] "
+              "\"reward.kind\" = \"count\"")
+    # the values alone, on the base as the paper's agent (its deep-only rules per cell)
+    plain = replace(base, training=replace(base.training, agent=Agent.QLEARNING))
+    out = []
+    for agent, table_ in data.items():
+        where = f"agents.{agent}"
+        if agent not in learned:
+            _fail(where, table_, "a table for a learned controller the sweep lists ("
+                  f"{', '.join(learned) or 'none here'})")
+        if not isinstance(table_, dict) or not table_:
+            _fail(where, table_, "a non-empty table of dotted keys (\"reward.kind\") to "
+                  "values")
+        sections = AGENT_SECTIONS[agent]
+        over = []
+        for key, value in _flatten(table_).items():
+            where = f"agents.{agent}.{key}"
+            section, _, field = key.partition(".")
+            if section not in sections or not field or "." in field:
+                _fail(where, value, f"a dotted key section.field of {', '.join(sections)} "
+                      "(what the agent trains with; its world is the cell's)")
+            if key == "training.agent":
+                _fail(where, value, "left out (the agent is the controller's name)")
+            if key == "qlearning.count_edges":
+                _fail(where, value, "left out (the evaluation runs read the cell's states; "
+                      "set it in [scenario.qlearning] or the grid)")
+            if key in grid_keys:
+                _fail(where, value, "not a grid key (the grid sets it in every cell)")
+            try:
+                scenario_from_dict(_nested(key, value), base=plain)
+            except ConfigError as exc:
+                raise ConfigError(f"agents.{agent}.{exc}") from None
+            over.append((key, value))
+        out.append((agent, tuple(over)))
+    return tuple(out)
 
 
 def load_sweep(path: str | Path) -> Sweep:
@@ -297,8 +383,15 @@ def load_sweep(path: str | Path) -> Sweep:
 
 
 # --- where things go ---------------------------------------------------------------------
-def train_dir(out: Path, cell: Cell, seed: int) -> Path:
-    return out / "cells" / cell.label / "train" / f"seed{seed}"
+def train_dir(out: Path, cell: Cell, seed: int, agent: str = "qlearning") -> Path:
+    """A training's run directory: train/seed<N> (qlearning), train/<agent>-seed<N>."""
+    name = f"seed{seed}" if agent == "qlearning" else f"{agent}-seed{seed}"
+    return out / "cells" / cell.label / "train" / name
+
+
+def train_key(cell: Cell, seed: int, agent: str) -> str:
+    """The training's task name: 'train <cell> seed1', 'train <cell> dqn-seed1'."""
+    return f"train {cell.label} {train_dir(Path(), cell, seed, agent).name}"
 
 
 def eval_dir(out: Path, cell: Cell, controller: str, seed: int,
@@ -329,37 +422,81 @@ def runs_of(sweep: Sweep, out: Path) -> list[Run]:
 
 
 # --- the tasks (Ray workers; each writes only its own directory) --------------------------
-def training_is_complete(out: Path, sc: Scenario, seed: int) -> bool:
-    """``out`` holds a finished training of this configuration and seed."""
-    from avsignal.controllers.qlearning import load_policy
+def _deep_policy(out: Path, sc: Scenario) -> tuple[Scenario, dict] | None:
+    """(scenario, training) of a deep agent's policy.json in ``out`` whose model.zip is
+    there with the sha256 it names; None otherwise. Reads no network (no torch)."""
+    from avsignal.controllers.deep import DEEP_POLICY_SCHEMA, MAX_JSON_BYTES
+    from avsignal.files import read_json
 
     try:
-        policy = load_policy(out / "policy.json")
-    except Exception:  # noqa: BLE001 - any unreadable policy is simply trained again
-        return False
-    return (policy.scenario == sc and policy.training.get("seed") == seed
-            and policy.training.get("blocks") == sc.training.blocks
+        data = read_json(out / "policy.json", "--policy", MAX_JSON_BYTES, "a policy")
+        if not isinstance(data, dict) or data.get("schema") != DEEP_POLICY_SCHEMA:
+            return None
+        made = scenario_from_dict(data.get("scenario"), base=Scenario())
+        model = data.get("model")
+        if data.get("agent") != sc.training.agent.value or not isinstance(model, str) \
+                or Path(model).name != model:
+            return None
+        digest = hashlib.sha256((out / model).read_bytes()).hexdigest()
+    except (ConfigError, OSError, ValueError, TypeError):
+        return None
+    training = data.get("training")
+    if digest != data.get("model_sha256") or not isinstance(training, dict):
+        return None
+    return made, training
+
+
+def training_is_complete(out: Path, sc: Scenario, seed: int) -> bool:
+    """``out`` holds a finished training of this configuration (its ``training.agent``
+    included) and seed: for dqn and ppo, their model.zip too."""
+    from avsignal.config import Agent
+    from avsignal.controllers.qlearning import load_policy
+
+    if sc.training.agent is Agent.QLEARNING:
+        try:
+            policy = load_policy(out / "policy.json")
+        except Exception:  # noqa: BLE001 - any unreadable policy is simply trained again
+            return False
+        made, training = policy.scenario, policy.training
+    else:
+        got = _deep_policy(out, sc)
+        if got is None:
+            return False
+        made, training = got
+    return (made == sc and training.get("seed") == seed
+            and training.get("blocks") == sc.training.blocks
             and (out / "training.csv").exists() and (out / "summary.json").exists())
 
 
 def train_task(sc: Scenario, seed: int, out: Path, eval_seeds: tuple[int, ...]) -> bool:
-    """Train unless a complete training is there; True if it ran. A policy whose episodes
-    used an evaluation seed is an error (its evaluations are then skipped)."""
-    from avsignal.training import train
+    """Train ``sc.training.agent`` unless a complete training is there; True if it ran. A
+    policy whose episodes used an evaluation seed is an error (its evaluations are then
+    skipped)."""
+    from avsignal.config import Agent
 
     ran = not training_is_complete(out, sc, seed)
-    if ran:
+    if ran and sc.training.agent is Agent.QLEARNING:
+        from avsignal.training import train
+
         train(sc, seed, out, overwrite=True, progress=False)
+    elif ran:
+        from avsignal.deep_training import train_deep
+
+        train_deep(sc, seed, out, overwrite=True, progress=False)
     check_held_out(out / "policy.json", seed, eval_seeds)
     return ran
 
 
 def check_held_out(policy: Path, seed: int, eval_seeds: tuple[int, ...]) -> None:
-    """A ConfigError if the episodes of the training behind ``policy`` used an evaluation
-    seed (episode e > 0 of seed N runs on a seed drawn from N and e)."""
-    from avsignal.controllers.qlearning import load_policy
+    """A ConfigError if the episodes of the training behind ``policy`` (any agent's) used
+    an evaluation seed (episode e > 0 of seed N runs on a seed drawn from N and e)."""
+    from avsignal.controllers.qlearning import MAX_POLICY_BYTES
+    from avsignal.files import read_json
 
-    used = set(load_policy(policy).training.get("episode_seeds", []))
+    data = read_json(policy, "--policy", MAX_POLICY_BYTES, "a complete JSON policy file")
+    training = data.get("training") if isinstance(data, dict) else None
+    seeds = (training if isinstance(training, dict) else {}).get("episode_seeds", [])
+    used = {s for s in (seeds if isinstance(seeds, list) else []) if type(s) is int}
     if used & set(eval_seeds):
         raise ConfigError(f"train_seeds={seed}: its episodes used the evaluation seeds "
                           f"{sorted(used & set(eval_seeds))}; must be held out (another "
@@ -447,7 +584,7 @@ def table(sweep: Sweep, out: Path):
     rows = []
     for r in runs_of(sweep, out):
         policy = None if r.train_seed is None else (
-            train_dir(out, r.cell, r.train_seed) / "policy.json")
+            train_dir(out, r.cell, r.train_seed, r.controller) / "policy.json")
         if policy is not None and not policy.exists():
             continue
         if not run_is_complete(r.out, r.cell.scenario, r.controller, r.seed, sweep.duration,
@@ -531,15 +668,16 @@ def run_sweep(sweep: Sweep, out: Path, jobs: int | None = None, address: str | N
     tasks, reused = [], 0
     trained_ok: set[str] = set()
     for cell in sweep.cells:
-        for ts in sweep.train_seeds if sweep.learned else ():
-            key = f"train {cell.label} seed{ts}"
-            d = train_dir(out, cell, ts)
-            if training_is_complete(d, cell.scenario, ts):
-                check_held_out(d / "policy.json", ts, sweep.eval_seeds)
-                reused += 1
-                trained_ok.add(key)
-            else:
-                tasks.append(Task(key, train_task, (cell.scenario, ts, d, sweep.eval_seeds)))
+        for agent, sc in cell.trainings:
+            for ts in sweep.train_seeds:
+                key = train_key(cell, ts, agent)
+                d = train_dir(out, cell, ts, agent)
+                if training_is_complete(d, sc, ts):
+                    check_held_out(d / "policy.json", ts, sweep.eval_seeds)
+                    reused += 1
+                    trained_ok.add(key)
+                else:
+                    tasks.append(Task(key, train_task, (sc, ts, d, sweep.eval_seeds)))
     for r in runs_of(sweep, out):
         key = f"eval {r.cell.label} {r.controller}"
         key += f" train{r.train_seed} seed{r.seed}" if r.train_seed is not None else \
@@ -547,8 +685,8 @@ def run_sweep(sweep: Sweep, out: Path, jobs: int | None = None, address: str | N
         after: tuple[str, ...] = ()
         policy = None
         if r.train_seed is not None:
-            policy = train_dir(out, r.cell, r.train_seed) / "policy.json"
-            tkey = f"train {r.cell.label} seed{r.train_seed}"
+            policy = train_dir(out, r.cell, r.train_seed, r.controller) / "policy.json"
+            tkey = train_key(r.cell, r.train_seed, r.controller)
             if tkey not in trained_ok:
                 after = (tkey,)
         if not after and run_is_complete(r.out, r.cell.scenario, r.controller, r.seed,
