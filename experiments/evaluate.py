@@ -52,7 +52,7 @@ def paired(df: pd.DataFrame, baseline: str) -> pd.DataFrame:
         g = g.set_index("seed")
         row = {"controller": c, "against": baseline, "seeds": len(g)}
         for m in PAIRED:
-            diff = (g[m] - base.loc[g.index, m]).dropna()
+            diff = (g[m] - base[m]).dropna()  # aligned by seed: a seed missing drops out
             row[f"{m} difference"] = ci95_text(diff)
             row[f"{m} lower on"] = f"{int((diff < 0).sum())} of {len(diff)}"
         rows.append(row)

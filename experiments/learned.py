@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -49,6 +51,7 @@ METRICS = {
     "throughput [veh/h]": lambda s: s["throughput_per_hour"],
 }
 PAIRED = ("waiting [s]", "total delay [s]")
+BLOCK = scenario("50av").timing.block  # [s] T_RL of every scenario here
 
 
 @dataclass(frozen=True)
@@ -107,22 +110,18 @@ def search_task(plan: Plan, name: str) -> str:
     return label(best["pattern"])
 
 
-def _trained_is_complete(out: Path, sc: Scenario) -> bool:
-    try:
-        data = json.loads((out / "policy.json").read_text())
-        made = scenario_from_dict(data["scenario"], base=Scenario())
-    except (OSError, ValueError, KeyError, TypeError, ConfigError):
-        return False
-    return made == sc and data["training"]["seed"] == TRAIN_SEED and (
-        out / "model.zip").exists()
-
-
 def train_task(plan: Plan, name: str, d_a: int) -> dict:
+    """Train unless a complete training is there; resume a killed one from its last
+    checkpoint (checkpoints of another configuration or seed: trained again)."""
     from avsignal.deep_training import train_deep
+    from avsignal.sweep import training_is_complete
 
     sc, out = plan.trained(name, d_a), plan.train_dir(name, d_a)
-    if not _trained_is_complete(out, sc):
-        train_deep(sc, TRAIN_SEED, out, overwrite=True, progress=False)
+    if not training_is_complete(out, sc, TRAIN_SEED):
+        try:
+            train_deep(sc, TRAIN_SEED, out, resume=True, progress=False)
+        except ConfigError:  # nothing (or nothing of this configuration) to resume
+            train_deep(sc, TRAIN_SEED, out, overwrite=True, progress=False)
     s = json.loads((out / "summary.json").read_text())
     return {"wall_seconds": s["wall_seconds_this_session"],
             "simulated_hours": s["training"]["simulated_hours"]}
@@ -169,22 +168,29 @@ def tasks(plan: Plan) -> list[Task]:
 
 
 # --- the tables --------------------------------------------------------------------------
+# the baselines whose runs do not depend on d_a (SUMO's program; a plan known ahead)
+ANY_DELAY = ("actuated", "cyclic")
+
+
 def paired(df: pd.DataFrame, learned: str) -> pd.DataFrame:
     """Per scenario and d_a: the learned controller against each baseline, seed by seed
-    (the cyclic best and actuated at whatever d_a they ran)."""
+    (aligned by seed; the cyclic best and actuated as they ran, at d_a = 2)."""
     rows = []
     for (name, d_a), g in df[df["controller"] == learned].groupby(["scenario", "d_a"]):
         mine = g.set_index("seed")
         for base in BASELINES:
             b = df[(df["scenario"] == name) & (df["controller"] == base)]
-            b = b[b["d_a"] == d_a] if (b["d_a"] == d_a).any() else b
+            if base not in ANY_DELAY:
+                b = b[b["d_a"] == d_a]
             if b.empty:
                 continue
             b = b.set_index("seed")
-            row = {"scenario": name, "d_a": d_a, "against": base, "seeds": len(mine)}
+            row = {"scenario": name, "d_a": d_a, "against": base}
             for m in PAIRED:
-                diff = (mine[m] - b.loc[mine.index, m]).dropna()
+                diff = (mine[m] - b[m]).dropna()
+                row["seeds"] = len(diff)
                 row[f"{m} difference"] = ci95_text(diff)
+                row[f"{m} mean difference"] = float(diff.mean()) if len(diff) else math.nan
                 row[f"{m} lower on"] = int((diff < 0).sum())
             rows.append(row)
     return pd.DataFrame(rows)
@@ -192,20 +198,26 @@ def paired(df: pd.DataFrame, learned: str) -> pd.DataFrame:
 
 def decision(pairs: pd.DataFrame, n_seeds: int) -> pd.DataFrame:
     """The issue's test at d_a = 2: beats the cyclic best and delayed max-pressure on the
-    all-vehicle waiting on >= 4 of 5 seeds, without a larger total delay (its paired mean
-    difference not above 0)."""
+    all-vehicle waiting on >= n - 1 of n seeds (4 of 5), without a larger total delay (its
+    paired mean difference not above 0). A baseline without runs fails the test."""
     need = max(1, n_seeds - 1)
     rows = []
     for name, g in pairs[pairs["d_a"] == 2].groupby("scenario", sort=False):
         g = g.set_index("against")
-        ok = True
+        row = {"scenario": name}
         for base in ("cyclic", "maxpressure"):
             if base not in g.index:
+                row[f"vs {base}"] = "no runs"
                 continue
-            lower = g.loc[base, "waiting [s] lower on"] >= need
-            delay = float(g.loc[base, "total delay [s] difference"].split(" +- ")[0]) <= 0
-            ok = ok and lower and delay
-        rows.append({"scenario": name, "met": ok})
+            r = g.loc[base]
+            lower = int(r["waiting [s] lower on"])
+            delay = r["total delay [s] mean difference"]
+            ok = lower >= need and r["seeds"] >= need and delay <= 0
+            row[f"vs {base}"] = (f"{'met' if ok else 'missed'}: waiting lower on {lower} of "
+                                 f"{int(r['seeds'])}, delay {delay:+.1f} s")
+        row["met"] = all(str(row.get(f"vs {b}", "")).startswith("met")
+                         for b in ("cyclic", "maxpressure"))
+        rows.append(row)
     return pd.DataFrame(rows)
 
 
@@ -214,12 +226,12 @@ def _md(df: pd.DataFrame) -> str:
 
 
 def report(plan: Plan, df: pd.DataFrame, pairs: pd.DataFrame, budgets: list[dict],
-           best: dict[str, str]) -> str:
+           best: dict[str, str], jobs: int, cpus: int) -> str:
     lines = [f"# A learned delayed controller ({plan.agent}): does it earn its place?", "",
              f"Made by `python experiments/learned.py --out {plan.out} --agent {plan.agent}`"
              f"; {len(plan.seeds)} held-out seeds ({', '.join(map(str, plan.seeds))}), "
              f"{plan.duration:.0f} s each; training seed {TRAIN_SEED}, {plan.blocks} blocks "
-             f"({plan.blocks * 15 / 3600:g} simulated hours), reward `count`, the extended "
+             f"({plan.blocks * BLOCK / 3600:g} simulated hours), reward `count`, the extended "
              "observation. Mean +- 95 % CI over seeds; waiting over all vehicles, those "
              "still inside included; total delay from the scheduled arrival.", ""]
     table = df.groupby(["scenario", "d_a", "controller"], sort=False)[list(METRICS)].agg(
@@ -228,13 +240,14 @@ def report(plan: Plan, df: pd.DataFrame, pairs: pd.DataFrame, budgets: list[dict
     lines += ["## The learned controller, paired by seed",
               "(its value minus the baseline's; `lower on`: seeds of "
               f"{len(plan.seeds)} where it is lower)", "",
-              _md(pairs), ""]
+              _md(pairs.drop(columns=[c for c in pairs if c.endswith("mean difference")])),
+              ""]
     dec = decision(pairs, len(plan.seeds))
     lines += ["## The issue's test (d_a = 2)", "", _md(dec), ""]
     lines += ["## The cyclic best (searched on seeds "
               f"{', '.join(map(str, SEARCH_SEEDS))}, patterns up to {plan.max_length} blocks)",
               "", _md(pd.DataFrame([{"scenario": k, "pattern": v} for k, v in best.items()])),
-              "", "## Training budgets (2 processes on 2 cores)", "",
+              "", f"## Training budgets ({jobs} tasks at once on {cpus} cores)", "",
               _md(pd.DataFrame(budgets)), ""]
     return "\n".join(lines)
 
@@ -294,7 +307,9 @@ def main(argv: list[str] | None = None) -> int:
     plan.out.mkdir(parents=True, exist_ok=True)
     atomic_write(plan.out / "evaluation.csv", df.to_csv(index=False))
     atomic_write(plan.out / "paired.csv", pairs.to_csv(index=False))
-    atomic_write(plan.out / "REPORT.md", report(plan, df, pairs, budgets, best))
+    cpus = os.cpu_count() or 1
+    atomic_write(plan.out / "REPORT.md", report(plan, df, pairs, budgets, best,
+                                                args.jobs or cpus, cpus))
     print(f"wrote {plan.out / 'REPORT.md'}")
     return 0 if all(o.ok for o in outcomes) else 1
 
