@@ -27,8 +27,10 @@ test: $(STAMP)
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow
 
+# ruff (with a complexity limit, C901) on everything; mypy on the package ([tool.mypy])
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks experiments
+	$(BIN)/mypy
 
 # Rebuild sumo_net/ (plain-XML sources and the net) from the default geometry.
 net: $(STAMP)

@@ -6,7 +6,7 @@ import pandas as pd
 
 from avsignal.config import Pair, scenario
 from avsignal.controllers.maxpressure import MaxPressureController
-from avsignal.loop import Observation
+from avsignal.protocol import Observation
 from avsignal.runs import simulate
 
 P13, P24 = Pair.P13, Pair.P24

@@ -21,7 +21,7 @@ from avsignal.cyclic_search import (
     search,
     with_pattern,
 )
-from avsignal.loop import Observation
+from avsignal.protocol import Observation
 from avsignal.runs import simulate
 
 P13, P24 = Pair.P13, Pair.P24

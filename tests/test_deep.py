@@ -2,7 +2,6 @@
 twice, weights-only loading, simulate with --controller dqn | ppo, and SB3's own vector
 env recipe (a few PPO iterations on two subprocess envs)."""
 
-import hashlib
 import io
 import json
 import shutil
@@ -19,7 +18,7 @@ import torch  # noqa: E402
 from avsignal.cli import main  # noqa: E402
 from avsignal.config import ConfigError, scenario, scenario_from_dict  # noqa: E402
 from avsignal.controllers.deep import load_deep_policy  # noqa: E402
-from avsignal.deep import read_weights  # noqa: E402
+from avsignal.deep import read_weights, weights_digest  # noqa: E402
 from avsignal.deep_training import train_deep  # noqa: E402
 from avsignal.training import COLUMNS  # noqa: E402
 
@@ -66,9 +65,10 @@ def test_the_run_directory_is_the_tabular_agents(trained):
     assert (log["reward"] <= 0).all()
     policy = json.loads((out / "policy.json").read_text())
     assert policy["schema"] == "avsignal.deep-policy" and policy["agent"] == agent
-    assert policy["model_sha256"] == hashlib.sha256(
-        (out / "model.zip").read_bytes()).hexdigest()
+    assert policy["weights_sha256"] == weights_digest(_weights(out / "model.zip"))
     assert policy["training"]["episodes"] == 3
+    assert sorted(p.name for p in (out / "checkpoints").glob("*.npz")) == [
+        "block0000008.npz", "block0000012.npz"]  # the older one pruned
     if agent == "dqn":  # exploration falls from 1 as the blocks go
         assert log["epsilon"].iloc[0] == 1.0 and log["epsilon"].iloc[-1] < 1.0
 
@@ -77,7 +77,8 @@ def test_the_same_seed_trains_the_same_network(trained, tmp_path):
     agent, out = trained
     again = tmp_path / "again"
     train_deep(tiny(agent), 3, again, progress=False)
-    assert (again / "training.csv").read_bytes() == (out / "training.csv").read_bytes()
+    for name in ("training.csv", "policy.json"):
+        assert (again / name).read_bytes() == (out / name).read_bytes()
     assert _same_weights(again / "model.zip", out / "model.zip")
 
 
@@ -90,16 +91,17 @@ def test_resume_from_a_checkpoint_is_exact(trained, tmp_path):
     (cut / "model.zip").unlink()
     (cut / "policy.json").unlink()
     train_deep(tiny(agent), 3, cut, resume=True, progress=False)
-    assert (cut / "training.csv").read_bytes() == (out / "training.csv").read_bytes()
+    for name in ("training.csv", "policy.json"):
+        assert (cut / name).read_bytes() == (out / name).read_bytes()
     assert _same_weights(cut / "model.zip", out / "model.zip")
 
 
 def test_resume_refuses_another_seed_or_configuration(trained):
     agent, out = trained
-    with pytest.raises(ConfigError, match="another configuration or seed"):
+    with pytest.raises(ConfigError, match=r"another configuration or seed \(seed 3, not 4\)"):
         train_deep(tiny(agent), 4, out, resume=True, progress=False)
     other = replace(tiny(agent), deep=replace(tiny(agent).deep, gamma=0.5))
-    with pytest.raises(ConfigError, match="another configuration or seed"):
+    with pytest.raises(ConfigError, match=r"configuration or seed \(deep.gamma differs\)"):
         train_deep(other, 3, out, resume=True, progress=False)
     with pytest.raises(ConfigError, match="holds a training run; pass --resume"):
         train_deep(tiny(agent), 3, out, progress=False)
@@ -126,13 +128,13 @@ def test_a_model_of_another_shape_or_file_is_refused(trained, tmp_path):
     agent, out = trained
     bad = tmp_path / "bad"
     shutil.copytree(out, bad)
-    (bad / "model.zip").write_bytes(b"not a zip")
-    with pytest.raises(ConfigError, match=r"model.zip' is not the model it was saved with"):
-        load_deep_policy(bad / "policy.json")
     policy = json.loads((out / "policy.json").read_text())
-    (bad / "model.zip").write_bytes(b"not a zip")
-    policy["model_sha256"] = hashlib.sha256(b"not a zip").hexdigest()
+    policy["weights_sha256"] = "0" * 64  # weights other than those it was saved with
     (bad / "policy.json").write_text(json.dumps(policy))
+    with pytest.raises(ConfigError, match="must hold the weights its policy.json was saved "
+                       "with"):
+        load_deep_policy(bad / "policy.json")
+    (bad / "model.zip").write_bytes(b"not a zip")
     with pytest.raises(ConfigError, match="must be a stable-baselines3 model zip"):
         load_deep_policy(bad / "policy.json")
 
@@ -166,7 +168,8 @@ def test_the_cli_trains_into_the_agents_default_folder(tmp_path, monkeypatch, ca
 
 
 @pytest.mark.parametrize("data,message", [
-    ({"training": {"agent": "ppo", "checkpoint_every": 480}, "deep": {"ppo_n_steps": 100}},
+    ({"training": {"agent": "ppo", "checkpoint_every": 480, "blocks": 500},
+      "deep": {"ppo_n_steps": 100}},
      "training.checkpoint_every=480: must be a multiple of deep.ppo_n_steps (100 blocks)"),
     ({"training": {"agent": "dqn", "episode_blocks": 0}},
      "training.episode_blocks=0: must be at least 1 with training.agent = dqn"),
@@ -201,3 +204,17 @@ def test_sb3s_subprocess_vector_env_recipe_trains_ppo(tmp_path):
         assert obs.shape == (2, 15) and np.isfinite(obs).all()
     finally:
         envs.close()
+
+
+def test_ppos_budget_is_whole_rollouts():
+    with pytest.raises(ConfigError, match=r"^training.blocks=1000: must be a multiple of "
+                       r"deep.ppo_n_steps \(240 blocks\)"):
+        scenario_from_dict({"training": {"agent": "ppo", "blocks": 1000}})
+
+
+def test_a_budget_that_cuts_an_episode_lists_its_seed(tmp_path):
+    """6 blocks of 4-block episodes: the second episode, begun, is a training seed too."""
+    sc = replace(tiny("dqn"), training=replace(tiny("dqn").training, blocks=6))
+    train_deep(sc, 3, tmp_path / "cut", progress=False)
+    training = json.loads((tmp_path / "cut" / "policy.json").read_text())["training"]
+    assert training["episodes"] == 2 and len(training["episode_seeds"]) == 2

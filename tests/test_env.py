@@ -14,9 +14,10 @@ import avsignal
 from avsignal.cli import main
 from avsignal.config import ConfigError, Pair, Reward, RewardKind, Training, scenario
 from avsignal.controllers.fixed import FixedTimeController
-from avsignal.controllers.qlearning import ACTIONS, load_policy
+from avsignal.controllers.qlearning import load_policy
 from avsignal.env import AVSignalEnv, episode_seed
 from avsignal.loop import ControlLoop, run
+from avsignal.protocol import ACTIONS
 from avsignal.training import train
 
 

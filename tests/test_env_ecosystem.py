@@ -21,9 +21,9 @@ from avsignal import metrics
 from avsignal.cli import main
 from avsignal.config import ConfigError, check_seed, scenario
 from avsignal.controllers.fixed import FixedTimeController
-from avsignal.controllers.qlearning import ACTIONS
 from avsignal.env import TRUNCATION_KEYS, AVSignalEnv
 from avsignal.loop import ControlLoop, rng_streams, run
+from avsignal.protocol import ACTIONS
 from avsignal.sumo import SimulationRunning, sumo_seed
 
 README = Path(__file__).resolve().parents[1] / "README.md"

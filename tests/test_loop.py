@@ -25,8 +25,9 @@ from avsignal.config import (
 )
 from avsignal.controllers.fixed import FixedTimeController
 from avsignal.demand import Arrival
-from avsignal.loop import ControlLoop, Observation, block_reward, run
+from avsignal.loop import ControlLoop, block_reward, run
 from avsignal.metrics import BLOCK_COLUMNS, VEHICLE_COLUMNS, WALL_CLOCK_FIELDS, vehicles_frame
+from avsignal.protocol import Observation
 from avsignal.runs import RUN_FILES, simulate
 from helpers import Scripted
 

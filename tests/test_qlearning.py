@@ -14,7 +14,7 @@ from avsignal.controllers.qlearning import (
     load_policy,
     save_policy,
 )
-from avsignal.loop import Observation
+from avsignal.protocol import Observation
 
 EDGES = QLearning().count_edges  # (0, 3, 8, 15, 25, 40)
 

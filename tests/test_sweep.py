@@ -222,7 +222,7 @@ def test_a_failed_cell_is_reported_and_the_others_complete(ray_local, tmp_path):
      "agents.qlearning.training.agent='dqn': must be left out"),
     (TINY + "[agents]\nqlearning = 1\n", "agents.qlearning=1: must be a non-empty table"),
     (TINY.replace('["qlearning", "fixed"]', '["ppo", "fixed"]'),
-     "grid cell delay_blocks=0: agents.ppo: training.checkpoint_every=8: must be a multiple "
+     "grid cell delay_blocks=0: agents.ppo: training.blocks=8: must be a multiple "
      "of deep.ppo_n_steps (240 blocks)"),
 ])
 def test_a_bad_sweep_file_is_one_line_and_exit_2(tmp_path, capsys, text, message):

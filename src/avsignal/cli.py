@@ -119,7 +119,8 @@ def safety_problems(result) -> list[str]:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
+# C901: one branch per subcommand, each a few lines handing over to its module
+def main(argv: list[str] | None = None) -> int:  # noqa: C901
     args = _parser().parse_args(argv)
     try:
         if args.command == "simulate":

@@ -205,12 +205,12 @@ def _checked(where: str, value: Any, hint: Any, meta: typing.Mapping[str, Any]) 
 
 def _validate(obj: Any, section: str) -> None:
     """Every field of the config dataclass ``obj`` checked and stored in its canonical type."""
-    hints = _hints(type(obj))
+    hints = _hints(obj.__class__)
     for f in dataclasses.fields(obj):
         where = f"{section}.{f.name}" if section else f.name
         hint = hints[f.name]
         value = getattr(obj, f.name)
-        if dataclasses.is_dataclass(hint):
+        if isinstance(hint, type) and dataclasses.is_dataclass(hint):
             if not isinstance(value, hint):
                 _fail(where, value, f"a {hint.__name__} (a table of its fields)")
             continue
@@ -914,6 +914,10 @@ class Scenario:
                   f"a multiple of training.episode_blocks ({t.episode_blocks}) with "
                   f"training.agent = {t.agent.value} (a deep agent resumes at an episode's "
                   "start)")
+        if t.agent is Agent.PPO and t.blocks % self.deep.ppo_n_steps:
+            _fail("training.blocks", t.blocks, f"a multiple of deep.ppo_n_steps "
+                  f"({self.deep.ppo_n_steps} blocks) with training.agent = ppo (PPO "
+                  "collects whole rollouts)")
         if t.agent is Agent.PPO and t.checkpoint_every % self.deep.ppo_n_steps:
             _fail("training.checkpoint_every", t.checkpoint_every,
                   f"a multiple of deep.ppo_n_steps ({self.deep.ppo_n_steps} blocks) with "
@@ -1035,7 +1039,7 @@ def _build(cls: type, data: dict[str, Any], where: str, base: Any) -> Any:
     for name, value in data.items():
         sub = f"{where}.{name}" if where else name
         hint = hints[name]
-        if dataclasses.is_dataclass(hint):
+        if isinstance(hint, type) and dataclasses.is_dataclass(hint):
             if not isinstance(value, dict):
                 _fail(sub, value, "a table")
             changes[name] = _build(hint, value, sub, getattr(base, name))

@@ -199,7 +199,7 @@ def search(scenario: Scenario, seeds: Any, duration: float, out: Path,
     table = pd.DataFrame(rows)
     means = (table.groupby("pattern", sort=False)[["mean_waiting_time", "mean_total_delay"]]
              .mean(skipna=False))  # a seed without a score leaves its pattern without one
-    ranking = [{"pattern": [int(x) for x in p],
+    ranking: list[dict[str, Any]] = [{"pattern": [int(x) for x in p],
                 "mean_waiting_time": float(means.loc[label(p), "mean_waiting_time"]),
                 "mean_total_delay": float(means.loc[label(p), "mean_total_delay"])}
                for p in candidates]

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import io
-import os
 import pickle  # for its exception class only: nothing is unpickled
 import zipfile
 from dataclasses import dataclass
@@ -22,9 +21,10 @@ import gymnasium as gym
 import numpy as np
 
 from avsignal.config import Agent, ConfigError, ObservationKind, Scenario
-from avsignal.loop import Observation
+from avsignal.files import atomic_write
 from avsignal.observations import encode, scale, scaled_space
 from avsignal.observations import space as observation_space
+from avsignal.protocol import Observation
 
 # the zip members read back, as SB3 writes them (torch state dicts)
 POLICY_MEMBER, OPTIMIZER_MEMBER = "policy.pth", "policy.optimizer.pth"
@@ -53,7 +53,9 @@ def agent_space(sc: Scenario) -> gym.Space:
 def agent_vector(sc: Scenario, vector: np.ndarray) -> np.ndarray:
     """The environment's vector of ``deep.observation`` as the agent sees it."""
     kind = sc.deep.observation
-    return vector if kind is ObservationKind.PAPER else scale(kind, sc.demand.n_max, vector)
+    if kind is ObservationKind.PAPER:
+        return vector
+    return scale(kind, sc.demand.n_max, sc.timing.delay_blocks, vector)
 
 
 def agent_observation(sc: Scenario, obs: Observation) -> np.ndarray:
@@ -114,15 +116,23 @@ def make_model(sc: Scenario, env, seed: int | None):
 
 
 def save_model(model, path: Path) -> str:
-    """``model`` in SB3's zip format at ``path``, atomically; returns the file's sha256."""
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.zip")
-    try:
-        model.save(tmp)
-        digest = hashlib.sha256(tmp.read_bytes()).hexdigest()
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return digest
+    """``model`` in SB3's zip format at ``path``, atomically; returns its weights' digest
+    (:func:`weights_digest`: the zip's own bytes carry SB3's pickled run metadata, wall
+    clock included, so they differ between two identical trainings; the weights do not)."""
+    buf = io.BytesIO()
+    model.save(buf)
+    atomic_write(path, buf.getvalue())
+    return weights_digest(model.policy.state_dict())
+
+
+def weights_digest(state: dict) -> str:
+    """sha256 of a state dict: each tensor's name, dtype, shape and bytes, in name order."""
+    h = hashlib.sha256()
+    for name in sorted(state):
+        t = state[name].detach().cpu().contiguous()
+        h.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
+        h.update(t.numpy().tobytes())
+    return h.hexdigest()
 
 
 def read_weights(path: Path, where: str, members=(POLICY_MEMBER,)) -> list[dict]:
@@ -131,14 +141,17 @@ def read_weights(path: Path, where: str, members=(POLICY_MEMBER,)) -> list[dict]
     import torch
 
     try:
-        if path.stat().st_size > MAX_MODEL_BYTES:
-            raise ConfigError(f"{where}: must be at most {MAX_MODEL_BYTES >> 20} MiB")
+        size = path.stat().st_size
+        if size > MAX_MODEL_BYTES:
+            raise ConfigError(f"{where}: must be at most {MAX_MODEL_BYTES >> 20} MiB, not "
+                              f"{size / 2**20:.0f} MiB")
         out = []
         with zipfile.ZipFile(path) as z:
             for m in members:
-                if z.getinfo(m).file_size > MAX_MEMBER_BYTES:
-                    raise ConfigError(f"{where}: {m} is larger than {MAX_MEMBER_BYTES >> 20} "
-                                      "MiB uncompressed")
+                n = z.getinfo(m).file_size
+                if n > MAX_MEMBER_BYTES:
+                    raise ConfigError(f"{where}: {m} must be at most {MAX_MEMBER_BYTES >> 20} "
+                                      f"MiB uncompressed, not {n / 2**20:.0f} MiB")
                 out.append(torch.load(io.BytesIO(z.read(m)), map_location="cpu",
                                       weights_only=True))
         return out
@@ -166,9 +179,13 @@ def policy_network(sc: Scenario):
                net_arch=list(sc.deep.net_arch))
 
 
-def load_network(sc: Scenario, path: Path, where: str):
-    """The policy network of ``sc`` with the weights of the model zip ``path``."""
+def load_network(sc: Scenario, path: Path, where: str, digest: str | None = None):
+    """The policy network of ``sc`` with the weights of the model zip ``path`` (whose
+    :func:`weights_digest` must be ``digest`` unless None)."""
     (state,) = read_weights(path, where)
+    if digest is not None and weights_digest(state) != digest:
+        raise ConfigError(f"{where}: must hold the weights its policy.json was saved with "
+                          "(their sha256 differs)")
     net = policy_network(sc)
     try:
         net.load_state_dict(state)

@@ -1,14 +1,17 @@
 """Training a stable-baselines3 agent (``training.agent`` = dqn | ppo), with exact resume.
 
 The run directory is the tabular agent's: ``policy.json`` (schema
-``avsignal.deep-policy``, naming ``model.zip``, SB3's format, and its sha256),
+``avsignal.deep-policy``, naming ``model.zip``, SB3's format),
 ``training.csv`` (one row per block), the learning-curve figures, ``summary.json`` and
-``checkpoints/``. A checkpoint falls at an episode's start between two updates
+``checkpoints/``. policy.json carries the sha256 of the weights, not of the zip (whose
+pickled SB3 metadata holds wall-clock times), so one seed gives an identical policy.json.
+A checkpoint falls at an episode's start between two updates
 (``training.checkpoint_every``, a multiple of the episode): ``blockNNNNNNN.zip`` (the
 network and the optimiser, SB3's format, read back weights only), ``blockNNNNNNN.json``
-(counters, the generators' states) and, for DQN, ``blockNNNNNNN.npz`` (the replay buffer
-and torch's generator). ``--resume`` rebuilds the model from them and learns on: the same
-``policy.json`` and ``model.zip`` as an uninterrupted training (tested).
+(counters, the generators' states) and ``blockNNNNNNN.npz`` (torch's generator and, for
+DQN, the replay buffer; the two newest checkpoints keep theirs). ``--resume`` rebuilds
+the model from the newest and learns on: the same ``policy.json``, ``training.csv`` and
+weights as an uninterrupted training (tested).
 
 stable-baselines3 draws from numpy's and torch's global generators; they are seeded from
 the run seed (``seed=`` of SB3) and their states are checkpointed, so runs reproduce.
@@ -27,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 import avsignal
-from avsignal.config import Agent, ConfigError, RewardKind, Scenario, scenario_from_dict
+from avsignal.config import Agent, ConfigError, RewardKind, Scenario, scenario_from_dict, short
 from avsignal.controllers.deep import DEEP_POLICY_SCHEMA, DEEP_POLICY_VERSION, MAX_JSON_BYTES
 from avsignal.deep import (
     OPTIMIZER_MEMBER,
@@ -57,6 +60,9 @@ from avsignal.training import (
 DEEP_CHECKPOINT_SCHEMA = "avsignal.deep-checkpoint"
 DEEP_VERSION = 1
 MODEL_FILE = "model.zip"
+# the checkpoints that keep their NPZ (the replay buffer: up to ~1 MB each): the newest
+# resumes; the one before it, if the newest was lost
+KEEP_NPZ = 2
 _REPLAY = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
 
 
@@ -71,6 +77,7 @@ class _Run:
     logged: str
     rows: list
     bar: object = None
+    resumed_at: int = -1  # [blocks] the checkpoint resumed from (not written again)
 
 
 def _make_callback(run: _Run):
@@ -99,7 +106,8 @@ def _make_callback(run: _Run):
             return True
 
         def _on_rollout_start(self) -> None:
-            if run.st.block and run.st.block % run.sc.training.checkpoint_every == 0:
+            b = run.st.block
+            if b and b % run.sc.training.checkpoint_every == 0 and b != run.resumed_at:
                 _checkpoint(run, self.model)
 
     return Recorder()
@@ -141,6 +149,21 @@ def _checkpoint(run: _Run, model) -> None:
                 "action_space": model.action_space.np_random.bit_generator.state},
     }
     atomic_write(stem.with_suffix(".json"), json.dumps(data) + "\n")
+    for old in sorted(stem.parent.glob("block*.npz"))[:-KEEP_NPZ]:
+        old.unlink()
+
+
+def _first_difference(a, b, prefix: str = "") -> str:
+    """The dotted name of the first configuration field where ``a`` and ``b`` differ."""
+    import dataclasses
+
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if x != y:
+            if dataclasses.is_dataclass(x):
+                return _first_difference(x, y, f"{prefix}{f.name}.")
+            return f"{prefix}{f.name}"
+    return prefix.rstrip(".") or "the configuration"
 
 
 def _plain(x):
@@ -198,12 +221,18 @@ def _load_checkpoint(out: Path, sc: Scenario, seed: int) -> tuple[Path, dict]:
     except ConfigError as exc:
         raise ConfigError(f"{where}: scenario.{exc}") from None
     block = data.get("block")
-    # the budget may grow on resume, as the tabular agent's (DQN's exploration, a
-    # fraction of the budget, is then spread over the new one); nothing else may
-    same = replace(made, training=replace(made.training, blocks=sc.training.blocks)) == sc
-    if not same or data.get("seed") != seed or type(block) is not int or \
-            not 0 < block <= sc.training.blocks:
-        raise ConfigError(f"{where}: was made with another configuration or seed")
+    # the budget may grow on resume, as the tabular agent's; nothing else may
+    grown = replace(made, training=replace(made.training, blocks=sc.training.blocks))
+    if data.get("seed") != seed:
+        why = f"seed {short(data.get('seed'))}, not {seed}"
+    elif grown != sc:
+        why = f"{_first_difference(made, sc)} differs"
+    elif type(block) is not int or not 0 < block <= sc.training.blocks:
+        why = f"at block {short(block)}, beyond training.blocks={sc.training.blocks}"
+    else:
+        why = ""
+    if why:
+        raise ConfigError(f"{where}: was made with another configuration or seed ({why})")
     return files[-1].with_suffix(""), data
 
 
@@ -233,6 +262,7 @@ def _train_deep(sc: Scenario, seed: int, out: Path, resume: bool, overwrite: boo
             env.unwrapped.episode = st.episode - 1  # learn() resets into episode st.episode
             model = make_model(sc, env, seed=None)
             _restore(run, model, stem, data)
+            run.resumed_at = st.block
         else:
             run = _Run(sc, seed, out, TrainState(), ",".join(COLUMNS) + "\n", [])
             model = make_model(sc, env, seed=seed)
@@ -254,11 +284,13 @@ def _train_deep(sc: Scenario, seed: int, out: Path, resume: bool, overwrite: boo
     finally:
         env.close()
     wall = time.perf_counter() - wall0
+    # the episodes begun: the finished ones, and the last one if the budget cut it short
+    episodes = run.st.episode + (run.st.block > run.st.episode_start)
     training = {"seed": seed, "blocks": total, "episode_blocks": sc.training.episode_blocks,
-                "episodes": run.st.episode,
-                "episode_seeds": [episode_seed(seed, e) for e in range(run.st.episode)],
+                "episodes": episodes,
+                "episode_seeds": [episode_seed(seed, e) for e in range(episodes)],
                 "simulated_hours": total * sc.timing.block / 3600.0}
-    digest = save_zip(model, out / MODEL_FILE)
+    digest = save_zip(model, out / MODEL_FILE)  # the weights' sha256
     save_policy(out / "policy.json", sc, training, digest)
     log = pd.read_csv(out / "training.csv")
     summary = learning_summary(log)
@@ -280,7 +312,7 @@ def policy_json(sc: Scenario, training: dict, digest: str) -> dict:
                      "stable_baselines3": stable_baselines3.__version__,
                      "torch": torch.__version__},
         "agent": sc.training.agent.value, "scenario": sc.to_dict(), "training": training,
-        "model": MODEL_FILE, "model_sha256": digest,
+        "model": MODEL_FILE, "weights_sha256": digest,
         "observation": sc.deep.observation.value,
     }
 

@@ -80,7 +80,7 @@ def vehicle_id(lane: int, index: int) -> str:
 
 def streams(
     rng: np.random.Generator,
-) -> dict[int, tuple[np.random.Generator, np.random.Generator, np.random.Generator]]:
+) -> dict[int, tuple[np.random.Generator, ...]]:
     """Per lane, the (times, types, speeds) child generators, spawned in the documented order.
 
     Spawning advances ``rng``'s seed sequence: a second call gives new, independent streams.

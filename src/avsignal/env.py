@@ -47,12 +47,12 @@ from avsignal.config import (
     short,
 )
 from avsignal.config import scenario as named_scenario
-from avsignal.controllers.qlearning import ACTIONS
 from avsignal.files import LockedFolder
-from avsignal.loop import ControlLoop, Observation
+from avsignal.loop import ControlLoop
 from avsignal.observations import OBSERVATIONS, ObservationKind
 from avsignal.observations import encode as encode_observation
 from avsignal.observations import space as observation_space
+from avsignal.protocol import ACTIONS, Observation
 from avsignal.sumo import Sumo, SumoRun
 
 TEMP_PREFIX = "avsignal-env-"  # the environment's own temporary folders
@@ -83,7 +83,7 @@ class AVSignalEnv(gym.Env):
     ``observation``: a name of :data:`OBSERVATIONS` (default "paper"). ``reward_fn``: None
     (the scenario's ``reward.kind``), a kind's name ("paper", "waiting", "pressure",
     "queue": the scenario with that ``reward.kind``), or a callable ``reward_fn(before,
-    after) -> float`` of the block's two :class:`~avsignal.loop.Observation` (t_k and
+    after) -> float`` of the block's two :class:`~avsignal.protocol.Observation` (t_k and
     t_{k+1}, ``info["observation"]``) whose value ``step`` returns instead (the loop's
     records keep ``reward.kind``'s)."""
 

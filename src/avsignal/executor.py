@@ -137,7 +137,7 @@ class RayInstance:
         self.owned = False
         if ray.is_initialized():
             return
-        quiet = {"include_dashboard": False, "log_to_driver": False,
+        quiet: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
                  "logging_level": logging.WARNING, "configure_logging": True}
         try:
             if address is None:
@@ -179,7 +179,8 @@ def outcome_line(o: Outcome) -> str:
     return f"{'skipped' if o.skipped else 'failed'} {o.key}: {o.error}"
 
 
-def run_tasks(tasks: Sequence[Task], jobs: int | None = None, address: str | None = None,
+# C901: Ray's start, submission, waiting, and the wording of each way a task fails
+def run_tasks(tasks: Sequence[Task], jobs: int | None = None, address: str | None = None,  # noqa: C901
               progress: bool = True, on_done: Callable[[Outcome], None] | None = None,
               desc: str = "tasks", fresh: bool = False) -> list[Outcome]:
     """Run ``tasks`` on Ray (see the module's docstring); their outcomes in task order.

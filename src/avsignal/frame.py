@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -30,6 +31,11 @@ class LaneMap:
     zone: dict[str, int]
     offset: dict[str, float]  # [m] from the CZ entry to the lane's start
     stop_line: dict[int, float]  # [m] per arm, the stop line's route position (L_C)
+    if TYPE_CHECKING:  # set in __post_init__, per row of ``lanes`` (not dataclass fields)
+        _arm: np.ndarray = field(init=False)
+        _zone: np.ndarray = field(init=False)
+        _offset: np.ndarray = field(init=False)
+        _line: np.ndarray = field(init=False)  # [m] per arm index
 
     def __post_init__(self) -> None:
         names = self.lanes

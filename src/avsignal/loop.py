@@ -10,10 +10,9 @@ import math
 import shutil
 import time
 from collections import defaultdict
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Protocol
+from typing import Any
 
 import numpy as np
 
@@ -36,13 +35,14 @@ from avsignal.follow import FollowPlanner
 from avsignal.paper_driver import AmberRule, PaperIDM, crossing_in_box
 from avsignal.planner import Planner
 from avsignal.predict import Discharge
+from avsignal.protocol import ARMS, AnyController, Observation, SumoProgram
 from avsignal.queue_fleet import QueueFleet
+from avsignal.records import BlockRecord, RunResult, VehicleRecord
 from avsignal.signal import (
     Block,
     Phase,
     SignalMonitor,
     SignalSchedule,
-    SumoProgram,
     block_states,
     state_string,
 )
@@ -57,8 +57,6 @@ from avsignal.sumo import (
 from avsignal.tally import Tally
 from avsignal.v2i import Channel
 
-ARMS = (1, 2, 3, 4)
-
 
 def rng_streams(seed: int) -> dict[str, np.random.Generator]:
     """Independent generators derived from the one run seed (SUMO gets the seed itself).
@@ -66,28 +64,6 @@ def rng_streams(seed: int) -> dict[str, np.random.Generator]:
     demand_ss, agent_ss, v2i_ss = np.random.SeedSequence(seed).spawn(3)
     return {"demand": np.random.default_rng(demand_ss), "agent": np.random.default_rng(agent_ss),
             "v2i": np.random.default_rng(v2i_ss)}
-
-
-@dataclass(frozen=True)
-class Observation:
-    """What a controller sees at the start of block ``block`` (plain data)."""
-
-    block: int
-    time: float  # [s] t_k
-    queues: tuple[int, int, int, int]  # [veh] X_k: vehicles in each lane's CZ
-    halting: tuple[int, int, int, int]  # [veh] of those, halting (speed < 0.1 m/s)
-    pending: tuple[Pair, ...]  # decisions already taken for blocks k .. k + d_a - 1
-    previous: Pair | None  # pair applied in block k - 1
-    # [s] t_k minus the start of the last block whose applied pair differs from the block
-    # before it (its amber onset), or minus 0 (the first green); from the blocks applied,
-    # not from SUMO: a multiple of T_RL in [0, t_k]
-    time_since_switch: float = 0.0
-    # [veh] E_k: vehicles on each lane's exit zone (out{j}, where its movement leads)
-    outgoing: tuple[int, int, int, int] = (0, 0, 0, 0)
-    # [veh] B_k: arrivals due on each lane by t_k that SUMO has not inserted yet (its
-    # insertion queue: the lane's entry is full, or N_max vehicles run). They wait outside
-    # the CZ count X_k, which saturates at the CZ's jam capacity while they pile up
-    backlog: tuple[int, int, int, int] = (0, 0, 0, 0)
 
 
 def block_reward(kind: RewardKind, weights: tuple[float, ...], before: Observation,
@@ -108,87 +84,6 @@ def block_reward(kind: RewardKind, weights: tuple[float, ...], before: Observati
     if kind is RewardKind.COUNT:
         return 0.0 - float(np.dot(w, np.add(after.queues, after.backlog)))
     raise AssertionError(f"unhandled reward kind {kind!r}")
-
-
-class Controller(Protocol):
-    """Chooses, at the start of block k, the pair green in block k + d_a."""
-
-    name: str
-
-    def decide(self, observation: Observation) -> Pair: ...
-
-
-@dataclass(frozen=True)
-class BlockRecord:
-    """One row of blocks.csv."""
-
-    block: int
-    t_start: float  # [s]
-    decided: int
-    applied: int
-    amber: bool
-    queues: tuple[int, ...]
-    halting: tuple[int, ...]
-    reward: float
-    outflow: int  # [veh] vehicles that left the box during the block
-    in_system: int  # [veh] running at the block start
-    blocked_arrivals: int  # [veh] arrivals due in the block while N_max was reached
-    waiting: tuple[float, ...] = (math.nan,) * 4  # [s] mean waiting time of those leaving
-    # the box in the block, per lane (NaN: none left)
-
-    @property
-    def mean_waiting(self) -> float:
-        """[s] mean over the lanes that had vehicles leave the box; NaN if none did."""
-        vals = [w for w in self.waiting if not math.isnan(w)]
-        return sum(vals) / len(vals) if vals else math.nan
-
-
-@dataclass(slots=True)
-class VehicleRecord:
-    """One vehicle's trip as the loop sees it (times [s], u2 [m^2/s^3])."""
-
-    vehicle: str
-    vtype: str
-    lane: int
-    scheduled: float
-    depart: float = float("nan")
-    box_enter: float = float("nan")
-    box_exit: float = float("nan")
-    arrival: float = float("nan")
-    u2_integral: float = 0.0  # over the trip
-    u2_cz: float = 0.0  # over the control zone: insertion to the stop line
-    hard_braking_steps: int = 0
-    emergency_braking_steps: int = 0
-    emergency_braking_events: int = 0  # runs of consecutive emergency-braking steps
-    entered_on_red: bool = False
-    held_by_n_max: bool = False
-    stops: int = 0  # halts (speed fell below 0.1 m/s) over the trip so far
-    leader_vtype: str = ""  # vtype of the vehicle ahead on its arm at insertion ("": none)
-    # [g] SUMO's fuel and CO2 past the stop line, to the trip's end or the run's (NaN: not
-    # past it, or a run without outputs); metrics.py takes the CZ's share of tripinfo's
-    fuel_past_line: float = float("nan")
-    co2_past_line: float = float("nan")
-
-
-@dataclass
-class RunResult:
-    """Everything a run produced, as plain data, for metrics.py."""
-
-    scenario: Scenario
-    controller: str
-    seed: int
-    duration: float
-    blocks: list[BlockRecord]
-    vehicles: dict[str, VehicleRecord]
-    monitor: SignalMonitor
-    collisions: set[tuple[str, str]]
-    max_in_system: int
-    wall_seconds: float
-    steps: int
-    tripinfo: Path | None
-    fleet: Fleet | None = None
-    plausibility: dict | None = None  # per vtype: peak decel, steps beyond it, min gap
-    box_yields: int = 0  # paper world: vehicle-steps held at the line by the box rule
 
 
 class ControlLoop:
@@ -250,12 +145,12 @@ class ControlLoop:
             f'dest="{self.tls_path.name}"/>\n'
             "</additional>\n")
         self.tripinfo_path = self.work_dir / "tripinfo.xml"
-        own = ()
+        own: tuple[Path, ...] = ()
         if self.program is not None:
             own = (self.work_dir / "program.add.xml",)
             atomic_write(own[0], f"<additional>\n{self.program.xml}</additional>\n")
         statistics = self.work_dir / "statistics.xml"
-        outputs = dict(tripinfo=self.tripinfo_path.resolve(),
+        outputs: dict[str, Any] = dict(tripinfo=self.tripinfo_path.resolve(),
                        additional=(additional.resolve(), *(p.resolve() for p in own)),
                        extra=("--statistic-output", str(statistics.resolve())))
         if not self.outputs:
@@ -323,7 +218,7 @@ class ControlLoop:
                 or not any(a.vtype == "av" for a in self.arrivals)):
             return None
         planner = Planner.from_scenario(sc)
-        common = dict(d_follow=sc.avs.d_follow, v_max=sc.geometry.v_max,
+        common: dict[str, Any] = dict(d_follow=sc.avs.d_follow, v_max=sc.geometry.v_max,
                       control_zone=sc.geometry.control_zone,
                       late_tolerance=sc.avs.late_tolerance, guard_decel=sc.driver.decel,
                       # the paper: v = v_max at once past the line
@@ -490,7 +385,7 @@ class ControlLoop:
             self._light_plan = (obs.time, phases)
             if self.fleet is not None:
                 self._broadcast(block, obs.time)
-            expected = block_states(block, prev, t)
+            expected: Sequence[str | None] = block_states(block, prev, t)
             decided, applied = int(block.decided), int(block.applied)
         else:
             state = sim.tls_state(self.net.tl_id)
@@ -514,7 +409,9 @@ class ControlLoop:
         self._obs = nxt
         return self._obs
 
-    def _run_steps(self, expected: list[str | None]) -> tuple:
+    # C901: the per-step hot loop, inlined for speed; to split into the records room
+    # (issue 14) rather than into calls per step
+    def _run_steps(self, expected: Sequence[str | None]) -> tuple:  # noqa: C901
         sim, dt = self.sim, self.scenario.timing.step
         tl = self.net.tl_id
         n_max = self.scenario.demand.n_max
@@ -532,6 +429,7 @@ class ControlLoop:
         emissions = self.outputs  # fuel and CO2 past the line (training needs none)
         state = None  # the light as the last step left it (the block's program is new)
         v2i = self.v2i
+        backlog = self._backlog  # [veh] B per lane, kept up to date step by step
         for i in range(len(expected)):
             if v2i is not None:
                 self._deliver()  # a late broadcast arriving at this step
@@ -551,14 +449,13 @@ class ControlLoop:
             if self.on_step is not None:
                 self.on_step(sim, state)
             departed = sim.departed()
-            backlog = self._backlog
-            for vid in self._due.get(step - 1, ()):
+            due = self._due.get(step - 1, ())
+            for vid in due:
                 backlog[vehicles[vid].lane - 1] += 1
-            for vid in departed:
-                backlog[vehicles[vid].lane - 1] -= 1
             if departed:
                 for vid in departed:
                     vehicles[vid].depart = now
+                    backlog[vehicles[vid].lane - 1] -= 1
                     if paper:
                         sim.set_speed_mode(vid, COMMANDED_SPEED_MODE)
                     if fleet is not None and vid in self._av_speed:
@@ -581,7 +478,7 @@ class ControlLoop:
             self.max_in_system = max(self.max_in_system, running)
             # Arrivals due but not inserted; those waiting while N_max vehicles are inside
             # are held back by N_max (each counted once, in the block it first happens).
-            waiting.update(self._due.get(step - 1, ()))
+            waiting.update(due)
             waiting.difference_update(departed)
             if waiting and running >= n_max:
                 for vid in waiting:
@@ -602,8 +499,8 @@ class ControlLoop:
                 # Eq. 2's waiting time, summed per lane for the block's record
                 wait_sum[v.lane - 1] += now - v.depart - free_flow
                 wait_n[v.lane - 1] += 1
-        waiting = tuple(s / n if n else math.nan for s, n in zip(wait_sum, wait_n))
-        return outflow, blocked, waiting, amber
+        mean_wait = tuple(s / n if n else math.nan for s, n in zip(wait_sum, wait_n))
+        return outflow, blocked, mean_wait, amber
 
     # --- end ------------------------------------------------------------------------------
     def close(self) -> None:
@@ -641,7 +538,7 @@ class ControlLoop:
             box_yields=self.box_yields)
 
 
-def run(loop: ControlLoop, controller: Controller, progress: bool = False) -> RunResult:
+def run(loop: ControlLoop, controller: AnyController, progress: bool = False) -> RunResult:
     """Drive ``loop`` to its end with ``controller``; SUMO is closed whatever happens."""
     try:
         obs = loop.reset()

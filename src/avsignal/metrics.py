@@ -35,7 +35,8 @@ import pandas as pd
 import sumolib
 
 from avsignal.files import atomic_write
-from avsignal.loop import ARMS, RunResult
+from avsignal.protocol import ARMS
+from avsignal.records import RunResult
 
 BLOCK_COLUMNS = (
     ["block", "t_start", "decided", "applied", "amber"]
@@ -286,7 +287,7 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
             "entered_on_red": int(mine["entered_on_red"].sum()),
         }
     lanes = [str(j) for j in ARMS]
-    out = {
+    out: dict[str, Any] = {
         "scenario": result.scenario.name,
         "controller": result.controller,
         "seed": result.seed,

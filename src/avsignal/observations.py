@@ -11,8 +11,7 @@ import gymnasium as gym
 import numpy as np
 
 from avsignal.config import ObservationKind
-from avsignal.controllers.qlearning import action_of
-from avsignal.loop import Observation
+from avsignal.protocol import Observation, action_of
 
 # ObservationKind by name, with its layout
 OBSERVATIONS = {
@@ -63,10 +62,10 @@ def scaled_space(kind: ObservationKind, d_a: int) -> gym.Space:
                           dtype=np.float32)
 
 
-def scale(kind: ObservationKind, n_max: int, vector: np.ndarray) -> np.ndarray:
+def scale(kind: ObservationKind, n_max: int, d_a: int, vector: np.ndarray) -> np.ndarray:
     """A Box kind's vector divided by its range, clipped into [0, 1]: counts by N_max,
     the time since the last switch by SWITCH_SCALE (not the episode's duration, so that a
     network means the same on an evaluation run of another length)."""
-    d_a = len(vector) - (13 if kind is ObservationKind.EXTENDED else 4)
     high = _high(kind, n_max, d_a, SWITCH_SCALE)
+    assert len(vector) == len(high), "a vector of another kind or d_a"
     return np.clip(np.asarray(vector, dtype=np.float32) / high, 0.0, 1.0)

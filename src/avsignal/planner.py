@@ -200,7 +200,7 @@ def closed_form(p0: float, v0: float, pT: float, vT: float | None, T: float) -> 
 # --------------------------------------------------------------------------------------
 
 
-def _frozen(a: np.ndarray) -> np.ndarray:
+def _frozen(a: np.ndarray | list[float]) -> np.ndarray:
     a = np.ascontiguousarray(a, dtype=float)
     a.setflags(write=False)
     return a
@@ -318,7 +318,8 @@ class _Sol:
 class _QP:
     """One conic problem for (kind, N, relaxed), built once and re-solved with data."""
 
-    def __init__(self, kind: PlanKind, n: int, v_max: float, relaxed: bool, solver: str):
+    def __init__(self, kind: PlanKind, n: int, v_max: float, relaxed: bool,
+                 solver: QPSolver | str):
         self.kind, self.n, self.v_max, self.relaxed = kind, n, v_max, relaxed
         m = n if kind is PlanKind.P1 else n - 1  # node speeds v_1..v_m are free
         diag = np.full(m, 2.0)

@@ -200,7 +200,7 @@ def simulate(scenario: Scenario, controller_name: str, seed: int, duration: floa
     staging = _staging(out)
     try:
         loop = ControlLoop(scenario, seed, duration, staging.path,
-                           program=getattr(controller, "program", None))
+                           program=controller.program)
         result = run(loop, controller, progress=progress)
         write_run_dir(result, loop, staging, policy)
         return result
@@ -263,7 +263,8 @@ def _x_server_answers(display: str, timeout: float) -> bool:
         return True  # a form this check does not know (e.g. a launchd socket path): let it be
     n = int(number)
     if host in ("", "unix"):
-        addresses = [(socket.AF_UNIX, f"\0/tmp/.X11-unix/X{n}"),  # Linux's abstract socket
+        addresses: list[tuple[socket.AddressFamily, str | tuple[str, int]]] = [
+            (socket.AF_UNIX, f"\0/tmp/.X11-unix/X{n}"),  # Linux's abstract socket
                      (socket.AF_UNIX, f"/tmp/.X11-unix/X{n}")]
     else:
         addresses = [(socket.AF_INET6 if ":" in host else socket.AF_INET, (host, 6000 + n))]
@@ -329,7 +330,7 @@ def replay(scenario: Scenario, controller_name: str, seed: int, duration: float,
         lights = _LightPainter(scenario)
         loop = ControlLoop(scenario, seed, duration, Path(tmp) / "run", gui=True,
                            sumo_extra=extra, on_step=lights,
-                           program=getattr(controller, "program", None))
+                           program=controller.program)
         try:
             obs = loop.reset()
             while not loop.done:

@@ -43,14 +43,6 @@ class Phase:
 
 
 @dataclass(frozen=True)
-class SumoProgram:
-    """A traffic-light program SUMO runs by itself (loaded from an additional file)."""
-
-    program_id: str
-    xml: str  # the <tlLogic> element
-
-
-@dataclass(frozen=True)
 class Block:
     """What holds in block ``index``: the pair decided now and the pair applied now."""
 

@@ -129,7 +129,7 @@ class Sweep:
         """sweep.json: plain JSON-ready data (the cells' scenarios in full; ``agents`` and
         each cell's ``trainings`` only where a deep agent or an override is there, so a
         qlearning-only sweep's file is as before)."""
-        data = {"schema": "avsignal.sweep", "schema_version": 1, "name": self.name,
+        data: dict[str, Any] = {"schema": "avsignal.sweep", "schema_version": 1, "name": self.name,
                 "description": self.description, "base": self.base.to_dict(),
                 "grid": {k: list(v) for k, v in self.grid},
                 "controllers": list(self.controllers), "train_seeds": list(self.train_seeds),
@@ -203,7 +203,8 @@ def _cell_name(sweep: str, label: str) -> str:
     return f"{sweep[:40]}-{hashlib.sha256(label.encode()).hexdigest()[:12]}"
 
 
-def sweep_from_dict(data: Any, name: str) -> Sweep:
+# C901: one flat pass of checks over the sweep TOML's keys, each a one-line error
+def sweep_from_dict(data: Any, name: str) -> Sweep:  # noqa: C901
     """A :class:`Sweep` from the parsed TOML (``name``: the file's stem, unless it sets
     one); every cell's scenario is built and validated here."""
     from avsignal.controllers import CONTROLLERS, POLICY_CONTROLLERS
@@ -424,7 +425,8 @@ def runs_of(sweep: Sweep, out: Path) -> list[Run]:
 # --- the tasks (Ray workers; each writes only its own directory) --------------------------
 def _deep_policy(out: Path, sc: Scenario) -> tuple[Scenario, dict] | None:
     """(scenario, training) of a deep agent's policy.json in ``out`` whose model.zip is
-    there with the sha256 it names; None otherwise. Reads no network (no torch)."""
+    there; None otherwise. Reads no network (no torch): loading it checks its weights'
+    sha256 (``weights_sha256``)."""
     from avsignal.controllers.deep import DEEP_POLICY_SCHEMA, MAX_JSON_BYTES
     from avsignal.files import read_json
 
@@ -437,11 +439,12 @@ def _deep_policy(out: Path, sc: Scenario) -> tuple[Scenario, dict] | None:
         if data.get("agent") != sc.training.agent.value or not isinstance(model, str) \
                 or Path(model).name != model:
             return None
-        digest = hashlib.sha256((out / model).read_bytes()).hexdigest()
+        present = (out / model).is_file()
     except (ConfigError, OSError, ValueError, TypeError):
         return None
     training = data.get("training")
-    if digest != data.get("model_sha256") or not isinstance(training, dict):
+    if not present or not isinstance(data.get("weights_sha256"), str) or \
+            not isinstance(training, dict):
         return None
     return made, training
 

@@ -21,6 +21,7 @@ import shutil
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -50,8 +51,9 @@ from avsignal.files import (
     reason,
     remove_temp_files,
 )
-from avsignal.loop import ARMS, rng_streams
+from avsignal.loop import rng_streams
 from avsignal.metrics import write_json
+from avsignal.protocol import ARMS
 from avsignal.sumo import sumo_version
 
 CHECKPOINT_SCHEMA = "avsignal.checkpoint"
@@ -240,7 +242,7 @@ def _train(sc: Scenario, seed: int, out: Path, resume: bool, overwrite: bool,
         for a in actions:  # exact replay of the current episode up to the checkpoint
             obs, *_ = env.step(a)
         state = agent.state(env.loop.observation.queues, env.loop.observation.pending)
-        bar = range(st.block, total)
+        bar: Any = range(st.block, total)
         if progress:
             from tqdm import tqdm
 

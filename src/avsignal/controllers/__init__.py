@@ -1,7 +1,9 @@
 """Controllers plug into the one control loop through ``decide(observation) -> Pair``.
 
 ``CONTROLLERS`` maps the CLI names to factories taking the scenario; a new controller
-is one class with a ``name`` and ``decide``, plus one entry here.
+is one class with a ``name``, ``program = None`` and ``decide`` (:class:`~avsignal.protocol.
+Controller`), plus one entry here. One that has SUMO run a program of its own instead
+(``actuated``) is a :class:`~avsignal.protocol.ProgramController`.
 """
 
 from __future__ import annotations
@@ -16,10 +18,10 @@ from avsignal.controllers.deep import DeepController
 from avsignal.controllers.fixed import FixedTimeController
 from avsignal.controllers.maxpressure import MaxPressureController
 from avsignal.controllers.qlearning import QLearningController, load_policy
+from avsignal.protocol import AnyController, Controller, ProgramController
 
-__all__ = ["CONTROLLERS", "POLICY_CONTROLLERS", "Controller", "check_policy_arg",
-           "make_controller"]
-from avsignal.loop import Controller
+__all__ = ["CONTROLLERS", "POLICY_CONTROLLERS", "AnyController", "Controller",
+           "ProgramController", "check_policy_arg", "make_controller"]
 
 
 def _qlearning(scenario: Scenario, policy: Path | None = None) -> Controller:
@@ -30,7 +32,7 @@ def _qlearning(scenario: Scenario, policy: Path | None = None) -> Controller:
     return QLearningController(loaded)
 
 
-CONTROLLERS: dict[str, Callable[..., Controller]] = {
+CONTROLLERS: dict[str, Callable[..., AnyController]] = {
     "fixed": lambda scenario, policy=None: FixedTimeController.from_scenario(scenario),
     "cyclic": lambda scenario, policy=None: CyclicController.from_scenario(scenario),
     "actuated": lambda scenario, policy=None: ActuatedController.from_scenario(scenario),
@@ -65,7 +67,8 @@ def load_any_policy(path: Path):
     return "qlearning", load_policy(path)
 
 
-def make_controller(name: str, scenario: Scenario, policy: Path | None = None) -> Controller:
+def make_controller(name: str, scenario: Scenario,
+                    policy: Path | None = None) -> AnyController:
     """The controller called ``name`` for ``scenario``; a ConfigError for an unknown name."""
     try:
         factory = CONTROLLERS[name]

@@ -10,12 +10,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from avsignal.config import Pair, Scenario
-from avsignal.signal import SumoProgram, state_string
+from avsignal.protocol import Observation, SumoProgram
+from avsignal.signal import state_string
 
 
 @dataclass(frozen=True)
 class ActuatedController:
-    """Gap-based actuation between the two pairs, 3 s amber between greens."""
+    """Gap-based actuation between the two pairs, 3 s amber between greens (a
+    :class:`~avsignal.protocol.ProgramController`)."""
 
     program: SumoProgram
     name: str = "actuated"
@@ -40,5 +42,5 @@ class ActuatedController:
                + "\n".join(phases) + "\n    </tlLogic>\n")
         return cls(SumoProgram("actuated", xml))
 
-    def decide(self, observation) -> None:
+    def decide(self, observation: Observation) -> None:
         return None

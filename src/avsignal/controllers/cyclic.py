@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 from avsignal.config import FixedTime, Pair, Scenario
+from avsignal.protocol import Observation
 
 
 @dataclass(frozen=True)
@@ -21,6 +23,7 @@ class CyclicController:
     delay_blocks: int  # [blocks] d_a
     pattern: tuple[Pair, ...] = (Pair.P13, Pair.P24)
     name: str = "cyclic"
+    program: ClassVar[None] = None  # decides every block
 
     def __post_init__(self) -> None:  # the same rules as the config field fixed.pattern
         p = FixedTime(pattern=self.pattern).pattern
@@ -28,8 +31,8 @@ class CyclicController:
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> CyclicController:
-        return cls(scenario.timing.delay_blocks, scenario.fixed.pattern)
+        return cls(scenario.timing.delay_blocks, tuple(map(Pair, scenario.fixed.pattern)))
 
-    def decide(self, observation) -> Pair:
+    def decide(self, observation: Observation) -> Pair:
         target = observation.block + self.delay_blocks
         return self.pattern[target % len(self.pattern)]

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING, ClassVar
 
 from avsignal.config import Agent, ConfigError, Pair, Scenario, scenario_from_dict, short
-from avsignal.controllers.qlearning import ACTIONS, check_training_info
+from avsignal.controllers.qlearning import check_training_info
 from avsignal.files import read_json
+from avsignal.protocol import ACTIONS, Observation
+
+if TYPE_CHECKING:  # a type only: the network is loaded when a policy is
+    from avsignal.deep import DeepPolicy
 
 DEEP_POLICY_SCHEMA = "avsignal.deep-policy"
 DEEP_POLICY_VERSION = 1
@@ -45,17 +49,13 @@ def load_deep_policy(path: str | Path, agent: Agent | None = None):
     if not isinstance(model, str) or Path(model).name != model:
         raise ConfigError(f"{where}: model={short(model)}: must name a file beside it")
     zip_path = path.parent / model
+    digest = data.get("weights_sha256")
+    if not isinstance(digest, str):
+        raise ConfigError(f"{where}: weights_sha256={short(digest)}: must be the weights' "
+                          "sha256 (hex)")
     require_sb3(sc.training.agent)
-    try:
-        digest = hashlib.sha256(zip_path.read_bytes()).hexdigest()
-    except OSError as exc:
-        raise ConfigError(f"{where}: its model {str(zip_path)!r} cannot be read "
-                          f"({exc.strerror or exc})") from None
-    if digest != data.get("model_sha256"):
-        raise ConfigError(f"{where}: {str(zip_path)!r} is not the model it was saved with "
-                          "(sha256 differs)")
     training = check_training_info(data.get("training", {}), where)
-    net = load_network(sc, zip_path, f"--policy model {str(zip_path)!r}")
+    net = load_network(sc, zip_path, f"--policy model {str(zip_path)!r}", digest)
     return DeepPolicy(sc.training.agent, sc, net, training)
 
 
@@ -66,15 +66,17 @@ def check_compatible(trained: Scenario, scenario: Scenario, where: str) -> None:
             ("demand.n_max", trained.demand.n_max, scenario.demand.n_max),
             ("timing.block", trained.timing.block, scenario.timing.block)):
         if a != b:
-            raise ConfigError(f"{where}: trained with {field}={a:g}, not {b:g}")
+            raise ConfigError(f"{where}: the scenario's {field}={b:g}: must be {a:g}, as the "
+                              "network was trained with")
 
 
 @dataclass
 class DeepController:
     """The network's greedy action; it sees the loop's Observation as in training."""
 
-    policy: object  # avsignal.deep.DeepPolicy
+    policy: DeepPolicy
     name: str = "dqn"
+    program: ClassVar[None] = None
 
     @classmethod
     def load(cls, path: Path | None, scenario: Scenario, agent: Agent) -> DeepController:
@@ -88,5 +90,5 @@ class DeepController:
                                                   training=policy.scenario.training))
         return cls(policy, agent.value)
 
-    def decide(self, observation) -> Pair:
+    def decide(self, observation: Observation) -> Pair:
         return ACTIONS[self.policy.act(observation)]

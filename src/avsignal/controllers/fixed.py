@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 from avsignal.config import Pair, Scenario
+from avsignal.protocol import Observation
 
 
 @dataclass(frozen=True)
@@ -18,11 +20,12 @@ class FixedTimeController:
     delay_blocks: int  # [blocks] d_a
     period_blocks: int = 1  # [blocks] m
     name: str = "fixed"
+    program: ClassVar[None] = None  # decides every block
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> FixedTimeController:
         return cls(scenario.timing.delay_blocks, scenario.fixed.period_blocks)
 
-    def decide(self, observation) -> Pair:
+    def decide(self, observation: Observation) -> Pair:
         target = observation.block + self.delay_blocks
         return Pair.P13 if (target // self.period_blocks) % 2 == 0 else Pair.P24

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 from avsignal.config import Pair, Scenario
+from avsignal.protocol import Observation
 
 
 @dataclass(frozen=True)
@@ -15,12 +17,13 @@ class MaxPressureController:
     decided (no needless amber); the first tie goes to (1,3)."""
 
     name: str = "maxpressure"
+    program: ClassVar[None] = None  # decides every block
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> MaxPressureController:
         return cls()
 
-    def decide(self, observation) -> Pair:
+    def decide(self, observation: Observation) -> Pair:
         q = observation.queues
         p13, p24 = q[0] + q[2], q[1] + q[3]
         if p13 != p24:

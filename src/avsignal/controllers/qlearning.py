@@ -14,7 +14,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -29,16 +29,12 @@ from avsignal.config import (
     short,
 )
 from avsignal.files import atomic_write, read_json
+from avsignal.protocol import ACTIONS, Observation, action_of
 
-ACTIONS = (Pair.P13, Pair.P24)  # action index -> pair (gymnasium Discrete(2))
 POLICY_SCHEMA = "avsignal.policy"
 POLICY_VERSION = 1
 
 State = tuple[int, ...]
-
-
-def action_of(pair: Pair) -> int:
-    return ACTIONS.index(Pair(pair))
 
 
 def information_state(queues, pending, edges: tuple[int, ...]) -> State:
@@ -250,8 +246,9 @@ class QLearningController:
 
     policy: Policy
     name: str = "qlearning"
+    program: ClassVar[None] = None
 
-    def decide(self, observation) -> Pair:
+    def decide(self, observation: Observation) -> Pair:
         edges = self.policy.scenario.qlearning.count_edges
         state = information_state(observation.queues, observation.pending, edges)
         return ACTIONS[self.policy.table.greedy(state)]
