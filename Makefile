@@ -55,11 +55,11 @@ replay: $(STAMP)
 # Train both scenarios, evaluate every controller on held-out seeds, write the report
 # (results/paper/REPORT.md and its figures); complete runs under results/paper/runs are reused.
 paper: $(STAMP)
-	$(BIN)/python experiments/paper.py --out results/paper
+	$(BIN)/python -m experiments.paper --out results/paper
 
 # The same pipeline with tiny budgets (seconds; tests/test_paper.py runs it in make test)
 paper-quick: $(STAMP)
-	$(BIN)/python experiments/paper.py --quick --out results/paper-quick
+	$(BIN)/python -m experiments.paper --quick --out results/paper-quick
 
 # One sweep of experiments/sweeps/$(SWEEP).toml (delay, av_share, demand, v2i) on a local Ray
 # instance, or a cluster with ADDRESS=host:port -> results/sweeps/$(SWEEP)/; complete cells
@@ -68,7 +68,7 @@ SWEEP ?= delay
 .PHONY: sweep
 sweep: $(STAMP)
 	$(BIN)/avsignal sweep experiments/sweeps/$(SWEEP).toml $(if $(ADDRESS),--address $(ADDRESS))
-	$(BIN)/python experiments/sweeps_report.py --root results/sweeps
+	$(BIN)/python -m experiments.sweeps_report --root results/sweeps
 
 bench: bench-planner bench-loop
 

@@ -29,7 +29,6 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import pandas as pd
-from report import _md_table
 
 from avsignal.config import ConfigError, Scenario, scenario, scenario_from_dict
 from avsignal.cyclic_search import EVALUATION_SEEDS, label, load_best, search
@@ -37,6 +36,10 @@ from avsignal.executor import Task, outcome_line, run_tasks, summary_line
 from avsignal.files import atomic_write
 from avsignal.metrics import ci95_text
 from avsignal.runs import run_is_complete, simulate
+
+if not __package__:  # run as a file: the repository root on sys.path, for `experiments`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from experiments.report import _md_table  # noqa: E402
 
 SCENARIOS = ("asym", "tidal", "paper-tidal", "peak", "paper-peak", "paper-50av")
 SEARCH_SEEDS = (1, 2, 3)

@@ -1,8 +1,9 @@
 """Regenerate the paper's results: train, evaluate on held-out seeds, write REPORT.md.
 
-    python experiments/paper.py --out results/paper            # make paper
-    python experiments/paper.py --quick --out results/paper-quick  # make paper-quick
-    python experiments/paper.py --out results/paper --address HEAD:6379  # on a Ray cluster
+    python -m experiments.paper --out results/paper            # make paper
+    python -m experiments.paper --quick --out results/paper-quick  # make paper-quick
+    python -m experiments.paper --out results/paper --address HEAD:6379  # on a Ray cluster
+    python experiments/paper.py --quick --out DIR               # as a file, from any directory
 
 One TOML per result lives in experiments/paper/. The Q-learning agent is trained on each
 scenario that has a ``train`` entry below (seed 1, the scenario's own budget); every
@@ -281,7 +282,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     proto = QUICK if args.quick else FULL
     wall0 = time.perf_counter()
-    from report import ReportError, write_report
+    from experiments.report import ReportError, write_report
 
     try:
         counts = None
@@ -302,4 +303,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    if not __package__:  # run as a file: the repository root on sys.path, for `experiments`
+        sys.path.insert(0, str(HERE.parent))
     raise SystemExit(main())

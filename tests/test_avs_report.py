@@ -1,20 +1,13 @@
 """The statistics of the report's "AVs in real queues" section, on hand-made tables."""
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from experiments import avs_report, paper
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "experiments"))
-
-import avs_report  # noqa: E402
-import paper  # noqa: E402
-
-from avsignal.config import NAME_PATTERN  # noqa: E402
+from avsignal.config import NAME_PATTERN
 
 NAN = math.nan
 

@@ -1,17 +1,10 @@
 """experiments/evaluate.py: every controller on held-out seeds, paired by seed (real SUMO)."""
 
-import sys
-from pathlib import Path
-
 import pandas as pd
+from experiments import evaluate
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "experiments"))
-
-import evaluate  # noqa: E402
-
-from avsignal.config import scenario  # noqa: E402
-from avsignal.cyclic_search import search  # noqa: E402
+from avsignal.config import scenario
+from avsignal.cyclic_search import search
 
 
 def test_controllers_are_compared_on_all_vehicles_and_paired_by_seed(tmp_path, capsys):

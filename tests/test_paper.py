@@ -126,12 +126,9 @@ def test_bad_jobs_is_a_one_line_error(tmp_path):
 
 
 def _report_module():
-    import importlib.util
+    from experiments import report
 
-    spec = importlib.util.spec_from_file_location("report", ROOT / "experiments" / "report.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return report
 
 
 def test_a_curve_is_flat_only_when_its_last_two_deciles_agree():

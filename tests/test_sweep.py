@@ -166,13 +166,9 @@ def test_a_sweeps_scenario_may_set_reward_and_deep_for_every_agent(tmp_path):
 
 
 def _sweeps_report():
-    import importlib.util
+    from experiments import sweeps_report
 
-    spec = importlib.util.spec_from_file_location(
-        "sweeps_report", ROOT / "experiments" / "sweeps_report.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return sweeps_report
 
 
 def test_a_failed_cell_is_reported_and_the_others_complete(ray_local, tmp_path):

@@ -66,6 +66,17 @@ def _fail(where: str, value: Any, allowed: str) -> typing.NoReturn:
     raise ConfigError(f"{where}={short(value)}: must be {allowed}")
 
 
+# The junction's arms (approaches, one lane each), defined here once: lane j of every
+# per-lane tuple (queues, lane_factors, demand streams, the light's link j - 1) is arm j.
+# protocol, network, demand, signal and the loop take theirs from here.
+ARMS = (1, 2, 3, 4)
+N_ARMS = len(ARMS)
+# The pairs of opposite arms (arm j and j + N_ARMS / 2) that share a green, by the pair's
+# number: {13: (1, 3), 24: (2, 4)}. Pair.lanes reads them; nothing else spells them out.
+PAIR_ARMS: dict[int, tuple[int, int]] = {
+    int(f"{j}{j + N_ARMS // 2}"): (j, j + N_ARMS // 2) for j in ARMS[:N_ARMS // 2]}
+
+
 class Pair(enum.IntEnum):
     """A pair of opposite, non-conflicting arms that share a green (Section III-A.2)."""
 
@@ -75,7 +86,7 @@ class Pair(enum.IntEnum):
     @property
     def lanes(self) -> tuple[int, int]:
         """The two arms (1..4) of the pair."""
-        return (1, 3) if self is Pair.P13 else (2, 4)
+        return PAIR_ARMS[self]
 
     @property
     def other(self) -> Pair:
@@ -418,8 +429,8 @@ class Demand:
     # [-] 4 per knot, row-major (knot k's lanes 1..4 are items 4k..4k+3): lane j's rate at
     # profile_times[k] is rate x lane_factors[j - 1] x profile_factors[4k + j - 1], linear
     # in between. [0, 10] each (as lane_factors), and no lane above MAX_LANE_RATE
-    profile_factors: tuple[float, ...] = bounded((1.0, 1.0, 1.0, 1.0), 0.0, 10.0,
-                                                 length=(4, 4 * MAX_PROFILE_KNOTS))
+    profile_factors: tuple[float, ...] = bounded((1.0,) * N_ARMS, 0.0, 10.0,
+                                                 length=(N_ARMS, N_ARMS * MAX_PROFILE_KNOTS))
 
     def __post_init__(self) -> None:
         _validate(self, "demand")
@@ -429,10 +440,12 @@ class Demand:
         times, factors = self.profile_times, self.profile_factors
         if times[0] != 0 or any(b <= a for a, b in zip(times, times[1:])):
             _fail("demand.profile_times", list(times), "increasing times [s] starting at 0")
-        if len(factors) != 4 * len(times):
-            _fail("demand.profile_factors", list(factors), f"4 factors (lanes 1-4) per knot of "
-                  f"demand.profile_times: {4 * len(times)} numbers for its {len(times)} knots")
-        top = max(self.lane_factors[j] * max(factors[j::4]) for j in range(4))
+        n = N_ARMS
+        if len(factors) != n * len(times):
+            _fail("demand.profile_factors", list(factors), f"{n} factors (lanes 1-{n}) per "
+                  f"knot of demand.profile_times: {n * len(times)} numbers for its "
+                  f"{len(times)} knots")
+        top = max(self.lane_factors[j] * max(factors[j::n]) for j in range(n))
         if self.rate * top > MAX_LANE_RATE:
             _fail("demand.rate", self.rate, f"at most {_num(MAX_LANE_RATE)} veh/h per lane "
                   f"after demand.lane_factors x demand.profile_factors (here up to {_num(top)} "
@@ -441,19 +454,19 @@ class Demand:
     @property
     def varies(self) -> bool:
         """Some lane's rate changes over time (its profile factors are not all equal)."""
-        return any(len(set(self.profile_factors[j::4])) > 1 for j in range(4))
+        return any(len(set(self.profile_factors[j::N_ARMS])) > 1 for j in range(N_ARMS))
 
     def lane_rates(self, lane: int) -> tuple[float, ...]:
         """[veh/h] lane ``lane``'s (1..4) rate at each knot of ``profile_times``."""
         base = self.rate * self.lane_factors[lane - 1]
-        return tuple(base * f for f in self.profile_factors[lane - 1::4])
+        return tuple(base * f for f in self.profile_factors[lane - 1::N_ARMS])
 
     @property
     def total_rate(self) -> float:
         """[veh/h] the arrival rate summed over the four lanes, at its peak over time (the
         profile's largest knot: so rate x duration bounds a run's expected arrivals)."""
         f, lf = self.profile_factors, self.lane_factors
-        return max(self.rate * sum(lf[j] * f[4 * k + j] for j in range(4))
+        return max(self.rate * sum(lf[j] * f[N_ARMS * k + j] for j in range(N_ARMS))
                    for k in range(len(self.profile_times)))
 
 

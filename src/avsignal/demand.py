@@ -42,10 +42,10 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from avsignal.config import AVs, Demand, Driver, Geometry, Timing
+from avsignal.config import ARMS, AVs, Demand, Driver, Geometry, Timing
 from avsignal.files import atomic_write
 
-LANES = (1, 2, 3, 4)
+LANES = ARMS  # one lane per arm: lane j is arm j
 AV = "av"
 HDV = "hdv"
 COLORS = {AV: "0,110,255", HDV: "255,200,0"}  # blue AVs, yellow HDVs (sumo-gui)

@@ -6,6 +6,8 @@ a training directory) and returns plain data. :func:`run_tasks` runs a list of t
 * locally (the default) on a Ray instance it starts itself, ``ray.init(address="local",
   num_cpus=jobs or the cores, include_dashboard=False)``, and stops at the end; a Ray
   instance already initialised in this process (a test's, a notebook's) is used as it is;
+  the workers get this process's own ``sys.path`` entries as their PYTHONPATH (Ray's
+  ``runtime_env``, :func:`worker_path_env`), so that they import what the driver imports;
 * on a cluster with ``address`` (``ray start --head`` prints it): the same tasks go to
   its workers. Every node then needs this avsignal and Ray installed, and the output
   folders on a file system all nodes see under the same path (paths are made absolute).
@@ -30,6 +32,7 @@ from __future__ import annotations
 
 import logging
 import os
+import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -125,6 +128,21 @@ def check_address(address: Any) -> str | None:
     return address
 
 
+def worker_path_env() -> dict[str, Any]:
+    """``ray.init`` keyword arguments that give the workers this process's import path:
+    ``runtime_env={"env_vars": {"PYTHONPATH": ...}}`` with the entries of ``sys.path``
+    outside the interpreter's own directories (none: no keywords). Ray adds to its workers'
+    path only the driver script's directory and the current directory, not what a script
+    put on ``sys.path`` itself (``python experiments/paper.py`` run as a file puts the
+    repository root there), so a task whose function lives in a module found through such
+    an entry, pickled by reference, could otherwise not be imported by the workers."""
+    roots = {os.path.abspath(p) for p in (sys.prefix, sys.base_prefix, sys.exec_prefix)}
+    paths = [os.path.abspath(p) for p in sys.path if p and os.path.isdir(p)]
+    own = [p for p in dict.fromkeys(paths)
+           if not any(os.path.commonpath([p, r]) == r for r in roots)]
+    return {"runtime_env": {"env_vars": {"PYTHONPATH": os.pathsep.join(own)}}} if own else {}
+
+
 class RayInstance:
     """Ray for one :func:`run_tasks` call: a local instance it starts (and stops), a
     cluster it connects to by address (and disconnects from), or the instance this process
@@ -143,9 +161,9 @@ class RayInstance:
             if address is None:
                 # "local": a fresh instance even where a `ray start` cluster runs on this host
                 ray.init(address="local", num_cpus=jobs or os.cpu_count() or 1,
-                         object_store_memory=128 * 1024**2, **quiet)
+                         object_store_memory=128 * 1024**2, **quiet, **worker_path_env())
             else:
-                ray.init(address=address, **quiet)
+                ray.init(address=address, **quiet, **worker_path_env())
         except (ConnectionError, RuntimeError, ValueError, TimeoutError) as exc:
             where = "Ray" if address is None else f"--address={address!r}"
             raise ConfigError(f"{where}: must be reachable: {one_line(exc)}") from None

@@ -35,7 +35,7 @@ from avsignal.follow import FollowPlanner
 from avsignal.paper_driver import AmberRule, PaperIDM, crossing_in_box
 from avsignal.planner import Planner
 from avsignal.predict import Discharge
-from avsignal.protocol import ARMS, AnyController, Observation, SumoProgram
+from avsignal.protocol import ARMS, N_ARMS, AnyController, Observation, SumoProgram
 from avsignal.queue_fleet import QueueFleet
 from avsignal.records import BlockRecord, RunResult, VehicleRecord
 from avsignal.signal import (
@@ -420,7 +420,7 @@ class ControlLoop:
         waiting = self._unflagged_waiting
         outflow = blocked = 0
         amber = False
-        wait_sum, wait_n = [0.0] * 4, [0] * 4
+        wait_sum, wait_n = [0.0] * N_ARMS, [0] * N_ARMS
         free_flow = self.scenario.geometry.free_flow_to_box_exit
         fleet, paper = self.fleet, self._paper is not None
         lane_ids = self._lanes.lanes

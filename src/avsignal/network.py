@@ -22,10 +22,9 @@ from pathlib import Path
 
 import sumolib
 
-from avsignal.config import ConfigError, Geometry
+from avsignal.config import ARMS, ConfigError, Geometry
 from avsignal.files import atomic_write
 
-ARMS = (1, 2, 3, 4)
 # Unit heading of each arm's traffic, counter-clockwise from the west arm:
 # 1 enters from the west heading east, 2 from the south heading north, 3 from the east
 # heading west, 4 from the north heading south. So (1, 3) and (2, 4) are opposite.
@@ -306,7 +305,8 @@ def read_net(path: Path) -> NetInfo:
         box_lanes[j] = net.getLane(outgoing[0].getViaLaneID())
     tl_ids = {link.getTLSID() for link in links.values()}
     if len(tl_ids) != 1:
-        raise ValueError(f"{path}: the 4 links must share one traffic light, got {sorted(tl_ids)}")
+        raise ValueError(f"{path}: the {len(ARMS)} links must share one traffic light, got "
+                         f"{sorted(tl_ids)}")
     tl_id = tl_ids.pop()
     programs = net.getTLS(tl_id).getPrograms()
     if PROGRAM_ID not in programs:

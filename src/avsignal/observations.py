@@ -10,7 +10,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from avsignal.config import ObservationKind
+from avsignal.config import N_ARMS, ObservationKind
 from avsignal.protocol import Observation, action_of
 
 # ObservationKind by name, with its layout
@@ -28,12 +28,12 @@ SWITCH_SCALE = 300.0
 def space(kind: ObservationKind, n_max: int, d_a: int, duration: float) -> gym.Space:
     """The observation space of ``kind`` (``duration`` [s]: the episode's)."""
     if kind is ObservationKind.PAPER:
-        return gym.spaces.MultiDiscrete([n_max + 1] * 4 + [2] * d_a)
+        return gym.spaces.MultiDiscrete([n_max + 1] * N_ARMS + [2] * d_a)
     return gym.spaces.Box(low=0.0, high=_high(kind, n_max, d_a, duration), dtype=np.float32)
 
 
 def _high(kind: ObservationKind, n_max: int, d_a: int, switch: float) -> np.ndarray:
-    high = [float(n_max)] * (12 if kind is ObservationKind.EXTENDED else 4)
+    high = [float(n_max)] * (3 * N_ARMS if kind is ObservationKind.EXTENDED else N_ARMS)
     if kind is ObservationKind.EXTENDED:
         high.append(float(switch))
     return np.array(high + [1.0] * d_a, dtype=np.float32)

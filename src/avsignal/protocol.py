@@ -14,9 +14,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar, Protocol
 
-from avsignal.config import Pair
+from avsignal.config import ARMS as ARMS  # re-exported: lane j of the tuples below is arm j
+from avsignal.config import N_ARMS, Pair
 
-ARMS = (1, 2, 3, 4)  # the approaches; lane j of the per-lane tuples below is arm j
 ACTIONS = (Pair.P13, Pair.P24)  # action index -> pair (gymnasium Discrete(2))
 
 
@@ -40,11 +40,11 @@ class Observation:
     # not from SUMO: a multiple of T_RL in [0, t_k]
     time_since_switch: float = 0.0
     # [veh] E_k: vehicles on each lane's exit zone (out{j}, where its movement leads)
-    outgoing: tuple[int, ...] = (0, 0, 0, 0)
+    outgoing: tuple[int, ...] = (0,) * N_ARMS
     # [veh] B_k: arrivals due on each lane by t_k that SUMO has not inserted yet (its
     # insertion queue: the lane's entry is full, or N_max vehicles run). They wait outside
     # the CZ count X_k, which saturates at the CZ's jam capacity while they pile up
-    backlog: tuple[int, ...] = (0, 0, 0, 0)
+    backlog: tuple[int, ...] = (0,) * N_ARMS
 
 
 @dataclass(frozen=True)

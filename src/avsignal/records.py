@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from avsignal.config import Scenario
+from avsignal.config import N_ARMS, Scenario
 
 if TYPE_CHECKING:  # types only: the records hold what the loop built
     from avsignal.fleet import Fleet
@@ -33,7 +33,7 @@ class BlockRecord:
     outflow: int  # [veh] vehicles that left the box during the block
     in_system: int  # [veh] running at the block start
     blocked_arrivals: int  # [veh] arrivals due in the block while N_max was reached
-    waiting: tuple[float, ...] = (math.nan,) * 4  # [s] mean waiting time of those leaving
+    waiting: tuple[float, ...] = (math.nan,) * N_ARMS  # [s] mean waiting time of those leaving
     # the box in the block, per lane (NaN: none left)
 
     @property

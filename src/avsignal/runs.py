@@ -19,7 +19,7 @@ import tempfile
 from pathlib import Path
 
 import avsignal
-from avsignal import metrics
+from avsignal import metrics, network
 from avsignal.config import (
     ConfigError,
     Scenario,
@@ -233,7 +233,7 @@ class _LightPainter:
 
     COLORS = {"G": (0, 200, 0, 255), "g": (0, 200, 0, 255), "y": (255, 190, 0, 255),
               "r": (230, 0, 0, 255)}
-    HEADING = {1: (1, 0), 2: (0, 1), 3: (-1, 0), 4: (0, -1)}  # arm j's direction of travel
+    HEADING = network.HEADING  # arm j's direction of travel
 
     def __init__(self, scenario: Scenario) -> None:
         self.box = scenario.geometry.box

@@ -16,15 +16,17 @@ from collections import deque
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
-from avsignal.config import Pair, Timing
+from avsignal.config import ARMS, N_ARMS, Pair, Timing
 
-N_LINKS = 4  # link j-1 of the traffic light serves arm j
+N_LINKS = N_ARMS  # link j-1 of the traffic light serves arm j
+# the links of each pair's arms (Pair.lanes), for the conflict check
+_LINKS = {pair: tuple(j - 1 for j in pair.lanes) for pair in Pair}
 
 
 def state_string(green: Pair | None = None, amber: Pair | None = None) -> str:
     """SUMO's state over links 1..4: 'G' for the green pair, 'y' for the amber pair, else 'r'."""
     chars = []
-    for arm in range(1, N_LINKS + 1):
+    for arm in ARMS:
         if green is not None and arm in green.lanes:
             chars.append("G")
         elif amber is not None and arm in amber.lanes:
@@ -178,8 +180,8 @@ class SignalMonitor:
         self.steps += 1
         if expected is not None and state != expected:
             self.mismatch_steps += 1
-        open13 = any(state[i] != "r" for i in (0, 2))
-        open24 = any(state[i] != "r" for i in (1, 3))
+        open13 = any(state[i] != "r" for i in _LINKS[Pair.P13])
+        open24 = any(state[i] != "r" for i in _LINKS[Pair.P24])
         self._conflict = open13 and open24
         if self._conflict:
             self.conflict_steps += 1

@@ -25,7 +25,7 @@ class MaxPressureController:
 
     def decide(self, observation: Observation) -> Pair:
         q = observation.queues
-        p13, p24 = q[0] + q[2], q[1] + q[3]
+        p13, p24 = (sum(q[j - 1] for j in pair.lanes) for pair in (Pair.P13, Pair.P24))
         if p13 != p24:
             return Pair.P13 if p13 > p24 else Pair.P24
         last = observation.pending[-1] if observation.pending else observation.previous

@@ -21,6 +21,7 @@ import numpy as np
 import avsignal
 from avsignal.config import (
     MAX_TRAINING_BLOCKS,
+    N_ARMS,
     ConfigError,
     Pair,
     QLearning,
@@ -78,17 +79,17 @@ class QTable:
             raise ConfigError(f"{where}: q={short(rows)}: must be a list of "
                               "[state, q(13), q(24)] rows")
         values: dict[State, np.ndarray] = {}
-        width = 4 + delay_blocks
+        width = N_ARMS + delay_blocks
         for i, row in enumerate(rows):
             ok = (isinstance(row, list) and len(row) == 1 + len(ACTIONS)
                   and isinstance(row[0], list) and len(row[0]) == width
                   and all(type(x) is int for x in row[0])
-                  and all(0 <= b < n_bins for b in row[0][:4])
-                  and all(a in (0, 1) for a in row[0][4:]))
+                  and all(0 <= b < n_bins for b in row[0][:N_ARMS])
+                  and all(a in (0, 1) for a in row[0][N_ARMS:]))
             if not ok:
                 raise ConfigError(
                     f"{where}: q[{i}]={short(row)}: must be [state, q(13), q(24)] with a state "
-                    f"of 4 bins in [0, {n_bins - 1}] and {delay_blocks} actions 0 / 1 "
+                    f"of {N_ARMS} bins in [0, {n_bins - 1}] and {delay_blocks} actions 0 / 1 "
                     "(integers)")
             q = row[1:]
             if not all(type(x) in (int, float) and math.isfinite(x) and abs(x) <= MAX_Q

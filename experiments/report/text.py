@@ -1,85 +1,42 @@
-"""REPORT.md and its figures from the run directories the paper pipeline wrote.
-
-Every number in the report is read from a run directory (summary.json, vehicles.csv,
-blocks.csv, training.csv); nothing here runs SUMO. Units: waiting time and delay [s],
-queue [veh] (sum of the four CZ counts), throughput [veh/h], u2_integral [m^2/s^3],
-fuel and CO2 [g per vehicle].
-"""
+"""The text of REPORT.md: number formats, the Markdown tables, the claims with their
+verdicts, one function per section of the report, and the deviations from the paper
+(their numbers formatted from the scenarios' configuration)."""
 
 from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-import numpy as np
 import pandas as pd
-from scipy import stats
 
+from avsignal.config import ARMS, Scenario
 from avsignal.files import atomic_write
-from avsignal.metrics import ci95, describe, integral_complete
-
-# The paper's Table I (integral of u^2 per vehicle).
-PAPER_TABLE_I = {
-    ("50% AVs", "AVs"): (7.5483, 0.9414, 6.6331e-05, 13.4863),
-    ("50% AVs", "HDVs"): (1.3509e04, 211.6577, 2.8527, 2.5678e04),
-    ("100% HDVs", "HDVs"): (1.6233e03, 85.5469, 1.1249, 4.4520e03),
-}
-ALPHA = 0.05  # significance level of every test in the report
-FAR_LESS = 0.5  # "far less": at most this fraction of the other mean
-FLAT = 0.05  # a curve is flat when its last two deciles differ by less than this fraction
-EQUIVALENCE = 0.10  # waiting times are "not different" within +-10 % of their mean
-CAPPED = 0.5  # N_max binds at more than this share of blocks: queues are held by the cap
-WINS_NEEDED = 4  # the trained policy "beats fixed time" on at least this many held-out seeds
-U2 = "u2_cz"  # Table I and the energy claims: the integral of u^2 over the control zone
-
-def _vt(s: dict, vt: str, key: str) -> float | None:
-    return (s["vtypes"][vt].get(key) or {}).get("mean")
-
-
-def _plaus(s: dict, key: str, agg) -> float | None:
-    vals = [d[key] for d in (s.get("plausibility") or {}).values() if d.get(key) is not None]
-    return agg(vals) if vals else None
+from avsignal.metrics import ci95, integral_complete
+from experiments.report.load import METRICS, _num, vehicles
+from experiments.report.stats import (
+    ALPHA,
+    CAPPED,
+    EQUIVALENCE,
+    FAR_LESS,
+    PAPER_TABLE_I,
+    U2,
+    WINS_NEEDED,
+    _all,
+    _flat_from_start,
+    _q,
+    beats_fixed_criterion,
+    curve,
+    table_i_stats,
+    u2_less,
+    versus,
+    waiting_test,
+)
 
 
-METRICS = {  # report column -> (function of summary.json, decimals)
-    "waiting [s]": (lambda s: s["mean_waiting_time"]["all"], 1),
-    "delay [s]": (lambda s: s["mean_total_delay"], 1),
-    # arrivals that left the box within the run, over those scheduled (the last ~35 s of
-    # arrivals cannot leave it at free flow: a perfect junction shows ~98 %)
-    "served [%]": (lambda s: 100.0 * s["throughput"] / s["vehicles_scheduled"]
-                   if s["vehicles_scheduled"] else None, 1),
-    "queue [veh]": (lambda s: s["mean_queue"]["all"], 1),
-    "throughput [veh/h]": (lambda s: s["throughput_per_hour"], 0),
-    "blocked arrivals": (lambda s: s["blocked_arrivals"], 0),
-    "AV u2": (lambda s: _vt(s, "av", "u2_integral"), 2),
-    "HDV u2": (lambda s: _vt(s, "hdv", "u2_integral"), 2),
-    # over the control zone (insertion to the stop line: the domain of P1 / P2)
-    "AV u2 CZ": (lambda s: _vt(s, "av", "u2_cz"), 2),
-    "HDV u2 CZ": (lambda s: _vt(s, "hdv", "u2_cz"), 2),
-    "peak decel [m/s²]": (lambda s: _plaus(s, "peak_decel", max), 1),
-    "steps beyond emergencyDecel": (lambda s: _plaus(s, "steps_beyond_emergency_decel", sum),
-                                    0),
-    "min gap [m]": (lambda s: _plaus(s, "min_gap", min), 2),
-    "collisions": (lambda s: s["safety"]["collisions"], 0),
-    "entered on red": (lambda s: sum(s["safety"]["entered_on_red"].values()), 0),
-    "box yield steps": (lambda s: s["safety"].get("box_yield_steps", 0), 0),
-    "AV fuel [g]": (lambda s: (s["vtypes"]["av"]["fuel_g"] or {}).get("mean"), 1),
-    "HDV fuel [g]": (lambda s: (s["vtypes"]["hdv"]["fuel_g"] or {}).get("mean"), 1),
-    "AV CO2 [g]": (lambda s: (s["vtypes"]["av"]["co2_g"] or {}).get("mean"), 0),
-    "HDV CO2 [g]": (lambda s: (s["vtypes"]["hdv"]["co2_g"] or {}).get("mean"), 0),
-    "AVs planned": (lambda s: (s["planner"] or {}).get("avs_planned"), 0),
-    "AVs kept plan [%]": (lambda s: None if not (s["planner"] or {}).get("avs_planned") else
-                          100.0 * (1 - s["planner"]["avs_fell_back"]
-                                   / s["planner"]["avs_planned"]), 1),
-    "plans expired": (lambda s: (s["planner"] or {}).get("plans_expired"), 0),
-}
-
-
-def _num(x: float | None) -> float:
-    return math.nan if x is None else float(x)
-
-
+# --- number formats and Markdown tables ------------------------------------------------------
 def _fmt(x: float, digits: int) -> str:
     if x is None or not math.isfinite(x):
         return "-"
@@ -101,120 +58,27 @@ def _md_table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
-class ReportError(Exception):
-    """The runs the report needs are not there (a one-line message)."""
-
-
-# --- reading the runs ---------------------------------------------------------------------
-def load_runs(out: Path, proto, studies) -> pd.DataFrame:
-    """One row per evaluation run: study, controller, seed and every METRICS column."""
-    rows = []
-    for s in studies:
-        for c in s.controllers:
-            for seed in proto.eval_seeds:
-                d = out / "runs" / "eval" / s.name / c / f"seed{seed}"
-                if not (d / "summary.json").exists():
-                    raise ReportError(f"{d}: no finished run (run the pipeline without "
-                                      "--report-only first)")
-                summ = json.loads((d / "summary.json").read_text())
-                row = {"study": s.name, "controller": c, "seed": seed, "dir": str(d),
-                       "wall [s]": summ["wall_seconds"],
-                       "n_max share": _n_max_share(d, summ),
-                       "switch share": _switch_share(d)}
-                row.update({k: _num(f(summ)) for k, (f, _) in METRICS.items()})
-                rows.append(row)
-    return pd.DataFrame(rows)
-
-
-def _n_max_share(d: Path, summ: dict) -> float:
-    """Share of blocks that started with N_max vehicles inside (the cap binding)."""
-    blocks = pd.read_csv(d / "blocks.csv")
-    n_max = json.loads((d / "config.json").read_text())["scenario"]["demand"]["n_max"]
-    return float((blocks["in_system"] >= n_max).mean())
-
-
-def _switch_share(d: Path) -> float:
-    """Share of blocks that opened with amber (the pair changed): 1 for alternation."""
-    return float(pd.read_csv(d / "blocks.csv")["amber"].mean())
-
-
-def vehicles(runs: pd.DataFrame, study: str, controller: str) -> pd.DataFrame:
-    """The vehicles of every seed of one (study, controller), pooled, with their seed."""
-    parts = []
-    for _, r in runs[(runs["study"] == study) & (runs["controller"] == controller)].iterrows():
-        v = pd.read_csv(Path(r["dir"]) / "vehicles.csv")
-        v["seed"] = r["seed"]
-        parts.append(v)
-    return pd.concat(parts, ignore_index=True)
-
-
-# --- statistics ---------------------------------------------------------------------------
 def table_i(runs: pd.DataFrame, base: tuple[str, str], column: str = "u2_cz",
             controller: str = "qlearning") -> tuple[str, dict]:
     """Table I from the ``controller`` runs of the two scenarios ``base`` (50 % AVs,
     100 % HDVs), over the domain of ``column`` (u2_cz: the control zone; u2_integral: the
-    trip)."""
-    av_study, hdv_study = base
-    sel = {("50% AVs", "AVs"): (av_study, "av"), ("50% AVs", "HDVs"): (av_study, "hdv"),
-           ("100% HDVs", "HDVs"): (hdv_study, "hdv")}
-    rows, stats_out = [], {}
-    for key, (study, vt) in sel.items():
-        v = vehicles(runs, study, controller)
-        done = integral_complete(v, column)
-        x = v.loc[(v["vtype"] == vt) & done, column]
-        d = describe(x)
-        stats_out[key] = d
-        paper = PAPER_TABLE_I[key]
+    trip): the Markdown table and its statistics (:func:`stats.table_i_stats`)."""
+    stats_out = table_i_stats(runs, base, column, controller)
+    rows = []
+    for key, paper in PAPER_TABLE_I.items():
+        d = stats_out[key]
         ours = [d["mean"], d["median"], d["mode"], d["std"]]
         rows.append([key[0], key[1], d["count"]]
                     + [f"{_fmt(o, 3)} ({p:.5g})" for o, p in zip(ours, paper)]
                     + [_fmt(d["min"], 3)])
         if key == ("50% AVs", "AVs"):
-            kept = v.loc[(v["vtype"] == "av") & done & (v["plans"] > 0)
-                         & ~v["fell_back"].astype(bool), column]
-            k = describe(kept)
-            stats_out["kept"] = k
+            k = stats_out["kept"]
             rows.append(["50% AVs", "AVs that kept their plan (not in the paper)", k["count"]]
                         + [_fmt(x, 3) for x in (k["mean"], k["median"], k["mode"], k["std"])]
                         + [_fmt(k["min"], 3)])
     header = ["scenario", "vehicles", "n", "mean (paper)", "median (paper)", "mode (paper)",
               "std (paper)", "min"]
     return _md_table(header, rows), stats_out
-
-
-def paired(runs: pd.DataFrame, a: tuple[str, str], b: tuple[str, str],
-           col: str = "waiting [s]") -> dict:
-    """(study, controller) a against b over the seeds, paired by seed (one seed gives every
-    study and controller the same arrival times and speeds): means, the mean difference
-    with its 95 % CI half-width, and the paired t-test's p."""
-    def values(key):
-        study, controller = key
-        r = runs[(runs["study"] == study) & (runs["controller"] == controller)]
-        return r.sort_values("seed")[col].to_numpy()
-
-    x, y = values(a), values(b)
-    _, half = ci95(x - y)
-    p = float(stats.ttest_rel(x, y).pvalue) if len(x) > 1 else math.nan
-    return {"a": float(x.mean()), "b": float(y.mean()), "diff": float((x - y).mean()),
-            "diff_ci95": half, "p": p, "n": len(x)}
-
-
-def waiting_test(runs: pd.DataFrame, a: str, b: str, controller: str = "qlearning") -> dict:
-    """Mean waiting time, scenario a against b: :func:`paired` over the seeds (only the
-    vehicle types differ) and, as a secondary check, Mann-Whitney U over pooled vehicles."""
-    t = paired(runs, (a, controller), (b, controller))
-    wa = vehicles(runs, a, controller)["waiting_time"].dropna()
-    wb = vehicles(runs, b, controller)["waiting_time"].dropna()
-    mw = stats.mannwhitneyu(wa, wb, alternative="two-sided")
-    return {"a": a, "b": b, "controller": controller, "mean_a": t["a"], "mean_b": t["b"],
-            "diff": t["diff"], "diff_ci95": t["diff_ci95"], "p_paired": t["p"],
-            "n_seeds": t["n"], "p_mannwhitney": float(mw.pvalue),
-            "n_vehicles": (len(wa), len(wb))}
-
-
-def versus(runs: pd.DataFrame, study: str, a: str, b: str) -> dict:
-    """Controller a against b on one study (:func:`paired` on the waiting time)."""
-    return paired(runs, (study, a), (study, b))
 
 
 def _versus_line(runs, study: str) -> str:
@@ -239,12 +103,6 @@ def _beats_fixed(runs, study: str) -> str:
     return ", ".join(names) if names else "none"
 
 
-def _flat_from_start(c: dict) -> bool:
-    """The last decile is within FLAT of the first: the curve moved little at all."""
-    return (math.isfinite(c["first"]) and math.isfinite(c["last"]) and c["last"] != 0
-            and abs(c["first"] - c["last"]) / abs(c["last"]) < FLAT)
-
-
 def _kept(runs, study: str) -> str:
     r = runs[(runs["study"] == study) & (runs["controller"] == "qlearning")]
     m = r["AVs kept plan [%]"].mean()
@@ -257,116 +115,7 @@ def _ratio(runs, study: str) -> str:
     return f"{ratio:.2f} times" if math.isfinite(ratio) else "(no data)"
 
 
-def u2_less(x: pd.Series, y: pd.Series) -> dict:
-    """Is x's u2_integral smaller than y's? Means, ratio, one-sided Mann-Whitney U."""
-    x, y = x.dropna(), y.dropna()
-    if len(x) == 0 or len(y) == 0:
-        return {"mean_x": math.nan, "mean_y": math.nan, "ratio": math.nan, "p": math.nan}
-    p = float(stats.mannwhitneyu(x, y, alternative="less").pvalue)
-    return {"mean_x": float(x.mean()), "mean_y": float(y.mean()),
-            "ratio": float(x.mean() / y.mean()) if y.mean() else math.nan, "p": p,
-            "median_x": float(x.median()), "median_y": float(y.median())}
-
-
-def curve(log: pd.DataFrame, column: str) -> dict:
-    """A learning curve's decile means: first, ninth, last; flat if the last two agree
-    within FLAT (None when a decile has no value, e.g. no vehicle left the box in it)."""
-    n = max(1, len(log) // 10)
-    part = [float(log[column].iloc[i * n:(i + 1) * n].mean()) for i in range(10)]
-    first, ninth, last = part[0], part[8], part[9]
-    if not (math.isfinite(ninth) and math.isfinite(last)) or last == 0:
-        return {"first": first, "ninth": ninth, "last": last, "rel_change": math.nan,
-                "flat": None}
-    rel = abs(last - ninth) / abs(last)
-    return {"first": first, "ninth": ninth, "last": last, "rel_change": rel,
-            "flat": bool(rel < FLAT)}
-
-
-def _all(flags) -> bool | None:
-    """True if all are True, False if any is False, else None (undecided)."""
-    flags = list(flags)
-    if any(f is False for f in flags):
-        return False
-    return None if any(f is None for f in flags) else True
-
-
-# --- figures ------------------------------------------------------------------------------
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def learning_figures(logs: dict[str, pd.DataFrame], out: Path, suffix: str = "",
-                     window: int = 240, block_s: float = 15.0) -> list[str]:
-    """Fig. 2 (waiting per lane; average cumulative reward) and Fig. 3 (queue per lane),
-    files named ``fig*{suffix}.png``."""
-    plt = _plt()
-    names = []
-    for fname, prefix, ylabel in (
-            (f"fig2_waiting{suffix}.png", "waiting_", "average waiting time [s]"),
-            (f"fig3_queues{suffix}.png", "queue_", "average queue length [veh]")):
-        fig, axes = plt.subplots(1, len(logs), figsize=(5.2 * len(logs), 3.4), dpi=110,
-                                 sharey=True, squeeze=False)
-        for ax, (name, log) in zip(axes[0], logs.items()):
-            hours = (log["block"] + 1) * block_s / 3600.0
-            roll = dict(window=min(window, len(log)), min_periods=1)
-            for j in (1, 2, 3, 4):
-                ax.plot(hours, log[f"{prefix}{j}"].rolling(**roll).mean(), lw=1,
-                        label=f"lane {j}")
-            ax.set(title=name, xlabel="training [simulated h]")
-            ax.grid(alpha=0.3)
-        axes[0][0].set_ylabel(ylabel)
-        axes[0][0].legend(ncol=2, fontsize=8)
-        fig.suptitle(f"{ylabel} over training (running mean of {window} blocks)", fontsize=10)
-        fig.tight_layout()
-        fig.savefig(out / fname)
-        plt.close(fig)
-        names.append(fname)
-    fig, ax = plt.subplots(figsize=(7, 3.4), dpi=110)
-    for (name, log), style in zip(logs.items(), ("-", "--", ":", "-.")):
-        hours = (log["block"] + 1) * block_s / 3600.0
-        ax.plot(hours, log["average_cumulative_reward"], lw=1.2, ls=style, label=name)
-    ax.set(xlabel="training [simulated h]", ylabel="average cumulative reward [veh / block]",
-           title="average cumulative reward over training")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / f"fig2_reward{suffix}.png")
-    plt.close(fig)
-    return names + [f"fig2_reward{suffix}.png"]
-
-
-def controller_figure(runs: pd.DataFrame, studies: list[str], out: Path) -> str:
-    """Waiting time and u2 per controller and scenario, means with 95 % CIs."""
-    plt = _plt()
-    cols = ["waiting [s]", "AV u2", "HDV u2", "HDV fuel [g]"]
-    fig, axes = plt.subplots(1, len(cols), figsize=(4.0 * len(cols), 3.4), dpi=110)
-    controllers = list(dict.fromkeys(runs["controller"]))
-    width = 0.8 / len(studies)
-    for ax, col in zip(axes, cols):
-        for i, st in enumerate(studies):
-            means, halves = [], []
-            for c in controllers:
-                m, h = ci95(runs.loc[(runs["study"] == st) & (runs["controller"] == c), col])
-                means.append(m)
-                halves.append(0.0 if not math.isfinite(h) else h)
-            x = np.arange(len(controllers)) + (i - (len(studies) - 1) / 2) * width
-            ax.bar(x, means, width, yerr=halves, capsize=2, label=st)
-        ax.set_xticks(np.arange(len(controllers)), controllers, rotation=30, fontsize=8)
-        ax.set_title(col, fontsize=10)
-        ax.grid(alpha=0.3, axis="y")
-    axes[0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "controllers.png")
-    plt.close(fig)
-    return "controllers.png"
-
-
-# --- the report ---------------------------------------------------------------------------
+# --- the tables and the claims ---------------------------------------------------------------
 def results_table(runs: pd.DataFrame, studies: list[str], columns: list[str]) -> str:
     rows = []
     for st in studies:
@@ -400,7 +149,7 @@ def claims(runs, logs, base: tuple[str, str], label: str) -> tuple[list[list[str
         " (the curve is flat, but the greedy policy does not beat fixed time)")
     out.append(["Q-learning converges in both scenarios", label, _verdict(ok) + note,
                 text + " (Fig. 2, Table 2)"])
-    qc = {n: curve(logs[n].assign(queue=logs[n][[f"queue_{j}" for j in (1, 2, 3, 4)]]
+    qc = {n: curve(logs[n].assign(queue=logs[n][[f"queue_{j}" for j in ARMS]]
                                   .sum(axis=1)), "queue") for n in base}
     share = {n: float(runs.loc[(runs["study"] == n) & (runs["controller"] == "qlearning"),
                                "n_max share"].mean()) for n in base}
@@ -476,40 +225,13 @@ def claims(runs, logs, base: tuple[str, str], label: str) -> tuple[list[list[str
                  "beats_fixed": crit}
 
 
-def beats_fixed_criterion(runs: pd.DataFrame, study: str) -> dict:
-    """The trained policy against fixed time, seed by seed: it wins a seed when its mean
-    waiting time over all vehicles (those still inside included) is lower; the criterion
-    holds when it wins at least WINS_NEEDED seeds and its mean total delay (from the
-    scheduled arrival) is not larger, by the paired test's 95 % CI."""
-    w = paired(runs, (study, "qlearning"), (study, "fixed"))
-    d = paired(runs, (study, "qlearning"), (study, "fixed"), "delay [s]")
-
-    def col(c, k):
-        r = runs[(runs["study"] == study) & (runs["controller"] == c)]
-        return r.sort_values("seed")[k].to_numpy()
-
-    wins = int((col("qlearning", "waiting [s]") < col("fixed", "waiting [s]")).sum())
-    n = len(col("fixed", "waiting [s]"))
-    not_worse = math.isfinite(d["diff_ci95"]) and d["diff"] - d["diff_ci95"] <= 0
-    ok = wins >= min(WINS_NEEDED, n) and not_worse if n else None
-    return {"ok": ok, "wins": wins, "n": n, "waiting": w, "delay": d,
-            "text": f"wins {wins} of {n} seeds, waiting {w['a']:.1f} vs {w['b']:.1f} s "
-                    f"(paired difference {w['diff']:+.1f} ± {w['diff_ci95']:.1f} s), total "
-                    f"delay {d['a']:.1f} vs {d['b']:.1f} s ({d['diff']:+.1f} ± "
-                    f"{d['diff_ci95']:.1f} s)"}
-
-
-def _q(runs, study: str) -> dict[str, float]:
-    r = runs[runs["study"] == study]
-    return {c: float(r.loc[r["controller"] == c, "waiting [s]"].mean())
-            for c in dict.fromkeys(r["controller"])}
-
-
 WORLDS = (  # (label, (50 % AV study, all-HDV study)): every claim is decided in each
     ("SUMO's world, τ = 5 s", ("50av", "hdv")),
     ("the paper's world", ("paper-50av", "paper-hdv")),
     ("SUMO's world, τ = 1.5 s", ("50av-tau1.5", "hdv-tau1.5")),
 )
+# the studies of the two worlds' plausibility table and the controllers' figure
+BOTH = ["50av", "hdv", "paper-50av", "paper-hdv"]
 MAIN_COLS = ["waiting [s]", "delay [s]", "queue [veh]", "throughput [veh/h]",
              "blocked arrivals", "AV u2 CZ", "HDV u2 CZ", "AV u2", "HDV u2", "AV fuel [g]",
              "HDV fuel [g]", "AV CO2 [g]", "HDV CO2 [g]"]
@@ -614,46 +336,42 @@ def _step_sensitivity(runs: pd.DataFrame, scenarios: dict) -> str:
                       "waiting 50 % AV [s]", "waiting 100 % HDV [s]", "collisions"], rows)
 
 
-def write_report(out: Path, proto, studies, scenarios, pipeline: dict | None,
-                 av_cells=()) -> None:
-    """REPORT.md, results.csv, claims.json and the figures under ``out``; ``pipeline``: what
-    the pipeline just did (jobs run and reused, wall seconds), None for --report-only;
-    ``av_cells``: the "AVs in real queues" grid (experiments/avs_report.py), if any."""
-    from avs_report import section
+TRAIN_HEADER = ["scenario", "simulated h", "episodes", "episode [blocks]", "wall [min]",
+                "states visited", "waiting first → last 10 % [s]", "reward first → last 10 %"]
 
-    out = Path(out)
-    runs = load_runs(out, proto, studies)
-    atomic_write(out / "results.csv", runs.drop(columns=["dir"]).to_csv(
-        index=False, float_format="%.6g"))
-    trained = [s.name for s in studies if s.train]
-    logs = {n: pd.read_csv(out / "runs" / "train" / n / "training.csv") for n in trained}
-    tsum = {n: json.loads((out / "runs" / "train" / n / "summary.json").read_text())
-            for n in trained}
-    block_s = scenarios["50av"].timing.block
-    figs = learning_figures({n: logs[n] for n in ("50av", "hdv")}, out, block_s=block_s)
-    figs_paper = learning_figures({n: logs[n] for n in ("paper-50av", "paper-hdv")}, out,
-                                  "_paper", block_s=block_s)
-    figs_tau = learning_figures({n: logs[n] for n in ("50av-tau1.5", "hdv-tau1.5")}, out,
-                                "_tau1.5", block_s=block_s)
-    both = ["50av", "hdv", "paper-50av", "paper-hdv"]
-    controller_figure(runs[runs["study"].isin(both)], both, out)
-    claim_sets, claim_stats, tables_i = {}, {}, {}
-    for label, base in WORLDS:
-        claim_sets[label], claim_stats[label] = claims(runs, logs, base, label)
-        tables_i[label] = table_i(runs, base)
-    t1_trip, _ = table_i(runs, ("50av", "hdv"), "u2_integral")
-    t1_trip_paper, _ = table_i(runs, ("paper-50av", "paper-hdv"), "u2_integral")
-    sc, psc = scenarios["50av"], scenarios["paper-50av"]
-    c5 = claim_stats[WORLDS[0][0]]
-    c15 = claim_stats[WORLDS[2][0]]
-    glosa_cols = ["waiting [s]", "throughput [veh/h]", "AV u2 CZ", "HDV u2 CZ", "AV fuel [g]",
-                  "HDV fuel [g]", "AV CO2 [g]"]
-    glosa_runs = runs[runs["study"].isin(["50av", "50av-glosa"])
-                      & (runs["controller"] == "qlearning")]
+
+def proto_line(proto) -> str:
+    budget = "each scenario's training budget" if proto.train_blocks is None else \
+        f"{proto.train_blocks} training blocks"
+    return f"{budget}, {len(proto.eval_seeds)} evaluation seeds of {proto.duration:.0f} s"
+
+
+# --- the sections of REPORT.md -------------------------------------------------------------
+@dataclass(frozen=True)
+class Context:
+    """What the sections are written from: the runs and trainings read, the claims decided,
+    the figures drawn; ``pipeline`` and ``av_cells`` as :func:`write_report` takes them."""
+
+    out: Path
+    proto: Any
+    runs: pd.DataFrame
+    scenarios: dict[str, Scenario]
+    pipeline: dict | None
+    tsum: dict
+    claim_sets: dict
+    claim_stats: dict
+    tables_i: dict
+    figs_paper: list[str]
+    figs_tau: list[str]
+    av_cells: Any = ()
+
+
+def _intro(c: Context) -> str:
+    """The title, the pipeline and the protocol."""
+    out, proto, pipeline, runs = c.out, c.proto, c.pipeline, c.runs
+    sc = c.scenarios["50av"]
     eval_wall = runs["wall [s]"].sum()
-    tau15 = scenarios["50av-tau1.5"]
-    table_i_text = "\n\n".join(f"{label}:\n\n{tables_i[label][0]}" for label, _ in WORLDS)
-    md = f"""# avsignal: the paper's results, regenerated in two worlds
+    return f"""# avsignal: the paper's results, regenerated in two worlds
 
 Generated by `make paper` (`experiments/paper.py`, report built by `experiments/report.py`)
 from the run directories under `runs/` (not committed: `make paper` rebuilds them). Every
@@ -668,15 +386,23 @@ intersection each. The 50av and hdv runs of one seed share arrival times and ent
 only the vehicle types differ. Scenario files: `experiments/paper/*.toml`; everything else is
 the package default (README "Choices"). Paper values: τ = {sc.driver.tau} s,
 N_max = {sc.demand.n_max}, d_a = {sc.timing.delay_blocks}, T_RL = {sc.timing.block} s,
-450 veh/h per lane.
+{_g(sc.demand.rate)} veh/h per lane.
 
-## Two worlds
+"""
+
+
+def _two_worlds(c: Context) -> str:
+    """The two driver models, what each serves and how physical it drives."""
+    runs, sc, psc = c.runs, c.scenarios["50av"], c.scenarios["paper-50av"]
+    both = BOTH
+    s0, tau, rate = _g(sc.driver.min_gap), _g(sc.driver.tau), _g(sc.demand.rate)
+    return f"""## Two worlds
 
 Every claim is decided twice, because the paper's human driver is not SUMO's:
 
 - **SUMO's world** (`driver.model = "sumo"`, scenarios `50av`, `hdv`): SUMO's IDM
-  (s0 = 2 m, T = 5 s) sees its leader far ahead, brakes for a red light with SUMO's junction
-  model and is inserted only where its own gap is safe. At 450 veh/h per lane the junction
+  (s0 = {s0} m, T = {tau} s) sees its leader far ahead, brakes for a red light with SUMO's junction
+  model and is inserted only where its own gap is safe. At {rate} veh/h per lane the junction
   is **oversaturated**: N_max binds and SUMO's insertion queue grows.
 - **The paper's world** (`driver.model = "paper"`, scenarios `paper-50av`, `paper-hdv`): the
   loop commands every vehicle's speed each step (SUMO speed mode 0) from the paper's
@@ -699,11 +425,26 @@ In the paper's world a vehicle that first senses a standing obstacle 5 m ahead a
 stops within one 0.1 s step (130 m/s²): that is the paper's model, physically impossible,
 and it is what makes its HDVs' integral of u² large (each such stop adds v² / T_S).
 
-## Claims of the paper
+"""
+
+
+def _claims(c: Context) -> str:
+    """The claims of the paper, one verdict per world."""
+    claim_sets = c.claim_sets
+    return f"""## Claims of the paper
 
 {claims_table(claim_sets)}
 
-## Table I: integral of u² per vehicle (Q-learning policy, pooled seeds)
+"""
+
+
+def _table_i(c: Context) -> str:
+    """Table I in each world, over the trip, and the step sensitivity."""
+    runs, scenarios, tables_i = c.runs, c.scenarios, c.tables_i
+    table_i_text = "\n\n".join(f"{label}:\n\n{tables_i[label][0]}" for label, _ in WORLDS)
+    t1_trip, _ = table_i(runs, ("50av", "hdv"), "u2_integral")
+    t1_trip_paper, _ = table_i(runs, ("paper-50av", "paper-hdv"), "u2_integral")
+    return f"""## Table I: integral of u² per vehicle (Q-learning policy, pooled seeds)
 
 Over the **control zone** (insertion to the stop line, for every vehicle that crossed it):
 the domain of the paper's P1 / P2, whose cost ½∫u² runs from t_k to t_cross, after which
@@ -733,7 +474,13 @@ is the coarsest step measured clean. Of Table I, only the all-HDV mean is matche
 
 {_step_sensitivity(runs, scenarios)}
 
-## Training (Fig. 2, Fig. 3)
+"""
+
+
+def _training(c: Context) -> str:
+    """The trainings and the learning curves (Fig. 2, Fig. 3)."""
+    tsum, figs_paper, figs_tau = c.tsum, c.figs_paper, c.figs_tau
+    return f"""## Training (Fig. 2, Fig. 3)
 
 {_md_table(TRAIN_HEADER, _train_rows(tsum))}
 
@@ -760,7 +507,13 @@ more telling curve.
 
 τ = 1.5 s: [waiting]({figs_tau[0]}), [queues]({figs_tau[1]}), [reward]({figs_tau[2]}).
 
-## All controllers, both scenarios, both worlds (Table 2)
+"""
+
+
+def _controllers(c: Context) -> str:
+    """Every controller in both scenarios and both worlds (Table 2)."""
+    runs = c.runs
+    return f"""## All controllers, both scenarios, both worlds (Table 2)
 
 waiting = mean waiting time (Eq. 2, vehicles still inside counted with their wait so far);
 delay = the same from the scheduled arrival (the wait before insertion included, never
@@ -782,7 +535,18 @@ The paper's world:
 
 ![controllers](controllers.png)
 
-## Does the trained policy beat fixed time?
+"""
+
+
+# the studies of "Does the trained policy beat fixed time?", in the report's order
+VERSUS_STUDIES = ("paper-50av", "paper-hdv", "paper-50av-asym", "50av", "hdv", "50av-tau1.5",
+                  "hdv-tau1.5", "50av-asym")
+
+
+def _beats_fixed_section(c: Context) -> str:
+    """The trained policy against fixed time seed by seed, and against every baseline."""
+    runs = c.runs
+    return f"""## Does the trained policy beat fixed time?
 
 Seed by seed, all vehicles counted (those still inside with their wait so far). Why
 alternation is hard to beat here: with 15 s blocks the shortest cycle is 30 s (each pair
@@ -800,17 +564,21 @@ longer cycle. The switch share says how far the greedy policy is from alternatio
 {per_seed_table(runs, "50av")}
 
 Controllers that wait less than fixed-time alternation (paired t-test, p < {ALPHA}):
-""" + "\n".join(f"- {st}: {_beats_fixed(runs, st)}" for st in
-                ("paper-50av", "paper-hdv", "paper-50av-asym", "50av", "hdv", "50av-tau1.5",
-                 "hdv-tau1.5", "50av-asym")) + """
+""" + "\n".join(f"- {st}: {_beats_fixed(runs, st)}" for st in VERSUS_STUDIES) + """
 
 Mean waiting time of the greedy policy against each baseline on the same seeds:
 
-""" + "\n".join(f"- {_versus_line(runs, st)}" for st in
-                ("paper-50av", "paper-hdv", "paper-50av-asym", "50av", "hdv", "50av-tau1.5",
-                 "hdv-tau1.5", "50av-asym")) + f"""
+""" + "\n".join(f"- {_versus_line(runs, st)}" for st in VERSUS_STUDIES) + "\n\n"
 
-## GLOSA against the paper's planner (SUMO's world, 50av, the same policy and seeds)
+
+def _glosa(c: Context) -> str:
+    """SUMO's GLOSA device against the paper's planner."""
+    runs, sc = c.runs, c.scenarios["50av"]
+    glosa_cols = ["waiting [s]", "throughput [veh/h]", "AV u2 CZ", "HDV u2 CZ",
+                  "AV fuel [g]", "HDV fuel [g]", "AV CO2 [g]"]
+    glosa_runs = runs[runs["study"].isin(["50av", "50av-glosa"])
+                      & (runs["controller"] == "qlearning")]
+    return f"""## GLOSA against the paper's planner (SUMO's world, 50av, the same policy and seeds)
 
 SUMO's GLOSA device reads the program the controller installs every block (the committed
 plan of blocks k .. k + d_a with real switch times, red beyond), with range
@@ -818,7 +586,13 @@ plan of blocks k .. k + d_a with real switch times, red beyond), with range
 
 {results_table(glosa_runs, ["50av", "50av-glosa"], glosa_cols)}
 
-## The planner in the loop (Q-learning runs)
+"""
+
+
+def _planner(c: Context) -> str:
+    """The planner in the loop: the AVs that kept their plan."""
+    runs = c.runs
+    return f"""## The planner in the loop (Q-learning runs)
 
 In SUMO's world the AVs spend {_ratio(runs, "50av")} the HDVs' mean u² over the control
 zone; in the paper's world {_ratio(runs, "paper-50av")}. An AV keeps its plan only while
@@ -831,7 +605,14 @@ of planning AVs that kept their plan to the line:
                ["paper-50av", "50av", "50av-tau1.5", "50av-asym"],
                ["AVs planned", "AVs kept plan [%]", "plans expired", "AV u2 CZ", "HDV u2 CZ"])}
 
-## Sensitivity: τ = 1.5 s (SUMO's world)
+"""
+
+
+def _sensitivity(c: Context) -> str:
+    """The sensitivity to tau = 1.5 s."""
+    runs, tau15 = c.runs, c.scenarios["50av-tau1.5"]
+    c5, c15 = c.claim_stats[WORLDS[0][0]], c.claim_stats[WORLDS[2][0]]
+    return f"""## Sensitivity: τ = 1.5 s (SUMO's world)
 
 Under Q-learning N_max binds at {100 * c5['n_max_share']['50av']:.0f} % of the 50av blocks at
 τ = 5 s and at {100 * c15['n_max_share']['50av-tau1.5']:.0f} % at τ = {tau15.driver.tau} s; where
@@ -839,7 +620,13 @@ it binds, queues are held by the cap rather than by the controller.
 
 {results_table(runs, ["50av-tau1.5", "hdv-tau1.5"], MAIN_COLS)}
 
-## Asymmetric demand (beyond the paper, both worlds)
+"""
+
+
+def _asymmetric(c: Context) -> str:
+    """Asymmetric demand, both worlds."""
+    runs = c.runs
+    return f"""## Asymmetric demand (beyond the paper, both worlds)
 
 `50av-asym` and `paper-50av-asym` have lanes 1 and 3 at 450 veh/h and lanes 2 and 4 at
 135 veh/h, where alternating every block wastes green; the agent is the same, with the
@@ -847,40 +634,56 @@ same budget:
 
 {results_table(runs, ["50av-asym", "paper-50av-asym"], MAIN_COLS)}
 
-{section(out, runs, av_cells, scenarios, proto) if av_cells else ""}\
-## Deviations from the paper and choices where it is silent
-
-{DEVIATIONS}
 """
-    atomic_write(out / "REPORT.md", md)
-    atomic_write(out / "claims.json", json.dumps(
-        {label: claim_stats[label] for label, _ in WORLDS}, indent=2,
-        default=_json_default) + "\n")
-    _ = figs
 
 
-TRAIN_HEADER = ["scenario", "simulated h", "episodes", "episode [blocks]", "wall [min]",
-                "states visited", "waiting first → last 10 % [s]", "reward first → last 10 %"]
+def _avs_in_real_queues(c: Context) -> str:
+    """The section "AVs in real queues" (experiments.avs_report), if the grid ran."""
+    from experiments.avs_report import section
+
+    return section(c.out, c.runs, c.av_cells, c.scenarios, c.proto) if c.av_cells else ""
 
 
-def proto_line(proto) -> str:
-    budget = "each scenario's training budget" if proto.train_blocks is None else \
-        f"{proto.train_blocks} training blocks"
-    return f"{budget}, {len(proto.eval_seeds)} evaluation seeds of {proto.duration:.0f} s"
+SECTIONS = (_intro, _two_worlds, _claims, _table_i, _training, _controllers,
+            _beats_fixed_section, _glosa, _planner, _sensitivity, _asymmetric,
+            _avs_in_real_queues)
 
 
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.bool_):
-        return bool(o)
-    raise TypeError(type(o))
+def markdown(c: Context) -> str:
+    """REPORT.md: the sections in order, then the deviations from the paper."""
+    return ("".join(section(c) for section in SECTIONS)
+            + "## Deviations from the paper and choices where it is silent\n\n"
+            + deviations(c.scenarios["50av"], c.scenarios["paper-50av"]) + "\n")
 
 
-DEVIATIONS = """\
-- **Simulator.** SUMO 1.28 (microscopic, 0.1 s semi-implicit Euler steps: a vehicle moves
+def _g(x: float) -> str:
+    """A configured number as the text writes it (2.0 -> 2, 0.05 -> 0.05)."""
+    return f"{x:g}"
+
+
+def _e(x: float) -> str:
+    """A large configured weight in short exponent form (1e4)."""
+    return f"{x:.0e}".replace("e+0", "e").replace("e+", "e")
+
+
+def deviations(sc: Scenario, psc: Scenario) -> str:
+    """The deviations from the paper and the choices where it is silent; their numbers are
+    the configuration's: ``sc`` the SUMO world's scenario (50av), ``psc`` the paper world's
+    (paper-50av)."""
+    d, t, q, p, a, pd_ = sc.driver, sc.timing, sc.qlearning, sc.planner, sc.avs, psc.driver
+    s0, delta, umax, umin = _g(d.min_gap), _g(d.delta), _g(d.accel), _g(d.decel)
+    tau = _g(pd_.tau)  # the paper's world's T
+    rest = f"{math.sqrt(pd_.min_gap ** 2 - pd_.epsilon ** 2):.1f}"  # its queues' gap [m]
+    ts, amber, d_a = _g(t.step), _g(t.amber), t.delay_blocks
+    nmax, v0, v1 = sc.demand.n_max, _g(sc.demand.entry_speed_min), _g(sc.demand.entry_speed_max)
+    alpha, gamma, eps0, eps1 = _g(q.alpha), _g(q.gamma), _g(q.epsilon_start), _g(q.epsilon_end)
+    decay, edges = _g(q.epsilon_decay), tuple(q.count_edges)
+    kv, k1, k2, kt = _e(p.k_vmax), _g(p.k1_tcross), _g(p.k2_tcross), _g(p.k_tstop)
+    gm, em, dfol = _g(a.green_margin), _g(a.end_margin), _g(a.d_follow)
+    return f"""\
+- **Simulator.** SUMO 1.28 (microscopic, {ts} s semi-implicit Euler steps: a vehicle moves
   by its new speed) instead of the authors' MATLAB simulator, in two worlds:
-  - *SUMO's world*: HDVs use SUMO's IDM (s0 = 2 m, T = τ, δ = 4), which has no
+  - *SUMO's world*: HDVs use SUMO's IDM (s0 = {s0} m, T = τ, δ = {delta}), which has no
     ε-regularised gap, senses its leader far ahead and brakes for lights with its own
     junction model; SUMO's safe-speed and insertion checks apply to every vehicle.
   - *The paper's world*: the loop computes every vehicle's acceleration from the paper's
@@ -888,11 +691,11 @@ DEVIATIONS = """\
     speed mode 0. Choices there: when the leader and a red line are both sensed the nearer
     one governs (the larger gap term); the amber rule is decided once, at the amber's onset
     (a vehicle that comes within d_follow during the amber treats it as red); the dynamic
-    part of s* is clipped at 0 as in Treiber's IDM (it never binds at T = 5 s); Δv has the
+    part of s* is clipped at 0 as in Treiber's IDM (it never binds at T = {tau} s); Δv has the
     paper's printed sign (v_leader − v_i; Treiber's sign is measured above); insertion
     checks only overlap (`--insertion-checks collision`), as the paper inserts at p = 0 with
     the sampled speed; a collision is a physical overlap (`--collision.mingap-factor 0`),
-    since the paper's queues rest at sqrt(s0² − ε²) = 1.2 m, closer than s0. Two rules
+    since the paper's queues rest at sqrt(s0² − ε²) = {rest} m, closer than s0. Two rules
     not in the paper: a vehicle does not enter the box while a vehicle of the crossing pair
     is still in it (`driver.box_yield`; felt like a red line within d_follow, planned AVs
     included): the paper's point vehicles clear the box within the amber, SUMO's let go
@@ -900,23 +703,23 @@ DEVIATIONS = """\
     (1 collision in 25 Q-learning hours); its vehicle-steps are counted above. And the
     drivers see the light as the last step left it (SUMO switches a light at the start of
     a step, so a change is seen 0.1 s late).
-  - u_max / u_min (not given) are SUMO's passenger defaults 2.6 / 4.5 m/s² in both (with
+  - u_max / u_min (not given) are SUMO's passenger defaults {umax} / {umin} m/s² in both (with
     1.0 / 1.5 SUMO's IDM braked at emergencyDecel at amber onsets).
 - **u² integral.** Σ a² T_S over SUMO's realised accelerations, over the control zone
   (Table I and the energy claims, the domain of P1 / P2) and over the whole trip (CZ, box
   and exit zone). In SUMO's world accelerations are bounded, so HDV values are far below
   the paper's; in the paper's world a stop within one step adds v² / T_S, which is how the
   paper's HDVs reach their Table I values.
-- **Step T_S = 0.1 s; amber** at the start of a block whose pair changes (T_alert = 3 s).
-- **N_max.** SUMO's `--max-num-vehicles 100`: arrivals wait in SUMO's insertion queue and
+- **Step T_S = {ts} s; amber** at the start of a block whose pair changes (T_alert = {amber} s).
+- **N_max.** SUMO's `--max-num-vehicles {nmax}`: arrivals wait in SUMO's insertion queue and
   enter in order when a place frees; their wait is reported apart (depart delay) and the
   waiting time of Eq. 2 starts at insertion. "blocked arrivals" counts them.
-- **Entry.** Speed uniform in [9, 11] m/s; the entry acceleration (uniform [0, 0.5] m/s²)
+- **Entry.** Speed uniform in [{v0}, {v1}] m/s; the entry acceleration (uniform [0, 0.5] m/s²)
   is not imposed: the driver model sets it from the first step.
-- **Q-learning.** α = 0.1 (a common tabular rate; 0.05 with slower exploration did worse),
-  γ = 0.9 (a horizon of ~10 blocks, well past the 2-block delay; 0.5 at τ = 5 s and 0.99
-  at τ = 1.5 s did worse), ε from 1 to 0.05 with a 1000-block time constant (most of the
-  budget near-greedy), counts binned at edges (0, 3, 8, 15, 25, 40) (fine where one
+- **Q-learning.** α = {alpha} (a common tabular rate; 0.05 with slower exploration did worse),
+  γ = {gamma} (a horizon of ~10 blocks, well past the {d_a}-block delay; 0.5 at τ = 5 s and 0.99
+  at τ = 1.5 s did worse), ε from {eps0} to {eps1} with a {decay}-block time constant (most of the
+  budget near-greedy), counts binned at edges {edges} (fine where one
   vehicle changes the choice, coarse near the CZ's jam capacity of ~57; (0, 15) and (0,
   10, 20) did worse); training in episodes of 240 blocks (1 simulated hour, the evaluation
   horizon) from an empty intersection instead of the paper's single infinite-horizon run:
@@ -925,14 +728,14 @@ DEVIATIONS = """\
   infinite run is `training.episode_blocks = 0`). The same settings in both worlds.
 - **Planner.** P1/P2 as quadratic programs in CasADi (daqp), solved with hard constraints
   where feasible and penalty-relaxed (exact L1 penalties, weights K) only where not
-  (K_vmax = K_vmin = 1e4, K1 = 2, K2 = 10, k_tstop = 1: exact penalties, so they only
+  (K_vmax = K_vmin = {kv}, K1 = {k1}, K2 = {k2}, k_tstop = {kt}: exact penalties, so they only
   shape the fallbacks; reasons in `PlannerConfig`); t_cross = clip(D / v0, window), the
-  optimum of the paper's free t_cross in closed form; plans start 0.5 s after the green and
-  end 3 s before the block's end. In SUMO's world a planned AV's speed is commanded in
+  optimum of the paper's free t_cross in closed form; plans start {gm} s after the green and
+  end {em} s before the block's end. In SUMO's world a planned AV's speed is commanded in
   speed mode 7 and past the line it regains v_max through SUMO's IDM; in the paper's world
   in speed mode 0, and past the line it takes v_max in one step (the paper's constant
   maximum speed, outside the control-zone integral). An AV that closes within
-  d_follow = 5 m, or whose plan expires behind slower traffic, follows the world's IDM.
+  d_follow = {dfol} m, or whose plan expires behind slower traffic, follows the world's IDM.
 - **Mode** of a continuous sample: centre of the fullest Freedman-Diaconis bin of
   log10(x), `min` beside it.
 - **Baselines** (not in the paper): fixed alternation every block, max-pressure on the CZ
