@@ -55,6 +55,7 @@ METRICS = {
 }
 PAIRED = ("waiting [s]", "total delay [s]")
 BLOCK = scenario("50av").timing.block  # [s] T_RL of every scenario here
+DEFAULT_BLOCKS = 9600  # [blocks] the default training budget: 40 simulated hours
 
 
 @dataclass(frozen=True)
@@ -63,7 +64,7 @@ class Plan:
 
     out: Path
     agent: str = "dqn"
-    blocks: int = 9600  # [blocks] training budget (40 simulated hours)
+    blocks: int = DEFAULT_BLOCKS  # [blocks] training budget
     scenarios: tuple[str, ...] = SCENARIOS
     # the scenarios whose agent is also trained at the other d_a of ABLATION
     ablate: tuple[str, ...] = ("asym",)
@@ -85,7 +86,7 @@ class Plan:
                             "episode_blocks": self.episode_blocks,
                             "checkpoint_every": self.episode_blocks}
         data["timing"] = {"delay_blocks": d_a}
-        data["name"] = f"{name}-{self.agent}-da{d_a}"
+        data["name"] = self.label(name, d_a)
         if self.episode_blocks < 240:  # quick runs: PPO's rollout within an episode
             data["deep"] = {**data["deep"], "ppo_n_steps": self.episode_blocks,
                             "batch_size": self.episode_blocks}
@@ -95,11 +96,17 @@ class Plan:
         sc = scenario(name)
         return replace(sc, timing=replace(sc.timing, delay_blocks=d_a))
 
+    def label(self, name: str, d_a: int) -> str:
+        """The training's name: ``asym-dqn-da2``, with the budget when not the default
+        (``asym-dqn-da2-80h``), so that trainings of two budgets can sit side by side."""
+        hours = "" if self.blocks == DEFAULT_BLOCKS else f"-{self.blocks * BLOCK / 3600:g}h"
+        return f"{name}-{self.agent}-da{d_a}{hours}"
+
     def search_dir(self, name: str) -> Path:
         return self.out / "runs" / "search" / name
 
     def train_dir(self, name: str, d_a: int) -> Path:
-        return self.out / "runs" / "train" / f"{name}-{self.agent}-da{d_a}"
+        return self.out / "runs" / "train" / self.label(name, d_a)
 
     def eval_dir(self, name: str, d_a: int, controller: str, seed: int) -> Path:
         return self.out / "runs" / "eval" / f"{name}-da{d_a}" / controller / f"seed{seed}"
@@ -259,7 +266,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--agent", choices=["dqn", "ppo"], default="dqn")
-    p.add_argument("--blocks", type=int, default=9600, help="[blocks] training budget")
+    p.add_argument("--blocks", type=int, default=DEFAULT_BLOCKS,
+                   help="[blocks] training budget")
     p.add_argument("--ablate", nargs="*", default=["asym"],
                    help="scenarios whose agent is also trained at d_a = 0 and 1")
     p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
