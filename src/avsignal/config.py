@@ -1074,6 +1074,15 @@ def scenario_from_dict(data: dict[str, Any], base: Scenario | None = None) -> Sc
     return _build(Scenario, data, "", base)
 
 
+def stored_scenario(data: Any, where: str) -> Scenario:
+    """The scenario a policy or checkpoint file stored (its ``scenario`` table, today's
+    defaults for fields it predates); a ConfigError naming the file and the field."""
+    try:
+        return scenario_from_dict(data, base=Scenario())
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: scenario.{exc}") from None
+
+
 MAX_TOML_BYTES = 1 << 20  # [bytes] a scenario file is a few hundred bytes; 1 MiB is plenty
 
 

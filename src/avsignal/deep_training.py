@@ -30,7 +30,14 @@ import numpy as np
 import pandas as pd
 
 import avsignal
-from avsignal.config import Agent, ConfigError, RewardKind, Scenario, scenario_from_dict, short
+from avsignal.config import (
+    Agent,
+    ConfigError,
+    RewardKind,
+    Scenario,
+    short,
+    stored_scenario,
+)
 from avsignal.controllers.deep import DEEP_POLICY_SCHEMA, DEEP_POLICY_VERSION, MAX_JSON_BYTES
 from avsignal.deep import (
     OPTIMIZER_MEMBER,
@@ -216,10 +223,7 @@ def _load_checkpoint(out: Path, sc: Scenario, seed: int) -> tuple[Path, dict]:
             data.get("schema_version") != DEEP_VERSION:
         raise ConfigError(f"{where}: must be an avsignal deep-agent checkpoint, version "
                           f"{DEEP_VERSION}")
-    try:
-        made = scenario_from_dict(data.get("scenario"), base=Scenario())
-    except ConfigError as exc:
-        raise ConfigError(f"{where}: scenario.{exc}") from None
+    made = stored_scenario(data.get("scenario"), where)
     block = data.get("block")
     # the budget may grow on resume, as the tabular agent's; nothing else may
     grown = replace(made, training=replace(made.training, blocks=sc.training.blocks))

@@ -33,7 +33,7 @@ from avsignal.config import (
     Scenario,
     check_seed,
     run_blocks,
-    scenario_from_dict,
+    stored_scenario,
 )
 from avsignal.controllers.qlearning import (
     MAX_POLICY_BYTES,
@@ -108,10 +108,7 @@ def _load_checkpoint(run_dir: Path, sc: Scenario, seed: int):
             data["schema_version"] != CHECKPOINT_VERSION:
         raise ConfigError(f"{where}: must be an avsignal checkpoint, version "
                           f"{CHECKPOINT_VERSION}")
-    try:
-        made = scenario_from_dict(data.get("scenario"), base=Scenario())
-    except ConfigError as exc:
-        raise ConfigError(f"{where}: scenario.{exc}") from None
+    made = stored_scenario(data.get("scenario"), where)
     # the budget may grow on resume (an infinite-horizon run goes on); nothing else may
     same = replace(made, training=replace(made.training, blocks=sc.training.blocks)) == sc
     block = data.get("block")

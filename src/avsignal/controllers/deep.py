@@ -6,7 +6,14 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, ClassVar
 
-from avsignal.config import Agent, ConfigError, Pair, Scenario, scenario_from_dict, short
+from avsignal.config import (
+    Agent,
+    ConfigError,
+    Pair,
+    Scenario,
+    short,
+    stored_scenario,
+)
 from avsignal.controllers.qlearning import check_training_info
 from avsignal.files import read_json
 from avsignal.protocol import ACTIONS, Observation
@@ -35,10 +42,7 @@ def load_deep_policy(path: str | Path, agent: Agent | None = None):
     if data.get("schema_version") != DEEP_POLICY_VERSION:
         raise ConfigError(f"{where}: schema_version={short(data.get('schema_version'))}: "
                           f"must be {DEEP_POLICY_VERSION}")
-    try:
-        sc = scenario_from_dict(data.get("scenario"), base=Scenario())
-    except ConfigError as exc:
-        raise ConfigError(f"{where}: scenario.{exc}") from None
+    sc = stored_scenario(data.get("scenario"), where)
     if data.get("agent") != sc.training.agent.value or sc.training.agent is Agent.QLEARNING:
         raise ConfigError(f"{where}: agent={short(data.get('agent'))}: must be dqn or ppo, "
                           "as its scenario's training.agent")

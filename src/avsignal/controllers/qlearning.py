@@ -26,8 +26,8 @@ from avsignal.config import (
     Pair,
     QLearning,
     Scenario,
-    scenario_from_dict,
     short,
+    stored_scenario,
 )
 from avsignal.files import atomic_write, read_json
 from avsignal.protocol import ACTIONS, Observation, action_of
@@ -226,10 +226,7 @@ def load_policy(path: str | Path) -> Policy:
                if k not in data]
     if missing:
         raise ConfigError(f"{where}: must hold {missing[0]!r}")
-    try:
-        sc = scenario_from_dict(data["scenario"], base=Scenario())
-    except ConfigError as exc:
-        raise ConfigError(f"{where}: scenario.{exc}") from None
+    sc = stored_scenario(data["scenario"], where)
     disc = data["discretisation"]
     edges = disc.get("count_edges") if isinstance(disc, dict) else None
     d = data["delay_blocks"]
