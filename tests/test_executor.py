@@ -12,17 +12,6 @@ from avsignal.executor import Task, check_address, check_jobs, one_line, run_tas
 from avsignal.sweep import eval_task
 
 
-@pytest.fixture(scope="module")
-def ray_local():
-    import ray
-
-    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
-        yield ray
-    finally:
-        ray.shutdown()
-
-
 def test_a_failed_task_is_one_line_and_stops_nothing(ray_local):
     seen = []
     tasks = [Task("ok", math.sqrt, (4.0,)), Task("bad", math.sqrt, (-1.0,)),

@@ -38,15 +38,6 @@ checkpoint_every = 8
 """
 
 
-@pytest.fixture(scope="module")
-def ray_local():
-    import ray
-
-    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
-        yield ray
-    finally:
-        ray.shutdown()
 
 
 def _file(tmp_path, text, name="tiny"):

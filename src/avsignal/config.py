@@ -1086,21 +1086,27 @@ def stored_scenario(data: Any, where: str) -> Scenario:
 MAX_TOML_BYTES = 1 << 20  # [bytes] a scenario file is a few hundred bytes; 1 MiB is plenty
 
 
+def read_toml(path: Path, where: str) -> dict[str, Any]:
+    """The tables of a TOML file of at most MAX_TOML_BYTES; a one-line ConfigError naming
+    ``where`` and the file otherwise."""
+    from avsignal.files import read_limited
+
+    raw = read_limited(path, where, MAX_TOML_BYTES, "a readable TOML file")
+    try:
+        return tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        why = str(exc).splitlines()[0].split("; use sys.")[0][:160]
+        _fail(where, str(path), f"valid TOML ({why})")
+
+
 def load_toml(path: str | Path) -> Scenario:
     """A scenario from a TOML file whose tables mirror the dataclasses above.
 
     Unless the file sets ``name``, the scenario is named after the file (``tau1.5.toml``
     -> ``tau1.5``), so that a modified scenario is never reported as the base one.
     """
-    from avsignal.files import read_limited
-
     path = Path(path)
-    raw = read_limited(path, "--config", MAX_TOML_BYTES, "a readable TOML file")
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError, ValueError, RecursionError) as exc:
-        why = str(exc).splitlines()[0].split("; use sys.")[0][:160]
-        _fail("--config", str(path), f"valid TOML ({why})")
+    data = read_toml(path, "--config")
     if "name" not in data and not NAME_PATTERN.fullmatch(path.stem):
         _fail("name", path.stem, f"{NAME_RULE}; it is the file's name unless the file sets "
               "name = \"...\"")

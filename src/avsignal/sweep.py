@@ -55,19 +55,18 @@ import json
 import math
 import re
 import time
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from avsignal.config import (
-    MAX_TOML_BYTES,
     NAME_PATTERN,
     NAME_RULE,
     ConfigError,
     Scenario,
     check_seed,
+    read_toml,
     run_blocks,
     scenario,
     scenario_from_dict,
@@ -371,16 +370,8 @@ def _agents(data: Any, learned: list[str], grid_keys: list[str], base: Scenario
 
 def load_sweep(path: str | Path) -> Sweep:
     """A :class:`Sweep` from a TOML file (its name: the file's stem unless it sets one)."""
-    from avsignal.files import read_limited
-
     path = Path(path)
-    raw = read_limited(path, "sweep", MAX_TOML_BYTES, "a readable TOML file")
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError, ValueError, RecursionError) as exc:
-        why = str(exc).splitlines()[0].split("; use sys.")[0][:160]
-        _fail("sweep", str(path), f"valid TOML ({why})")
-    return sweep_from_dict(data, path.stem)
+    return sweep_from_dict(read_toml(path, "sweep"), path.stem)
 
 
 # --- where things go ---------------------------------------------------------------------
