@@ -101,6 +101,8 @@ BAD_TOML = {  # file -> (content, message)
                                       "directory (cannot create files in '/proc'"),
     (["--out", "/proc/a/b"], "--out='/proc/a/b': must be in a writable directory"),
     (["--out", "/proc", "--overwrite"], "--out='/proc': must not be a mount point"),
+    (["--out", "{tmp}/a=0,b=1"], "--out='{tmp}/a=0,b=1': must hold no ',' (SUMO reads a "
+                                 "comma in a file name as a list of files)"),
     (["--duration", "1e12"], "--duration=1000000000000.0: must be at most 604800 s"),
     (["--duration", "1e400"], "--duration=inf: must be a whole positive multiple"),
     (["--seed", "99999999999999999999"], "--seed=99999999999999999999: must be an integer"),

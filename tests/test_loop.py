@@ -409,3 +409,10 @@ def test_a_misspelt_reward_kind_is_one_line_naming_field_value_and_choices(tmp_p
     # an old configuration (no kind) reads back as the paper's
     assert scenario_from_dict({"reward": {"weights": [1, 1, 1, 1]}}).reward.kind is (
         RewardKind.PAPER)
+
+
+def test_a_work_dir_with_a_comma_is_refused_before_sumo_starts(tmp_path):
+    # SUMO would read tripinfo '.../a=0,b=1/tripinfo.xml' as two files and fail to start
+    with pytest.raises(ConfigError, match=r"work_dir='.*a=0,b=1': must hold no ','"):
+        ControlLoop(scenario("50av"), 1, 15.0, tmp_path / "a=0,b=1")
+    assert not (tmp_path / "a=0,b=1").exists()

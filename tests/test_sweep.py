@@ -143,6 +143,43 @@ def test_a_sweep_trains_and_evaluates_dqn_and_reuses_its_training(ray_local, tmp
     assert _stamps(out) == stamps
 
 
+# 3 cells that differ in the evaluation world only: one training, judged in each
+EVAL_ONLY = 'eval_only = ["avs.v2i_loss"]\n' + TINY.replace(
+    '"timing.delay_blocks" = [0, 2]', '"avs.v2i_loss" = [0.0, 0.5]\n"avs.v2i_latency" = [0.0, 1.0]')
+
+
+def test_eval_only_keys_share_one_training_across_the_cells_it_is_judged_in(ray_local,
+                                                                            tmp_path):
+    sweep = load_sweep(_file(tmp_path, EVAL_ONLY, "lossy"))
+    assert sweep.eval_only == ("avs.v2i_loss",)
+    homes = {c.label: c.trains_in for c in sweep.cells}
+    assert homes == {"v2i_loss=0+v2i_latency=0": "v2i_loss=0+v2i_latency=0",
+                     "v2i_loss=0+v2i_latency=1": "v2i_loss=0+v2i_latency=1",
+                     "v2i_loss=0.5+v2i_latency=0": "v2i_loss=0+v2i_latency=0",
+                     "v2i_loss=0.5+v2i_latency=1": "v2i_loss=0+v2i_latency=1"}
+    lossy = sweep.cells[2]
+    assert lossy.scenario.avs.v2i_loss == 0.5 and lossy.trained("qlearning").avs.v2i_loss == 0
+    assert lossy.trained("qlearning") == sweep.cells[0].trained("qlearning")
+    out = tmp_path / "out"
+    lines = []
+    r = run_sweep(sweep, out, progress=False, log=lines.append)
+    # 2 trainings (one per latency), 4 cells x 2 controllers runs
+    assert (r["ran"], r["failed"], r["rows"]) == (10, 0, 8), r["failures"]
+    assert sum(line.startswith("done: train ") for line in lines) == 2
+    assert not (out / "cells" / "v2i_loss=0.5+v2i_latency=0" / "train").exists()
+    pq = pd.read_parquet(out / "results.parquet")
+    run = pq[(pq["controller"] == "qlearning") & (pq["cell"] == lossy.label)].iloc[0]["run"]
+    cfg = json.loads((out / run / "config.json").read_text())
+    policy = out / "cells" / "v2i_loss=0+v2i_latency=0" / "train" / "seed1" / "policy.json"
+    assert cfg["scenario"]["avs"]["v2i_loss"] == 0.5
+    assert cfg["policy"]["sha256"] == hashlib.sha256(policy.read_bytes()).hexdigest()
+    held = json.loads((out / "sweep.json").read_text())
+    assert held["eval_only"] == ["avs.v2i_loss"]
+    assert held["cells"][2]["trains_in"] == "v2i_loss=0+v2i_latency=0"
+    r2 = run_sweep(load_sweep(_file(tmp_path, EVAL_ONLY, "lossy")), out, progress=False, log=None)
+    assert (r2["ran"], r2["reused"], r2["rows"]) == (0, 10, 8), r2["failures"]
+
+
 def test_a_sweeps_scenario_may_set_reward_and_deep_for_every_agent(tmp_path):
     text = TINY.replace('["qlearning", "fixed"]', '["qlearning", "ppo", "fixed"]').replace(
         "[grid]", '[scenario.reward]\nkind = "count"\n[scenario.deep]\nppo_n_steps = 4\n'
@@ -208,6 +245,11 @@ def test_a_failed_cell_is_reported_and_the_others_complete(ray_local, tmp_path):
     (TINY + '[agents.qlearning]\n"training.agent" = "dqn"\n',
      "agents.qlearning.training.agent='dqn': must be left out"),
     (TINY + "[agents]\nqlearning = 1\n", "agents.qlearning=1: must be a non-empty table"),
+    ('eval_only = ["avs.v2i_loss"]\n' + TINY, "eval_only='avs.v2i_loss': must be one of the "
+     "grid's keys (timing.delay_blocks)"),
+    ('eval_only = ["timing.delay_blocks"]\n' + TINY.replace('["qlearning", "fixed"]',
+                                                               '["fixed"]'), "eval_only=['timing.delay_blocks']: must be left out (no "
+     "learned controller"),
     (TINY.replace('["qlearning", "fixed"]', '["ppo", "fixed"]'),
      "grid cell delay_blocks=0: agents.ppo: training.blocks=8: must be a multiple "
      "of deep.ppo_n_steps (240 blocks)"),

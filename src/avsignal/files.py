@@ -95,7 +95,18 @@ def out_path(value: str | os.PathLike[str], where: str = "--out") -> Path:
     if full == cwd or full in cwd.parents:
         raise ConfigError(f"{where}={quoted(text)}: must not be the current directory or "
                           "one of its parents (a run directory is replaced as a whole)")
+    check_sumo_dir(full, where)
     return path
+
+
+# SUMO reads a comma in a file option as a separator of several files
+NO_COMMA = "must hold no ',' (SUMO reads a comma in a file name as a list of files)"
+
+
+def check_sumo_dir(path: Path, where: str) -> None:
+    """A ConfigError if SUMO could not be given files in ``path`` (resolved)."""
+    if "," in str(path):
+        raise ConfigError(f"{where}={quoted(str(path))}: {NO_COMMA}")
 
 
 # --- bounded input -----------------------------------------------------------------------

@@ -29,7 +29,7 @@ from avsignal.config import (
     check_seed,
     run_blocks,
 )
-from avsignal.files import atomic_write
+from avsignal.files import atomic_write, check_sumo_dir
 from avsignal.fleet import AVReading, Fleet
 from avsignal.follow import FollowPlanner
 from avsignal.paper_driver import AmberRule, PaperIDM, crossing_in_box
@@ -108,6 +108,7 @@ class ControlLoop:
         self.seed = seed
         self.duration = duration
         self.work_dir = Path(work_dir)
+        check_sumo_dir(self.work_dir.resolve(), "work_dir")
         self.gui = gui
         self.sumo_extra = sumo_extra
         self.sim: Sumo | None = None

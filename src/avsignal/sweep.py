@@ -19,6 +19,8 @@
     [agents.dqn]          # optional, per learned controller: what it trains with beyond
     "reward.kind" = "count"  # the cell's scenario (reward, training, deep / qlearning keys)
 
+    eval_only = ["avs.v2i_loss"]  # optional: grid keys of the evaluation world only
+
 validated into a frozen :class:`Sweep` (every cell's scenario built and checked before
 anything runs; an error is one line naming the field, the value and what is allowed).
 
@@ -28,7 +30,11 @@ and ``ppo`` stable-baselines3's (:func:`avsignal.deep_training.train_deep`), eac
 cell's scenario with ``training.agent`` set to it and its ``[agents.NAME]`` overrides (the
 cell's ``training`` budget unless they set one). It then evaluates every controller on
 every held-out seed (:func:`avsignal.runs.simulate`), on the cell's own scenario: the
-overrides change what an agent learns from, not the world it is judged in. All of it runs
+overrides change what an agent learns from, not the world it is judged in. A grid key
+listed in ``eval_only`` changes the evaluation world only: the agents train with the base
+scenario's value of it, and the cells that differ only in such keys share one training
+(in the folder of the cell at the base's values), so one policy is judged across them
+(e.g. a controller trained with ideal V2I, deployed over a lossy one). All of it runs
 on :mod:`avsignal.executor` (Ray: local by default, a cluster with ``address``). A
 training or run already complete under the output folder (same configuration, seed,
 duration, policy file and versions: :func:`avsignal.runs.run_is_complete`) is reused
@@ -38,7 +44,8 @@ task is reported and the others go on; the evaluations of a failed training are 
 Output (``results/sweeps/NAME/`` by default)::
 
     sweep.json                       the resolved sweep (what the folder holds)
-    cells/<cell>/train/seed<N>/      qlearning's training run directory (policy.json, ...)
+    cells/<cell>/train/seed<N>/      qlearning's training run directory (policy.json, ...;
+                                     with eval_only: the cell at the base's values)
     cells/<cell>/train/<agent>-seed<N>/  dqn's or ppo's (policy.json, model.zip, ...)
     cells/<cell>/eval/<controller>/seed<S>/           a run directory
     cells/<cell>/eval/<learned>/train<N>/seed<S>/     the policy of training seed N
@@ -84,19 +91,30 @@ MAX_VALUES = 100  # values of one grid key
 MAX_CELLS = 1000  # cells of one sweep
 MAX_SEEDS = 100  # training or evaluation seeds
 MAX_TASKS = 100_000  # trainings + runs of one sweep
+# between the grid's values in a cell's folder name: not ',' (SUMO reads a comma in a file
+# option as a list of files, so no run directory may hold one)
+SEP = "+"
 KEYS = ("name", "description", "scenario", "grid", "controllers", "train_seeds",
-        "eval_seeds", "duration", "x", "agents")
+        "eval_seeds", "duration", "x", "agents", "eval_only")
 
 
 @dataclass(frozen=True)
 class Cell:
     """One combination of the grid's values and the scenario it makes."""
 
-    label: str  # its folder under cells/: 'delay_blocks=0,model=paper'
+    label: str  # its folder under cells/: 'delay_blocks=0+model=paper'
     values: tuple[tuple[str, Any], ...]  # (dotted key, value) per grid key, in grid order
     scenario: Scenario
     # (learned controller, the scenario it trains on: training.agent and its overrides)
     trainings: tuple[tuple[str, Scenario], ...] = ()
+    # the label of the cell whose folder holds its trainings ('' : its own): the cell with
+    # the sweep's eval_only keys at the base's values
+    train_label: str = ""
+
+    @property
+    def trains_in(self) -> str:
+        """The cell folder that holds this cell's trainings."""
+        return self.train_label or self.label
 
     def trained(self, agent: str) -> Scenario:
         """The scenario ``agent`` trains on in this cell."""
@@ -119,6 +137,7 @@ class Sweep:
     x: str | None  # the grid key on the figures' x axis (None: no grid)
     # (learned controller, its (dotted key, value) overrides), in file order
     agents: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
+    eval_only: tuple[str, ...] = ()  # grid keys the trainings leave at the base's value
 
     @property
     def learned(self) -> tuple[str, ...]:
@@ -137,9 +156,13 @@ class Sweep:
                            "scenario": c.scenario.to_dict()} for c in self.cells]}
         if self.agents:
             data["agents"] = {a: dict(over) for a, over in self.agents}
-        if self.agents or set(self.learned) - {"qlearning"}:
+        if self.eval_only:
+            data["eval_only"] = list(self.eval_only)
+        if self.agents or self.eval_only or set(self.learned) - {"qlearning"}:
             for c, d in zip(self.cells, data["cells"]):
                 d["trainings"] = {a: sc.to_dict() for a, sc in c.trainings}
+                if c.train_label:
+                    d["trains_in"] = c.train_label
         return data
 
 
@@ -196,7 +219,7 @@ def _labels(keys: list[str]) -> list[str]:
 
 
 def _cell_name(sweep: str, label: str) -> str:
-    name = f"{sweep}-{re.sub(r'[^A-Za-z0-9._-]', '', label.replace(',', '-'))}"
+    name = f"{sweep}-{re.sub(r'[^A-Za-z0-9._-]', '', label.replace(SEP, '-'))}"
     if NAME_PATTERN.fullmatch(name):
         return name
     return f"{sweep[:40]}-{hashlib.sha256(label.encode()).hexdigest()[:12]}"
@@ -280,18 +303,24 @@ def sweep_from_dict(data: Any, name: str) -> Sweep:  # noqa: C901
     if x is not None and x not in keys:
         _fail("x", x, f"one of the grid's keys ({', '.join(keys) or 'none'})")
 
+    eval_only = _eval_only(data.get("eval_only", []), keys, controllers)
     duration = data.get("duration", 3600.0)
     names = _labels(keys)
+    at_base = base.to_dict()
     cells = []
     for combo in itertools.product(*(v for _, v in grid)):
         values = tuple(zip(keys, combo))
-        label = ",".join(f"{n}={_text(v)}" for n, v in zip(names, combo)) or "base"
-        over: dict = {}
-        for k, v in values:
-            section, _, field = k.partition(".")
-            over.setdefault(section, {})[field] = v
+        label = SEP.join(f"{n}={_text(v)}" for n, v in zip(names, combo)) or "base"
+        # the trainings' world: the eval_only keys at the base's values
+        trained_values = tuple((k, _at(at_base, k) if k in eval_only else v)
+                               for k, v in values)
+        train_label = SEP.join(f"{n}={_text(v)}" for n, (_, v) in zip(names, trained_values))
         try:
-            sc = scenario_from_dict({**over, "name": _cell_name(name, label)}, base=base)
+            sc = scenario_from_dict({**_overrides(values), "name": _cell_name(name, label)},
+                                    base=base)
+            trained_sc = sc if not eval_only else scenario_from_dict(
+                {**_overrides(trained_values), "name": _cell_name(name, train_label)},
+                base=base)
         except ConfigError as exc:
             raise ConfigError(f"grid cell {label}: {exc}") from None
         try:
@@ -300,16 +329,15 @@ def sweep_from_dict(data: Any, name: str) -> Sweep:  # noqa: C901
             raise ConfigError(str(exc) if not grid else f"grid cell {label}: {exc}") from None
         trainings = []
         for agent in (c for c in controllers if c in LEARNED):
-            over = {"training": {"agent": agent}}
-            for k, v in dict(agents).get(agent, ()):
-                section, _, field = k.partition(".")
-                over.setdefault(section, {})[field] = v
+            over = _overrides(dict(agents).get(agent, ()))
+            over.setdefault("training", {})["agent"] = agent
             try:
-                trainings.append((agent, scenario_from_dict(over, base=sc)))
+                trainings.append((agent, scenario_from_dict(over, base=trained_sc)))
             except ConfigError as exc:
                 where = f"grid cell {label}: " if grid else ""
                 raise ConfigError(f"{where}agents.{agent}: {exc}") from None
-        cells.append(Cell(label, values, sc, tuple(trainings)))
+        cells.append(Cell(label, values, sc, tuple(trainings),
+                          train_label if train_label != label else ""))
     if len({c.label for c in cells}) != len(cells):
         _fail("grid", {k: list(v) for k, v in grid}, "values that differ in a folder name "
               "(letters, digits, '.', '-', '_', '+')")
@@ -320,7 +348,34 @@ def sweep_from_dict(data: Any, name: str) -> Sweep:  # noqa: C901
         _fail("grid", {k: len(v) for k, v in grid}, f"at most {MAX_TASKS} trainings and "
               f"runs (here {n_tasks})")
     return Sweep(name, description, base, tuple(grid), tuple(cells), tuple(controllers),
-                 train_seeds, eval_seeds, float(duration), x, agents)
+                 train_seeds, eval_seeds, float(duration), x, agents, eval_only)
+
+
+def _overrides(values) -> dict:
+    """{section: {field: value}} of (dotted key, value) pairs."""
+    over: dict = {}
+    for k, v in values:
+        section, _, field = k.partition(".")
+        over.setdefault(section, {})[field] = v
+    return over
+
+
+def _at(data: dict, key: str) -> Any:
+    """The value of a dotted key in a scenario's to_dict()."""
+    section, _, field = key.partition(".")
+    return data[section][field]
+
+
+def _eval_only(value: Any, grid_keys: list[str], controllers: list[str]) -> tuple[str, ...]:
+    """The ``eval_only`` list: distinct grid keys, in a sweep that trains an agent."""
+    if not isinstance(value, list) or len(set(map(str, value))) != len(value):
+        _fail("eval_only", value, "a list of distinct grid keys")
+    for k in value:
+        if k not in grid_keys:
+            _fail("eval_only", k, f"one of the grid's keys ({', '.join(grid_keys) or 'none'})")
+    if value and not any(c in LEARNED for c in controllers):
+        _fail("eval_only", value, f"left out (no learned controller: {', '.join(LEARNED)})")
+    return tuple(value)
 
 
 def _agents(data: Any, learned: list[str], grid_keys: list[str], base: Scenario
@@ -378,12 +433,12 @@ def load_sweep(path: str | Path) -> Sweep:
 def train_dir(out: Path, cell: Cell, seed: int, agent: str = "qlearning") -> Path:
     """A training's run directory: train/seed<N> (qlearning), train/<agent>-seed<N>."""
     name = f"seed{seed}" if agent == "qlearning" else f"{agent}-seed{seed}"
-    return out / "cells" / cell.label / "train" / name
+    return out / "cells" / cell.trains_in / "train" / name
 
 
 def train_key(cell: Cell, seed: int, agent: str) -> str:
     """The training's task name: 'train <cell> seed1', 'train <cell> dqn-seed1'."""
-    return f"train {cell.label} {train_dir(Path(), cell, seed, agent).name}"
+    return f"train {cell.trains_in} {train_dir(Path(), cell, seed, agent).name}"
 
 
 def eval_dir(out: Path, cell: Cell, controller: str, seed: int,
@@ -661,11 +716,15 @@ def run_sweep(sweep: Sweep, out: Path, jobs: int | None = None, address: str | N
 
     tasks, reused = [], 0
     trained_ok: set[str] = set()
+    queued: set[str] = set()
     for cell in sweep.cells:
         for agent, sc in cell.trainings:
             for ts in sweep.train_seeds:
                 key = train_key(cell, ts, agent)
                 d = train_dir(out, cell, ts, agent)
+                if key in queued:  # another cell's, shared (eval_only)
+                    continue
+                queued.add(key)
                 if training_is_complete(d, sc, ts):
                     check_held_out(d / "policy.json", ts, sweep.eval_seeds)
                     reused += 1
