@@ -6,8 +6,9 @@ For every folder under ``--root`` holding sweep.json and results.csv (``avsignal
 a PNG of the all-vehicle waiting time, the total delay and the AVs' and HDVs' fuel against
 the sweep's x (its ``x`` grid key), one line per controller and value of the other grid
 keys, each with its 95 % Student-t confidence band over the evaluation seeds; and a
-section of REPORT.md with that figure, the table behind it and a sentence per line from
-the first x to the last. Nothing here runs SUMO.
+section of REPORT.md with the answer (per line, what going from the first x to the last
+changes in waiting, delay and fuel: differences paired by seed, with their 95 % CI), that
+figure and the table behind it. Nothing here runs SUMO.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import json
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -38,14 +40,19 @@ def _fmt(m: float, h: float, digits: int = 1) -> str:
     return f"{m:.{digits}f}" + ("" if not math.isfinite(h) else f" ± {h:.{digits}f}")
 
 
-def series(frame: pd.DataFrame, x: str, others: list[str]) -> dict[str, pd.DataFrame]:
-    """{line label: per-x mean and CI half-width of every panel column}."""
-    out = {}
+def lines_of(frame: pd.DataFrame, others: list[str]):
+    """(line label, its rows): one line per controller and value of the other grid keys."""
     keys = ["controller"] + others
     for values, part in frame.groupby(keys, sort=False, dropna=False):
         values = values if isinstance(values, tuple) else (values,)
-        label = ", ".join([str(values[0])] + [f"{k.rsplit('.', 1)[-1]} = {v}"
-                                             for k, v in zip(others, values[1:])])
+        yield ", ".join([str(values[0])] + [f"{k.rsplit('.', 1)[-1]} = {v}"
+                                            for k, v in zip(others, values[1:])]), part
+
+
+def series(frame: pd.DataFrame, x: str, others: list[str]) -> dict[str, pd.DataFrame]:
+    """{line label: per-x mean and CI half-width of every panel column}."""
+    out = {}
+    for label, part in lines_of(frame, others):
         rows = []
         for xv, g in part.groupby(x, sort=True):
             row = {x: xv, "n": len(g)}
@@ -53,6 +60,52 @@ def series(frame: pd.DataFrame, x: str, others: list[str]) -> dict[str, pd.DataF
                 row[col], row[col + "_ci"] = ci95(g[col])
             rows.append(row)
         out[label] = pd.DataFrame(rows)
+    return out
+
+
+def paired_change(part: pd.DataFrame, x: str, col: str) -> tuple[Any, Any, float, float, int]:
+    """(first x, last x, mean and CI half-width of the per-seed difference last - first,
+    the seeds paired): one line's change along x, paired by evaluation (and training) seed."""
+    xs = sorted(part[x].dropna().unique())
+    if len(xs) < 2:
+        return (xs[0] if xs else None), None, math.nan, math.nan, 0
+    pair = (part["seed"].astype(str) + "/"
+            + part["train_seed"].astype("Float64").fillna(-1).astype(int).astype(str))
+    at = {v: part.loc[part[x] == v, col].set_axis(pair[part[x] == v]) for v in (xs[0], xs[-1])}
+    d = (at[xs[-1]] - at[xs[0]]).dropna()
+    m, h = ci95(d)
+    return xs[0], xs[-1], m, h, len(d)
+
+
+def answer(frame: pd.DataFrame, x: str, others: list[str]) -> list[str]:
+    """The sweep's answer: per line, what going from the first x to the last changes, as
+    paired differences with their 95 % CI; first a sentence on the largest and smallest."""
+    found = []
+    for label, part in lines_of(frame, others):
+        x0, x1, m, h, n = paired_change(part, x, "waiting_s")
+        if n:
+            found.append((label, x0, x1, m, h, n, part))
+    if not found:
+        return []
+    hi = max(found, key=lambda f: f[3])
+    lo = min(found, key=lambda f: f[3])
+    # a change beyond its 95 % CI (none where one seed gives no interval)
+    up = sum(f[3] - f[4] > 0 for f in found if math.isfinite(f[4]))
+    down = sum(f[3] + f[4] < 0 for f in found if math.isfinite(f[4]))
+    out = [f"**Answer.** From {x} = {hi[1]} to {hi[2]}, the all-vehicle waiting time rises "
+           f"on {up} and falls on {down} of {len(found)} lines beyond its 95 % CI (paired "
+           f"by seed); the most: {hi[0]}, {_fmt(hi[3], hi[4])} s; the least: {lo[0]}, "
+           f"{_fmt(lo[3], lo[4])} s.", ""]
+    for label, x0, x1, m, h, n, part in found:
+        rest = []
+        for col, what, unit in (("delay_s", "total delay", "s"), ("av_fuel_g", "AV fuel",
+                                                                  "g"),
+                                ("hdv_fuel_g", "HDV fuel", "g")):
+            _, _, cm, ch, cn = paired_change(part, x, col)
+            if cn:
+                rest.append(f"{what} {_fmt(cm, ch)} {unit}")
+        out.append(f"- {label}: from {x} = {x0} to {x1}, waiting {_fmt(m, h)} s"
+                   + (", " + ", ".join(rest) if rest else "") + f" (n = {n}).")
     return out
 
 
@@ -104,13 +157,7 @@ def section(folder: Path, root: Path) -> str | None:
     others = [k for k in spec["grid"] if k != x]
     lines = series(frame, x, others)
     png = figure(name, lines, x, root)
-    text = [head + f"![{name}]({png})\n"]
-    for label, d in lines.items():
-        w = d["waiting_s"]
-        if len(d) >= 2 and w.notna().iloc[[0, -1]].all():
-            change = w.iloc[-1] - w.iloc[0]
-            text.append(f"- {label}: waiting {w.iloc[0]:.1f} s at {x} = {d[x].iloc[0]} and "
-                        f"{w.iloc[-1]:.1f} s at {d[x].iloc[-1]} ({change:+.1f} s).")
+    text = [head + "\n".join(answer(frame, x, others)) + f"\n\n![{name}]({png})\n"]
     rows = ["| line | " + x + " | n | " + " | ".join(PANELS) + " |",
             "|---|---|---|" + "---|" * len(PANELS)]
     for label, d in lines.items():

@@ -14,6 +14,7 @@ from avsignal.controllers import make_controller
 from avsignal.controllers.cyclic import CyclicController
 from avsignal.cyclic_search import (
     EVALUATION_SEEDS,
+    SearchFailed,
     canonical,
     label,
     load_best,
@@ -246,12 +247,19 @@ def test_a_best_json_is_read_only_for_its_scenario_and_the_cyclic_controller(sea
     assert res.stderr.count("\n") == 1 and not (tmp_path / "f").exists()
 
 
-def test_a_process_pool_gives_the_same_search(tmp_path):
+def test_ray_gives_the_same_search_and_a_failed_run_writes_no_best(ray_local, tmp_path):
     one = search(ASYM, [1, 2], 60.0, tmp_path / "one", max_length=2)
     two = search(ASYM, [1, 2], 60.0, tmp_path / "two", max_length=2, jobs=2)
     assert one["ranking"] == two["ranking"]
     assert ((tmp_path / "one" / "cyclic_search.csv").read_text()
             == (tmp_path / "two" / "cyclic_search.csv").read_text())
+    blocked = tmp_path / "three" / "runs" / "13-24" / "seed2"  # a file where a run goes
+    blocked.parent.mkdir(parents=True)
+    blocked.write_text("in the way\n")
+    with pytest.raises(SearchFailed, match=r"^1 of 2 runs failed \(best.json not written\); "
+                       r"the first: 13-24 seed2: .*must be a directory, not a file"):
+        search(ASYM, [1, 2], 60.0, tmp_path / "three", max_length=2, jobs=2, overwrite=True)
+    assert not (tmp_path / "three" / "best.json").exists()
 
 
 def test_the_cli_searches_and_prints_the_winner(tmp_path):

@@ -86,6 +86,9 @@ def test_a_tiny_sweep_writes_its_table_and_skips_complete_cells_when_run_again(
     assert report.main(["--root", str(tmp_path)]) == 0
     md = (tmp_path / "REPORT.md").read_text()
     assert "## tiny" in md and "![tiny](tiny.png)" in md and "| fixed | 2 | 1 |" in md
+    assert ("**Answer.** From timing.delay_blocks = 0 to 2, the all-vehicle waiting time "
+            "rises on 0 and falls on 0 of 2 lines") in md  # one seed: no interval
+    assert "- fixed: from timing.delay_blocks = 0 to 2, waiting " in md
     assert (tmp_path / "tiny.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
@@ -248,8 +251,8 @@ def test_a_failed_cell_is_reported_and_the_others_complete(ray_local, tmp_path):
     ('eval_only = ["avs.v2i_loss"]\n' + TINY, "eval_only='avs.v2i_loss': must be one of the "
      "grid's keys (timing.delay_blocks)"),
     ('eval_only = ["timing.delay_blocks"]\n' + TINY.replace('["qlearning", "fixed"]',
-                                                               '["fixed"]'), "eval_only=['timing.delay_blocks']: must be left out (no "
-     "learned controller"),
+                                                               '["fixed"]'),
+     "eval_only=['timing.delay_blocks']: must be left out (no learned controller"),
     (TINY.replace('["qlearning", "fixed"]', '["ppo", "fixed"]'),
      "grid cell delay_blocks=0: agents.ppo: training.blocks=8: must be a multiple "
      "of deep.ppo_n_steps (240 blocks)"),

@@ -82,7 +82,9 @@ def _parser() -> argparse.ArgumentParser:
     sc_.add_argument("--out", required=True, help="search directory to write")
     sc_.add_argument("--overwrite", action="store_true",
                      help="replace an existing search (its complete runs are reused)")
-    sc_.add_argument("--jobs", type=int, default=1, help="simulations at once, one process each")
+    sc_.add_argument("--jobs", type=int, default=1, help="simulations at once, one process "
+                     "each (> 1: on a local Ray instance)")
+    sc_.add_argument("--address", help="a Ray cluster's address: the runs go there")
     sc_.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     sw = sub.add_parser("sweep", help="a grid of configuration overrides x seeds: train, "
@@ -191,13 +193,18 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
             for problem in safety_problems(result):
                 print(f"avsignal: warning: {problem}", file=sys.stderr)
         elif args.command == "search-cyclic":
-            from avsignal.cyclic_search import label, search
+            from avsignal.cyclic_search import SearchFailed, label, search
 
             out = out_path(args.out)
             sc = load_toml(args.config) if args.config else scenario(args.scenario)
-            best = search(sc, args.seeds, args.duration, out, max_length=args.max_length,
-                          overwrite=args.overwrite, jobs=args.jobs,
-                          progress=not args.no_progress)
+            try:
+                best = search(sc, args.seeds, args.duration, out,
+                              max_length=args.max_length, overwrite=args.overwrite,
+                              jobs=args.jobs, progress=not args.no_progress,
+                              address=args.address)
+            except SearchFailed as exc:
+                print(f"avsignal: error: {exc}", file=sys.stderr)
+                return 1
             alt, score = best["alternation"], best["score"]
             print(f"wrote {out}: best {label(best['pattern'])}, waiting "
                   f"{score['mean_waiting_time']:.1f} s, delay {score['mean_total_delay']:.1f} s "

@@ -14,9 +14,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
-import multiprocessing
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -111,6 +109,10 @@ def with_pattern(scenario: Scenario, pattern: Any) -> Scenario:
     return replace(scenario, fixed=replace(scenario.fixed, pattern=pattern))
 
 
+class SearchFailed(RuntimeError):
+    """Some runs of a search failed (each reported; no best.json)."""
+
+
 # --- the search --------------------------------------------------------------------------
 def _run_one(scenario: Scenario, seed: int, duration: float, out: Path) -> dict:
     """Simulate one pattern on one seed (unless a complete run is there); its scores."""
@@ -132,7 +134,7 @@ def _key(row: dict) -> tuple[float, float]:
 
 def search(scenario: Scenario, seeds: Any, duration: float, out: Path,
            max_length: int = DEFAULT_MAX_LENGTH, overwrite: bool = False, jobs: int = 1,
-           progress: bool = False) -> dict:
+           progress: bool = False, address: str | None = None) -> dict:
     """Simulate every pattern of :func:`patterns` (``max_length``) on each training seed
     into ``out``/runs/<pattern>/seed<N>, write ``out``/cyclic_search.csv and
     ``out``/best.json (atomically, at the end) and return best.json's content.
@@ -140,13 +142,18 @@ def search(scenario: Scenario, seeds: Any, duration: float, out: Path,
     Every argument is checked before SUMO starts. ``out`` must be new or empty unless
     ``overwrite``; then complete runs of exactly this configuration already in it are
     reused (a run is deterministic: rerunning it would write the same), the rest run
-    again. ``jobs`` > 1 runs that many simulations at once, each in its own process (one
-    libsumo per process)."""
+    again. ``jobs`` > 1 (or a Ray cluster's ``address``) runs the simulations as Ray tasks
+    (:mod:`avsignal.executor`, one libsumo per process), at most ``jobs`` at once; a failed
+    run raises :class:`SearchFailed` once all have ended, and writes no best.json."""
     if not isinstance(scenario, Scenario):
         raise ConfigError(f"scenario={short(scenario)}: must be a Scenario")
     seeds = check_training_seeds(seeds)
     max_length = _check_int("--max-length", max_length, 2, MAX_SEARCH_LENGTH)
     jobs = _check_int("--jobs", jobs, 1, MAX_JOBS)
+    if address is not None:
+        from avsignal.executor import check_address
+
+        check_address(address)
     run_blocks(scenario, duration)
     out = out_path(out)
     check_out_dir(out, overwrite)
@@ -158,36 +165,36 @@ def search(scenario: Scenario, seeds: Any, duration: float, out: Path,
     except OSError as exc:
         raise path_error("--out", out, "a writable directory", exc) from None
     bar = None
-    if progress:
+    if progress and jobs == 1 and address is None:
         from tqdm import tqdm
 
         bar = tqdm(total=len(tasks), desc=f"{scenario.name}/search-cyclic", unit="run")
     scores: dict[int, dict] = {}
-    try:
-        if jobs == 1:
+    if jobs == 1 and address is None:  # in this process, one run after another
+        try:
             for i, (p, seed, run_dir) in enumerate(tasks):
                 if bar is not None:
                     bar.set_postfix_str(f"{label(p)} seed {seed}")
                 scores[i] = _run_one(with_pattern(scenario, p), seed, duration, run_dir)
                 if bar is not None:
                     bar.update()
-        else:  # spawn: no child inherits a parent's libsumo state
-            with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")
-                                     ) as pool:
-                futures = {pool.submit(_run_one, with_pattern(scenario, p), seed, duration,
-                                       run_dir): i
-                           for i, (p, seed, run_dir) in enumerate(tasks)}
-                try:
-                    for f in as_completed(futures):
-                        scores[futures[f]] = f.result()
-                        if bar is not None:
-                            bar.update()
-                except BaseException:
-                    pool.shutdown(wait=True, cancel_futures=True)
-                    raise
-    finally:
-        if bar is not None:
-            bar.close()
+        finally:
+            if bar is not None:
+                bar.close()
+    else:  # Ray: a process per run, locally or on a cluster
+        from avsignal.executor import Task, run_tasks
+
+        outcomes = run_tasks(
+            [Task(f"{label(p)} seed{seed}", _run_one,
+                  (with_pattern(scenario, p), seed, duration, run_dir))
+             for p, seed, run_dir in tasks],
+            jobs=jobs, address=address, progress=progress,
+            desc=f"{scenario.name}/search-cyclic")
+        failed = [o for o in outcomes if not o.ok]
+        if failed:
+            raise SearchFailed(f"{len(failed)} of {len(tasks)} runs failed (best.json not "
+                               f"written); the first: {failed[0].key}: {failed[0].error}")
+        scores = {i: o.value for i, o in enumerate(outcomes)}
 
     rows = []
     for i, (p, seed, run_dir) in enumerate(tasks):
