@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 import shutil
 import time
-from collections import defaultdict
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -35,13 +34,13 @@ from avsignal.follow import FollowPlanner
 from avsignal.paper_driver import AmberRule, PaperIDM, crossing_in_box
 from avsignal.planner import Planner
 from avsignal.predict import Discharge
-from avsignal.protocol import ARMS, N_ARMS, AnyController, Observation, SumoProgram
+from avsignal.protocol import ARMS, AnyController, Observation, SumoProgram
 from avsignal.queue_fleet import QueueFleet
-from avsignal.records import BlockRecord, RunResult, VehicleRecord
+from avsignal.recorder import Recorder
+from avsignal.records import BlockRecord, RunResult
 from avsignal.signal import (
     Block,
     Phase,
-    SignalMonitor,
     SignalSchedule,
     block_states,
     state_string,
@@ -54,7 +53,6 @@ from avsignal.sumo import (
     Sumo,
     SumoRun,
 )
-from avsignal.tally import Tally
 from avsignal.v2i import Channel
 
 
@@ -172,15 +170,10 @@ class ControlLoop:
             collision_mingap_factor=0.0 if paper else None,
             additional=outputs["additional"], gui=self.gui,
             extra=(*outputs["extra"], *memory, *self.sumo_extra))
-        self._due: dict[int, list[str]] = defaultdict(list)
-        self.vehicles: dict[str, VehicleRecord] = {}
-        for a in self.arrivals:
-            self._due[a.step].append(a.vehicle)
-            self.vehicles[a.vehicle] = VehicleRecord(a.vehicle, a.vtype, a.lane, a.time)
-        self._records = list(self.vehicles.values())  # in the tally's row order
         d = sc.driver
-        self.tally = Tally(list(self.vehicles), [r.vtype for r in self._records], t.step,
-                           d.decel, d.emergency_decel)
+        self.recorder = Recorder(self.arrivals, t.step, d, sc.demand.n_max,
+                                 sc.geometry.free_flow_to_box_exit, t.amber_steps)
+        self.vehicles = self.recorder.vehicles
         self._paper = PaperIDM.from_driver(d, sc.geometry.v_max) if d.paper else None
         self._amber = AmberRule(d.d_follow)
         self.box_yields = 0  # vehicle-steps held at the line by a crossing vehicle in the box
@@ -191,10 +184,7 @@ class ControlLoop:
                 sc.avs.v2i_loss, round(sc.avs.v2i_latency / t.step), rngs["v2i"])
         self._av_speed = {a.vehicle: a.speed for a in self.arrivals if a.vtype == "av"}
         self.schedule = SignalSchedule(t)
-        self.monitor = SignalMonitor(t.amber_steps)
         self.blocks: list[BlockRecord] = []
-        self.collisions: set[tuple[str, str]] = set()
-        self.max_in_system = 0
         self._wall0 = time.perf_counter()
         self.sim = Sumo(self.sumo_run)
         if self.program is not None:
@@ -208,8 +198,6 @@ class ControlLoop:
         self._frame = self._frames.build(Snapshot.empty())
         self._plan_moded: set[str] = set()  # AVs in PLANNED_SPEED_MODE
         self._running_avs: set[str] = set()
-        self._unflagged_waiting: set[str] = set()  # due, not inserted, not yet held by N_max
-        self._backlog = [0, 0, 0, 0]  # [veh] per lane: due, not yet inserted (B_k)
         self._obs = self._observe(0)
         return self._obs
 
@@ -362,7 +350,7 @@ class ControlLoop:
             queues=tuple(queues), halting=tuple(halting), pending=self.schedule.pending,
             previous=self.schedule.previous,
             time_since_switch=round(now - self._switch_time, 3), outgoing=tuple(outgoing),
-            backlog=tuple(self._backlog))
+            backlog=tuple(self.recorder.backlog))
 
     # --- one block ------------------------------------------------------------------------
     def step_block(self, decision: Pair | None) -> Observation:
@@ -410,27 +398,19 @@ class ControlLoop:
         self._obs = nxt
         return self._obs
 
-    # C901: the per-step hot loop, inlined for speed; to split into the records room
-    # (issue 14) rather than into calls per step
-    def _run_steps(self, expected: Sequence[str | None]) -> tuple:  # noqa: C901
+    def _run_steps(self, expected: Sequence[str | None]) -> tuple:
+        """Run the block's steps: drive the AVs, step SUMO, hand each step's readings to
+        the recorder; the block's sums (:meth:`Recorder.end_block`)."""
         sim, dt = self.sim, self.scenario.timing.step
         tl = self.net.tl_id
-        n_max = self.scenario.demand.n_max
-        vehicles, monitor, tally = self.vehicles, self.monitor, self.tally
-        records = self._records
-        waiting = self._unflagged_waiting
-        outflow = blocked = 0
-        amber = False
-        wait_sum, wait_n = [0.0] * N_ARMS, [0] * N_ARMS
-        free_flow = self.scenario.geometry.free_flow_to_box_exit
+        vehicles, rec = self.vehicles, self.recorder
         fleet, paper = self.fleet, self._paper is not None
         lane_ids = self._lanes.lanes
         frames = self._frames
-        red_of: dict[str, np.ndarray] = {}  # per state: red[arm] for the tally
         emissions = self.outputs  # fuel and CO2 past the line (training needs none)
         state = None  # the light as the last step left it (the block's program is new)
         v2i = self.v2i
-        backlog = self._backlog  # [veh] B per lane, kept up to date step by step
+        rec.begin_block()
         for i in range(len(expected)):
             if v2i is not None:
                 self._deliver()  # a late broadcast arriving at this step
@@ -445,63 +425,37 @@ class ControlLoop:
             # (tripinfo's depart and arrival): the step just done is step - 1.
             now = (step - 1) * dt
             state = sim.tls_state(tl)
-            monitor.observe(state, expected[i])
-            amber = amber or "y" in state
             if self.on_step is not None:
                 self.on_step(sim, state)
             departed = sim.departed()
-            due = self._due.get(step - 1, ())
-            for vid in due:
-                backlog[vehicles[vid].lane - 1] += 1
-            if departed:
+            if paper:
                 for vid in departed:
-                    vehicles[vid].depart = now
-                    backlog[vehicles[vid].lane - 1] -= 1
-                    if paper:
-                        sim.set_speed_mode(vid, COMMANDED_SPEED_MODE)
-                    if fleet is not None and vid in self._av_speed:
-                        self._running_avs.add(vid)
-                        reading = AVReading(vid, vehicles[vid].lane, 0.0,
-                                            self._av_speed[vid], math.inf)
-                        if v2i is not None and v2i.loss > 0 and fleet.HEARS_ON_ENTRY:
-                            fleet.enter(reading, heard=v2i.hears_last(vid))
-                        else:
-                            fleet.enter(reading)
-            for vid in sim.arrived():
-                vehicles[vid].arrival = now
-                if fleet is not None:
+                    sim.set_speed_mode(vid, COMMANDED_SPEED_MODE)
+            arrived = sim.arrived()
+            if fleet is not None:
+                for vid in departed:
+                    if vid in self._av_speed:
+                        self._enter(vid, vehicles[vid].lane)
+                for vid in arrived:
                     fleet.leave(vid)
                     self._running_avs.discard(vid)
             f = self._frame = frames.build(sim.snapshot(lane_ids))
             if fleet is not None:
                 fleet.see(f)
-            running = len(f)
-            self.max_in_system = max(self.max_in_system, running)
-            # Arrivals due but not inserted; those waiting while N_max vehicles are inside
-            # are held back by N_max (each counted once, in the block it first happens).
-            waiting.update(due)
-            waiting.difference_update(departed)
-            if waiting and running >= n_max:
-                for vid in waiting:
-                    vehicles[vid].held_by_n_max = True
-                blocked += len(waiting)
-                waiting.clear()
-            for c in sim.collisions():
-                self.collisions.add(c)
-            red = red_of.get(state)
-            if red is None:
-                red = red_of[state] = np.array([False] + [state[j - 1] == "r" for j in ARMS])
-            left = tally.step(step, now, f, tally.rows(f.ids), red)
+            rec.step(step, now, state, expected[i], departed, arrived, f, sim.collisions())
             if emissions:
-                tally.add_emissions(*sim.emission_rates(tally.past_line))
-            for r in left:
-                v = records[r]
-                outflow += 1
-                # Eq. 2's waiting time, summed per lane for the block's record
-                wait_sum[v.lane - 1] += now - v.depart - free_flow
-                wait_n[v.lane - 1] += 1
-        mean_wait = tuple(s / n if n else math.nan for s, n in zip(wait_sum, wait_n))
-        return outflow, blocked, mean_wait, amber
+                rec.tally.add_emissions(*sim.emission_rates(rec.tally.past_line))
+        return rec.end_block()
+
+    def _enter(self, vid: str, lane: int) -> None:
+        """An AV inserted this step joins the fleet (at speed, far from any leader)."""
+        self._running_avs.add(vid)
+        reading = AVReading(vid, lane, 0.0, self._av_speed[vid], math.inf)
+        v2i = self.v2i
+        if v2i is not None and v2i.loss > 0 and self.fleet.HEARS_ON_ENTRY:
+            self.fleet.enter(reading, heard=v2i.hears_last(vid))
+        else:
+            self.fleet.enter(reading)
 
     # --- end ------------------------------------------------------------------------------
     def close(self) -> None:
@@ -514,28 +468,14 @@ class ControlLoop:
         """The run's records; closes SUMO first so its outputs are complete."""
         steps = self.sim.steps if self.sim is not None else 0
         self.close()
-        t = self.tally
-        fuel_past, co2_past = t.emissions_past_line(
-            np.array([not math.isnan(v.arrival) for v in self._records], dtype=bool))
-        for r, v in enumerate(self._records):
-            v.box_enter, v.box_exit = float(t.box_enter[r]), float(t.box_exit[r])
-            v.u2_integral, v.u2_cz = float(t.u2[r]), float(t.u2_cz[r])
-            v.hard_braking_steps = int(t.hard_steps[r])
-            v.emergency_braking_steps = int(t.emergency_steps[r])
-            v.emergency_braking_events = int(t.emergency_events[r])
-            v.entered_on_red = bool(t.entered_on_red[r])
-            v.stops = int(t.stops[r])
-            leader = int(t.leader[r])
-            v.leader_vtype = self._records[leader].vtype if leader >= 0 else ""
-            if self.outputs and not math.isnan(v.box_enter):
-                v.fuel_past_line = float(fuel_past[r]) * 1e-3
-                v.co2_past_line = float(co2_past[r]) * 1e-3
+        rec = self.recorder
+        rec.finish(emissions=self.outputs)
         return RunResult(
             scenario=self.scenario, controller=controller, seed=self.seed,
             duration=self.duration, blocks=self.blocks, vehicles=self.vehicles,
-            monitor=self.monitor, collisions=self.collisions, max_in_system=self.max_in_system,
+            monitor=rec.monitor, collisions=rec.collisions, max_in_system=rec.max_in_system,
             wall_seconds=time.perf_counter() - self._wall0, steps=steps,
-            tripinfo=self.tripinfo_path, fleet=self.fleet, plausibility=t.summary(),
+            tripinfo=self.tripinfo_path, fleet=self.fleet, plausibility=rec.tally.summary(),
             box_yields=self.box_yields)
 
 
