@@ -90,7 +90,8 @@ class SignalSpec:
     links: tuple[Link, ...]  # by link index (file order within one index)
     incoming: tuple[str, ...]  # controlled incoming lanes, first appearance in ``links``
     lane_lengths: tuple[float, ...]  # [m] length of each lane of ``incoming``
-    phases: tuple[ProgramPhase, ...] = ()  # the whole program, greens and transitions
+    # the whole program, greens and transitions (empty: transition() synthesizes all)
+    phases: tuple[ProgramPhase, ...] = ()
 
     def transition(self, a: int, b: int,
                    yellow: float = DEFAULT_YELLOW) -> tuple[tuple[str, float], ...]:
