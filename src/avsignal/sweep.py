@@ -696,7 +696,7 @@ def run_sweep(sweep: Sweep, out: Path, jobs: int | None = None, address: str | N
               log: Callable[[str], None] | None = print) -> dict:
     """Train and evaluate every cell (see the module's docstring) into ``out``; then write
     sweep.json and the tidy table. Returns counts: ran, reused, failed, skipped, rows,
-    wall_seconds, and the failures as (task, error)."""
+    wall_seconds, task_seconds as (task, seconds), and the failures as (task, error)."""
     from avsignal.executor import Task, check_address, check_jobs, run_tasks
     from avsignal.files import atomic_write, out_path
     from avsignal.runs import run_is_complete
@@ -772,4 +772,6 @@ def run_sweep(sweep: Sweep, out: Path, jobs: int | None = None, address: str | N
             "skipped": sum(o.skipped for o in outcomes), "rows": len(frame),
             "expected_rows": len(runs_of(sweep, out)),
             "wall_seconds": time.perf_counter() - wall0,
+            # [s] each task's wall time in its worker (0: reused or never ran)
+            "task_seconds": [(o.key, o.seconds) for o in outcomes],
             "failures": [(o.key, o.error) for o in outcomes if not o.ok]}
