@@ -137,6 +137,22 @@ def figure(name: str, lines: dict[str, pd.DataFrame], x: str, out: Path) -> str:
     return png
 
 
+def _trained(spec: dict) -> str:
+    """How the sweep's learned controllers were trained, in a sentence ('' if none)."""
+    learned = [c for c in spec["controllers"] if c in ("qlearning", "dqn", "ppo")]
+    if not learned or not spec["cells"]:
+        return ""
+    cell = spec["cells"][0]
+    trainings = cell.get("trainings") or {learned[0]: cell["scenario"]}
+    budgets = sorted({sc["training"]["blocks"] * sc["timing"]["block"] / 3600.0
+                      for sc in trainings.values()})
+    hours = " / ".join(f"{h:g}" for h in budgets)
+    where = (f"once, at the base's values of {', '.join(spec['eval_only'])} (`eval_only`), "
+             "the policy judged in every cell" if spec.get("eval_only") else "in every cell")
+    return (f" {', '.join(learned)} trained {hours} simulated hours on training seeds "
+            f"{', '.join(map(str, spec['train_seeds']))}, {where}.")
+
+
 def section(folder: Path, root: Path) -> str | None:
     try:
         spec = json.loads((folder / "sweep.json").read_text())
@@ -151,7 +167,7 @@ def section(folder: Path, root: Path) -> str | None:
         for c in spec["controllers"])
     head += (f"{len(frame)} of {expected} runs complete ({spec['duration']:g} s each, "
              f"evaluation seeds {', '.join(map(str, spec['eval_seeds']))}; "
-             f"`{folder.name}/results.csv`).\n\n")
+             f"`{folder.name}/results.csv`).{_trained(spec)}\n\n")
     if x is None or frame.empty:
         return head + "No grid or no complete run yet.\n"
     others = [k for k in spec["grid"] if k != x]

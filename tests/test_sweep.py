@@ -86,6 +86,7 @@ def test_a_tiny_sweep_writes_its_table_and_skips_complete_cells_when_run_again(
     assert report.main(["--root", str(tmp_path)]) == 0
     md = (tmp_path / "REPORT.md").read_text()
     assert "## tiny" in md and "![tiny](tiny.png)" in md and "| fixed | 2 | 1 |" in md
+    assert "qlearning trained 0.0333333 simulated hours on training seeds 1, in every cell." in md
     assert ("**Answer.** From timing.delay_blocks = 0 to 2, the all-vehicle waiting time "
             "rises on 0 and falls on 0 of 2 lines") in md  # one seed: no interval
     assert "- fixed: from timing.delay_blocks = 0 to 2, waiting " in md
