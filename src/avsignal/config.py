@@ -205,10 +205,12 @@ def _checked(where: str, value: Any, hint: Any, meta: typing.Mapping[str, Any]) 
             _fail(where, value, rule)
         out = []
         for i, x in enumerate(value):
-            if item is float and (not _finite(x) or x not in b):
-                _fail(where, value, rule)
-            if item is int and (not _is_integer(x) or x not in b):
-                _fail(where, value, rule)
+            if item is float or item is int:
+                assert b is not None, f"{where}: a tuple of numbers needs bounded(...)"
+                if item is float and (not _finite(x) or x not in b):
+                    _fail(where, value, rule)
+                if item is int and (not _is_integer(x) or x not in b):
+                    _fail(where, value, rule)
             out.append(_checked(f"{where}[{i}]", x, item, meta))
         return tuple(out)
     raise AssertionError(f"unhandled config type {hint!r} at {where}")
@@ -1061,7 +1063,7 @@ def _build(cls: type, data: dict[str, Any], where: str, base: Any) -> Any:
     return dataclasses.replace(base, **changes)
 
 
-def scenario_from_dict(data: dict[str, Any], base: Scenario | None = None) -> Scenario:
+def scenario_from_dict(data: Any, base: Scenario | None = None) -> Scenario:
     """A scenario from plain data (TOML tables or ``config.json``), validated.
 
     A top-level ``base`` key names the scenario to start from (default ``50av``).

@@ -38,6 +38,7 @@ import os
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
+from typing import cast
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
@@ -324,11 +325,14 @@ def read_routes(path: str | os.PathLike[str], timing: Timing | None = None) -> t
         route = v.get("route", "")
         if not (route.startswith("r") and route[1:].isdigit() and int(route[1:]) in LANES):
             raise ValueError(f"{path}: vehicle {v.get('id')!r} has route {route!r}, not r1..r4")
-        time = float(v.get("depart"))
+        # write_routes writes each attribute read here; cast, not checked: a file missing
+        # one fails in float() or holds a None, as it always did
+        time = float(cast(str, v.get("depart")))
         out.append(
             Arrival(
-                vehicle=v.get("id"), lane=int(route[1:]), time=time, step=round(time / dt),
-                vtype=v.get("type"), speed=float(v.get("departSpeed")),
+                vehicle=cast(str, v.get("id")), lane=int(route[1:]), time=time,
+                step=round(time / dt), vtype=cast(str, v.get("type")),
+                speed=float(cast(str, v.get("departSpeed"))),
             )
         )
     return tuple(out)

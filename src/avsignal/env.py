@@ -187,6 +187,7 @@ class AVSignalEnv(gym.Env):
         try:
             obs = loop.reset()
             if self._screen is not None:
+                assert loop.sim is not None, "reset() started SUMO"
                 self._screen.started(loop.sim)
         except BaseException:  # e.g. SimulationRunning: the episode has not begun
             loop.close()
@@ -218,6 +219,7 @@ class AVSignalEnv(gym.Env):
         complete), as summary.json's are computed."""
         from avsignal import metrics
 
+        assert self.loop is not None, "step() calls it at the episode's end"
         result = self.loop.result("env")
         vehicles = metrics.vehicles_frame(result)
         s = metrics.summary(result, metrics.blocks_frame(result), vehicles)
@@ -311,6 +313,7 @@ class _Screen:
     def frame(self, block: int) -> np.ndarray:
         """The view after ``block`` blocks of the episode."""
         if block == 0:
+            assert self._empty is not None, "new() took the reset frame before the episode"
             return self._empty.copy()
         return _read_png(self.path)
 

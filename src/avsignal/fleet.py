@@ -229,13 +229,15 @@ class Fleet:
             else:
                 self._fall_back(st)
             return -1.0
-        if mode is Mode.GREEN and t > st.plan.t_end + self.late_tolerance:
-            # The plan ran out short of the line: SUMO's safe speed held the AV behind a
-            # slower vehicle. The plan expires and the AV follows IDM from here on
-            # (measured: letting it plan again cost 16 % of the throughput, see README).
-            st.expired += 1
-            self._fall_back(st)
-            return -1.0
+        if mode is Mode.GREEN:
+            assert st.plan is not None, "a GREEN or RED AV holds the plan set with its mode"
+            if t > st.plan.t_end + self.late_tolerance:
+                # The plan ran out short of the line: SUMO's safe speed held the AV behind
+                # a slower vehicle. The plan expires and the AV follows IDM from here on
+                # (measured: letting it plan again cost 16 % of the throughput, see README).
+                st.expired += 1
+                self._fall_back(st)
+                return -1.0
         v = self._planned_speed(st, t)
         if self._would_run_red(r, v, t, light, dt):
             # red guard: at this speed the AV would reach the line on red and could not stop
@@ -252,6 +254,7 @@ class Fleet:
         if st.mode is Mode.HOLD:
             return st.hold_speed
         plan = st.plan
+        assert plan is not None, "a GREEN or RED AV holds the plan set with its mode"
         if self.hold_to_line and st.mode is Mode.GREEN and t > plan.t_end:
             return max(0.0, float(plan.speed_at(plan.t_end)))
         return max(0.0, plan.speed_now(t))

@@ -74,6 +74,7 @@ def block_reward(kind: RewardKind, weights: tuple[float, ...], before: Observati
         # Eq. 12: g = ||W X_k||_1 - ||W X_{k+1}||_1 (counts are >= 0, W diagonal >= 0).
         return float(np.dot(w, before.queues) - np.dot(w, after.queues))
     if kind is RewardKind.WAITING:
+        assert waiting is not None, "the waiting reward needs (A(t_k), A(t_{k+1}))"
         return float(np.dot(w, waiting[0]) - np.dot(w, waiting[1]))
     if kind is RewardKind.PRESSURE:  # (0.0 - x: no -0.0 in blocks.csv)
         return 0.0 - abs(float(np.dot(w, np.subtract(after.queues, after.outgoing))))
@@ -143,7 +144,7 @@ class ControlLoop:
             # relative: SUMO resolves it from the additional file's folder
             f'dest="{self.tls_path.name}"/>\n'
             "</additional>\n")
-        self.tripinfo_path = self.work_dir / "tripinfo.xml"
+        self.tripinfo_path: Path | None = self.work_dir / "tripinfo.xml"
         own: tuple[Path, ...] = ()
         if self.program is not None:
             own = (self.work_dir / "program.add.xml",)
@@ -235,26 +236,31 @@ class ControlLoop:
 
     def _broadcast(self, block: Block, t_k: float) -> None:
         """Block k's decision for block k + d_a, heard by the AVs that may plan."""
-        readings = self._av_readings(self.fleet.listening)
+        fleet, sim = self.fleet, self.sim
+        assert fleet is not None and sim is not None, "called with a fleet, after reset()"
+        readings = self._av_readings(fleet.listening)
         start, phases = self._light_plan
         lights = predict.lights(start, [(ph.steps, ph.state) for ph in phases],
                                 self.scenario.timing.step, ARMS)
         if self.v2i is None:
-            self.fleet.broadcast(t_k, block.decided.lanes, block.decided_amber, readings,
-                                 lights=lights)
+            fleet.broadcast(t_k, block.decided.lanes, block.decided_amber, readings,
+                            lights=lights)
             return
-        self.v2i.send(self.sim.steps, t_k, block.decided.lanes, block.decided_amber, lights)
+        self.v2i.send(sim.steps, t_k, block.decided.lanes, block.decided_amber, lights)
         self._deliver()
 
     def _deliver(self) -> None:
         """Lossy or late V2I: the broadcasts arriving now, each heard by the AVs on the
         network that the channel's draws pick (every one with v2i_loss = 0)."""
-        v2i, now = self.v2i, self.sim.steps
+        v2i, sim, fleet = self.v2i, self.sim, self.fleet
+        assert v2i is not None and sim is not None, "called with V2I on, after reset()"
+        assert fleet is not None, "reset() turns V2I on with a fleet only"
+        now = sim.steps
         for msg in v2i.arrivals(now):
             heard = v2i.deliver(self._running_avs)
-            self.fleet.broadcast(
+            fleet.broadcast(
                 msg.t_sent, msg.green_lanes, msg.amber,
-                self._av_readings(self.fleet.listening), lights=msg.lights,
+                self._av_readings(fleet.listening), lights=msg.lights,
                 t_now=self.time if msg.sent_step != now else None,
                 heard=heard if v2i.loss > 0 else None)
 
@@ -270,14 +276,17 @@ class ControlLoop:
 
     def _fleet_commands(self, t_next: float) -> dict[str, float]:
         """The fleet's speeds for the coming step (-1: an AV it hands back)."""
-        readings = {r.vehicle: r for r in self._av_readings(self.fleet.driven)}
-        return self.fleet.speeds(t_next, readings, self._light_at, self.scenario.timing.step)
+        fleet = self.fleet
+        assert fleet is not None, "called with a fleet only"
+        readings = {r.vehicle: r for r in self._av_readings(fleet.driven)}
+        return fleet.speeds(t_next, readings, self._light_at, self.scenario.timing.step)
 
     def _apply_fleet(self, commands: dict[str, float]) -> None:
         """SUMO's world: a driven AV runs in PLANNED_SPEED_MODE; one the fleet lets go
         (here or at the broadcast) is handed back to its IDM with SUMO's default mode."""
-        sim, moded = self.sim, self._plan_moded
-        now_driven = set(self.fleet.driven)
+        sim, fleet, moded = self.sim, self.fleet, self._plan_moded
+        assert sim is not None and fleet is not None, "called with a fleet, after reset()"
+        now_driven = set(fleet.driven)
         for vid in sorted(now_driven - moded):
             sim.set_speed_mode(vid, PLANNED_SPEED_MODE)
         set_speed = sim.set_speed
@@ -307,6 +316,7 @@ class ControlLoop:
                 stop = stop | yielding
             else:
                 yielding = None
+        assert self._paper is not None and self.sim is not None, "paper's world, after reset()"
         v = self._paper.speeds(f.speed, f.gap, f.v_leader, f.to_line, stop,
                                self.scenario.timing.step)
         if yielding is not None:
@@ -330,6 +340,7 @@ class ControlLoop:
     @property
     def time(self) -> float:
         """[s] SUMO's time now: steps * T_S, rounded to SUMO's 1 ms resolution."""
+        assert self.sim is not None, "reset() first"
         return round(self.sim.steps * self.scenario.timing.step, 3)
 
     @property
@@ -342,8 +353,10 @@ class ControlLoop:
 
     def _observe(self, block: int) -> Observation:
         """What a controller sees at the start of ``block`` (now)."""
-        queues, halting = self.sim.lane_counts(self._cz_lanes)
-        outgoing, _ = self.sim.lane_counts(self._ez_lanes)
+        sim = self.sim
+        assert sim is not None, "reset() started SUMO"
+        queues, halting = sim.lane_counts(self._cz_lanes)
+        outgoing, _ = sim.lane_counts(self._ez_lanes)
         now = self.time
         return Observation(
             block=block, time=now,
@@ -365,6 +378,7 @@ class ControlLoop:
         assert in_system == len(self._frame), "a vehicle off the approaches' lanes"
         if self.program is None:
             prev = self.schedule.previous
+            assert decision is not None, "a decision for every block without a SUMO program"
             block = self.schedule.commit(Pair(decision))
             phases = self.schedule.phases(block, prev)
             # Past the committed horizon nothing is decided: the installed program shows
@@ -402,6 +416,7 @@ class ControlLoop:
         """Run the block's steps: drive the AVs, step SUMO, hand each step's readings to
         the recorder; the block's sums (:meth:`Recorder.end_block`)."""
         sim, dt = self.sim, self.scenario.timing.step
+        assert sim is not None, "step_block() checked it"
         tl = self.net.tl_id
         vehicles, rec = self.vehicles, self.recorder
         fleet, paper = self.fleet, self._paper is not None
@@ -451,11 +466,12 @@ class ControlLoop:
         """An AV inserted this step joins the fleet (at speed, far from any leader)."""
         self._running_avs.add(vid)
         reading = AVReading(vid, lane, 0.0, self._av_speed[vid], math.inf)
-        v2i = self.v2i
-        if v2i is not None and v2i.loss > 0 and self.fleet.HEARS_ON_ENTRY:
-            self.fleet.enter(reading, heard=v2i.hears_last(vid))
+        v2i, fleet = self.v2i, self.fleet
+        assert fleet is not None, "called with a fleet only"
+        if v2i is not None and v2i.loss > 0 and fleet.HEARS_ON_ENTRY:
+            fleet.enter(reading, heard=v2i.hears_last(vid))
         else:
-            self.fleet.enter(reading)
+            fleet.enter(reading)
 
     # --- end ------------------------------------------------------------------------------
     def close(self) -> None:

@@ -184,7 +184,7 @@ def continuous_mode(x: np.ndarray) -> float:
     return float(10 ** (0.5 * (edges[i] + edges[i + 1])))
 
 
-def describe(x: pd.Series) -> dict[str, float]:
+def describe(x: pd.Series) -> dict[str, float | None]:
     """count, mean, median, mode, std (sample, ddof = 1), min, max."""
     x = x.dropna().to_numpy(dtype=float)
     if x.size == 0:

@@ -148,9 +148,11 @@ class QueueFleet(Fleet):
         """As :meth:`Fleet._command` without the fall-back for a close leader; a green plan
         that ran out short of the line plans again; the red guard stops the AV itself where
         it can, else hands it to the world's IDM until it plans again."""
-        if st.mode is Mode.GREEN and t > st.plan.t_end + self.late_tolerance:
-            st.expired += 1
-            self._due.add(st.vehicle)
+        if st.mode is Mode.GREEN:
+            assert st.plan is not None, "a GREEN or RED AV holds the plan set with its mode"
+            if t > st.plan.t_end + self.late_tolerance:
+                st.expired += 1
+                self._due.add(st.vehicle)
         v = self._planned_speed(st, t)
         if self._would_run_red(r, v, t, light, dt):
             # it would reach the line on red: the fleet stops it just before the line if it
@@ -161,6 +163,7 @@ class QueueFleet(Fleet):
             room = target - r.pos
             if room > RED_GUARD_MARGIN and r.speed * r.speed <= 2.0 * self.guard_decel * room:
                 self._stop_before(st, r.pos, r.speed, t - dt, target)
+                assert st.plan is not None, "_stop_before() set its stop plan"
                 return max(0.0, st.plan.speed_now(t))
             self._set(st, Mode.FREE)
             st.plan = None
@@ -174,7 +177,9 @@ class QueueFleet(Fleet):
         predicted front on the grid, planning it first if it is an AV in a control zone
         that heard a broadcast (``heard``: the AVs that heard this one; None: mid-block,
         any it heard). Returns ``i``, the next vehicle's ``prev``."""
-        f, h = self._frame, self._heard
+        f, h, discharge = self._frame, self._heard, self.discharge
+        assert f is not None and h is not None, "called after see() and a broadcast"
+        assert discharge is not None, "given at construction (__post_init__)"
         vid = f.ids[i]
         times = h.times[h.times >= t0 - 1e-9] if t0 > h.times[0] else h.times
         lead_row, v_lead, lead_id = None, 0.0, None
@@ -186,7 +191,7 @@ class QueueFleet(Fleet):
         light = h.lights.get(int(f.arm[i])) if in_cz else None
         st = self.avs.get(vid)
         own = predict.follower(times, float(f.x[i]), float(f.speed[i]), lead_row, v_lead,
-                               light, self.control_zone, self.discharge,
+                               light, self.control_zone, discharge,
                                eager=st is not None)  # an AV's own counterfactual
         missed = False
         if (self._per_av and plan_avs and in_cz and st is not None
@@ -218,10 +223,12 @@ class QueueFleet(Fleet):
         row = self._rows.get(vid)
         if row is None:
             return None
+        assert self._heard is not None, "rows are stored after a broadcast"
         return np.interp(times, self._heard.times, row)
 
     def _store(self, vid: str, times: np.ndarray, row: np.ndarray) -> None:
         h = self._heard
+        assert h is not None, "rows are stored after a broadcast"
         if len(times) == len(h.times):
             self._rows[vid] = row
         else:  # a mid-block prediction: the grid's past keeps the old values
@@ -232,8 +239,11 @@ class QueueFleet(Fleet):
 
     def _plan(self, st: AVState, arm: int, pos: float, speed: float, ahead: Ahead | None,
               t_flow: float, v_flow: float, t_now: float) -> None:
-        plan: Plan = self.follow.plan(t_now, pos, speed, self._own(st.vehicle).lights[arm],
-                                      ahead, t_flow, v_flow)
+        own = self._own(st.vehicle)
+        assert self.follow is not None, "given at construction (__post_init__)"
+        assert own is not None, "an AV plans only from a broadcast it heard"
+        plan: Plan = self.follow.plan(t_now, pos, speed, own.lights[arm], ahead, t_flow,
+                                      v_flow)
         st.plans += 1
         st.solve_times.append(plan.solve_time)
         if plan.status is PlanStatus.SOLVER_FAILED:
@@ -252,6 +262,7 @@ class QueueFleet(Fleet):
         """Planned AVs to re-plan: those whose vehicle ahead, or who themselves, are more
         than replan_band from the predicted (planned) position."""
         f, h = self._frame, self._heard
+        assert f is not None and h is not None, "_before_speeds() checked both"
         out: set[str] = set()
         if not self._ahead_of:
             return out
@@ -276,7 +287,9 @@ class QueueFleet(Fleet):
         while it is closed and can still stop gently (at TAKE_BACK_DECEL): the fleet stops
         them, so that no AV brakes for a light it was told about as SUMO's IDM does at
         amber (measured: at up to emergencyDecel, 9 m/s^2)."""
-        f = self._frame
+        f, discharge = self._frame, self.discharge
+        assert f is not None, "_before_speeds() checked it"
+        assert discharge is not None, "given at construction (__post_init__)"
         out = []
         dt_check = BAND_EVERY * dt  # [s] the time to the next check
         for vid in sorted(self._free):
@@ -285,11 +298,11 @@ class QueueFleet(Fleet):
                 continue
             to_line, v = self.control_zone - float(f.x[i]), float(f.speed[i])
             # at the line already (within the stop gap and a step's creep): SUMO's IDM holds it
-            if (v <= 0.5 or to_line <= self.discharge.stop_gap + v * dt_check
+            if (v <= 0.5 or to_line <= discharge.stop_gap + v * dt_check
                     or to_line < v * v / (2.0 * TAKE_BACK_DECEL)):
                 continue
             # even accelerating as the world's driver may, at accel, it arrives on closed
-            a = self.discharge.accel
+            a = discharge.accel
             arrive = t + (math.sqrt(v * v + 2.0 * a * to_line) - v) / a
             own = self._own(vid)  # lossy V2I: the lights it heard, if any
             if own is None:
@@ -300,14 +313,17 @@ class QueueFleet(Fleet):
 
     def _stop_for_closure(self, vid: str, t: float) -> None:
         """Stop a FREE AV just before the line (see :meth:`_facing_closure`)."""
-        f = self._frame
+        f, discharge = self._frame, self.discharge
+        assert f is not None, "_before_speeds() checked it"
+        assert discharge is not None, "given at construction (__post_init__)"
         i = f.index[vid]
         self._stop_before(self.avs[vid], float(f.x[i]), float(f.speed[i]), t,
-                          self.control_zone - self.discharge.stop_gap)
+                          self.control_zone - discharge.stop_gap)
         self.closure_stops += 1
 
     def _stop_before(self, st: AVState, x: float, v: float, t: float, target: float) -> None:
         """A P2 from (x, v) at ``t`` to rest at ``target`` [m] at a constant deceleration."""
+        assert self.follow is not None, "given at construction (__post_init__)"
         plan = self.follow.planner.solve_fixed(PlanKind.P2, x, v,
                                                2.0 * (target - x) / max(v, 1e-3), t0=t,
                                                target=target)
@@ -319,6 +335,7 @@ class QueueFleet(Fleet):
     def _replan(self, vid: str, t_now: float) -> None:
         """Plan one AV now, against a fresh prediction of the vehicle ahead of it."""
         f = self._frame
+        assert f is not None, "_before_speeds() checked it"
         i = f.index.get(vid)
         if i is None:
             return

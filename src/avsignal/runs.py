@@ -335,6 +335,7 @@ def replay(scenario: Scenario, controller_name: str, seed: int, duration: float,
             obs = loop.reset()
             while not loop.done:
                 if screenshot is not None and loop.block == loop.n_blocks - 1:
+                    assert loop.sim is not None, "reset() started SUMO"
                     loop.sim.screenshot(Path(screenshot).resolve())  # taken at the next step
                 obs = loop.step_block(controller.decide(obs))
             return loop.result(controller.name)

@@ -111,13 +111,16 @@ def _load_checkpoint(run_dir: Path, sc: Scenario, seed: int):
     made = stored_scenario(data.get("scenario"), where)
     # the budget may grow on resume (an infinite-horizon run goes on); nothing else may
     same = replace(made, training=replace(made.training, blocks=sc.training.blocks)) == sc
-    block = data.get("block")
+    block: Any = data.get("block")  # JSON values (Any): each is checked before its use
     if not same or type(data.get("seed")) is not int or data["seed"] != seed or \
             not _int_in(block, 1, sc.training.blocks):
         raise ConfigError(f"{where}: was made with another configuration or seed")
+    start: Any
+    episode: Any
+    agent: Any
     start, episode, agent = data.get("episode_start"), data.get("episode"), data.get("agent")
-    actions = data.get("episode_actions")
-    reward = data.get("cumulative_reward")
+    actions: Any = data.get("episode_actions")
+    reward: Any = data.get("cumulative_reward")
     ok = (_int_in(start, 0, block) and _int_in(episode, 0, block)
           and isinstance(actions, list) and len(actions) == block - start
           and all(a in (0, 1) and type(a) is int for a in actions)
@@ -238,6 +241,7 @@ def _train(sc: Scenario, seed: int, out: Path, resume: bool, overwrite: bool,
         obs, info = env.reset()
         for a in actions:  # exact replay of the current episode up to the checkpoint
             obs, *_ = env.step(a)
+        assert env.loop is not None, "reset() began an episode (so does each reset below)"
         state = agent.state(env.loop.observation.queues, env.loop.observation.pending)
         bar: Any = range(st.block, total)
         if progress:

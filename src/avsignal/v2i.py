@@ -92,6 +92,7 @@ class Channel:
         """One AV hears one broadcast (True) with probability 1 - loss."""
         if self.loss == 0.0:
             return True
+        assert self.rng is not None, "a lossy channel has its rng (__post_init__)"
         return bool(self.rng.random() >= self.loss)
 
     def deliver(self, vehicles: Iterable[str]) -> set[str]:
