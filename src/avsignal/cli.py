@@ -40,6 +40,10 @@ def _parser() -> argparse.ArgumentParser:
                      help="policy.json of a training, for --controller qlearning | dqn | ppo")
     sim.add_argument("--cyclic-best", type=Path,
                      help="best.json of search-cyclic: its pattern for --controller cyclic")
+    sim.add_argument("--net", type=Path, help="a SUMO .net.xml of your own (with --routes): "
+                     "every traffic light decided d_a blocks ahead; --controller fixed (the "
+                     "net's programs) or maxpressure")
+    sim.add_argument("--routes", type=Path, help="the routes (.rou.xml) for --net")
 
     tr = sub.add_parser("train", help="train the Q-learning agent or, with --agent, a "
                         "stable-baselines3 one (runs/<scenario>/seed<N>)")
@@ -125,7 +129,23 @@ def safety_problems(result) -> list[str]:
 def main(argv: list[str] | None = None) -> int:  # noqa: C901
     args = _parser().parse_args(argv)
     try:
-        if args.command == "simulate":
+        if args.command == "simulate" and (args.net is not None or args.routes is not None):
+            from avsignal.netrun import setup_of, simulate_net
+
+            out = out_path(args.out)
+            sc = load_toml(args.config) if args.config else scenario(args.scenario)
+            for flag, value in (("--policy", args.policy), ("--cyclic-best", args.cyclic_best),
+                                ("--net", args.net), ("--routes", args.routes)):
+                if (value is None) == (flag in ("--net", "--routes")):
+                    raise ConfigError(f"{flag}={str(value)!r}: " + (
+                        "must be given with --net and --routes" if value is None else
+                        "is not read on a user's net (leave it out)"))
+            s = simulate_net(setup_of(sc, args.net, args.routes), args.controller, args.seed,
+                             args.duration, out, overwrite=args.overwrite)
+            print(f"wrote {out}: {len(s['signals'])} signals, waiting "
+                  f"{s['mean_waiting_time']:.1f} s, total delay {s['mean_total_delay']:.1f} s, "
+                  f"time loss {s['mean_time_loss']:.1f} s ({s['wall_seconds']:.1f} s)")
+        elif args.command == "simulate":
             from avsignal.runs import simulate
 
             out = out_path(args.out)

@@ -357,6 +357,12 @@ class Sumo:
         return ([lane.getLastStepVehicleNumber(ln) for ln in lanes],
                 [lane.getLastStepHaltingNumber(ln) for ln in lanes])
 
+    def lane_positions(self, lanes: Sequence[str]) -> list[list[float]]:
+        """[m] per lane, the positions along it of the vehicles on it after the last step
+        (back to front). One getter per vehicle: for block boundaries, not every step."""
+        pos, ids = self._pos, self._lane_ids
+        return [list(map(pos, ids(ln))) for ln in lanes]
+
     def accumulated_waiting(self, lanes: Sequence[str]) -> list[float]:
         """[s] per lane, the sum over the vehicles on it after the last step of SUMO's
         accumulated waiting time: the time each spent at speed <= 0.1 m/s (stops aside)

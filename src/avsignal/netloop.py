@@ -1,0 +1,185 @@
+"""The delayed block loop on a user's own SUMO net: one decision per signal and block.
+
+The built-in intersection's loop (:mod:`avsignal.loop`) with the geometry taken from the
+net instead of built in: every traffic light of the net (or those chosen) is a signal
+whose action at block k is the green phase of its own program that runs in block k + d_a
+(:class:`~avsignal.phase_plan.PhaseSchedule`, with the program's own transitions). What
+each signal's controller sees at a block's start (:class:`SignalObservation`) is the
+information state of the paper on its approaches: the vehicles on each incoming lane
+within the control zone of its stop line, and the d_a decisions pending. With
+``program=True`` SUMO runs the net's own programs and nothing is decided (the net's
+fixed-time baseline). The routes are the user's; vehicles of the AV vType drive as SUMO
+drives them (the planner's approach on any lane is not here yet).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+from avsignal.files import check_sumo_dir
+from avsignal.netspec import SignalSpec, control_zone_lengths
+from avsignal.phase_plan import PhaseBlock, PhaseSchedule
+from avsignal.signal import Phase
+from avsignal.sumo import Sumo, SumoRun
+
+
+@dataclass(frozen=True)
+class NetSetup:
+    """How to run a user's net (the net's part of the configuration)."""
+
+    net: Path  # the .net.xml
+    routes: Path  # its routes (.rou.xml: vehicles, flows, trips with routes)
+    step: float = 0.1  # [s] T_S
+    block_steps: int = 150  # T_RL / T_S (15 s)
+    delay_blocks: int = 2  # d_a
+    control_zone: float = 400.0  # [m] counted before each stop line (or the whole lane)
+    yellow: float = 3.0  # [s] a yellow where the program has no transition between greens
+    n_max: int = 10_000  # [veh] SUMO's --max-num-vehicles
+
+
+@dataclass(frozen=True)
+class SignalObservation:
+    """What one signal's controller sees at the start of block ``block``."""
+
+    signal: str
+    block: int
+    time: float  # [s]
+    counts: tuple[int, ...]  # [veh] per incoming lane (SignalSpec.incoming), within its CZ
+    outgoing: tuple[int, ...]  # [veh] per outgoing lane of its links (NetSignal.outgoing)
+    pending: tuple[int, ...]  # greens decided for blocks k .. k + d_a - 1
+    previous: int | None  # the green of the block before (None at block 0)
+
+
+@dataclass(frozen=True)
+class NetSignal:
+    """A signal of the run: its spec, its lanes' control zones and its outgoing lanes."""
+
+    spec: SignalSpec
+    zones: tuple[float, ...]  # [m] per incoming lane: counted within this of the line
+    outgoing: tuple[str, ...]  # its links' outgoing lanes, first appearance
+
+    @classmethod
+    def of(cls, spec: SignalSpec, control_zone: float) -> NetSignal:
+        return cls(spec, control_zone_lengths(spec, control_zone),
+                   tuple(dict.fromkeys(link.to_lane for link in spec.links)))
+
+
+@dataclass(frozen=True)
+class NetBlock:
+    """One block of one signal, for blocks.csv (decided/applied: -1 under the program)."""
+
+    signal: str
+    block: int
+    t_start: float  # [s]
+    decided: int
+    applied: int
+    counts: tuple[int, ...]  # [veh] the observation's, at the block's start
+
+
+class NetLoop:
+    """Steps SUMO block by block on a user's net; per signal one delayed decision."""
+
+    def __init__(self, setup: NetSetup, signals: tuple[SignalSpec, ...], seed: int,
+                 duration: float, work_dir: Path, program: bool = False) -> None:
+        """``program``: SUMO runs the net's own programs (no decision is committed)."""
+        self.setup = setup
+        self.signals = tuple(NetSignal.of(s, setup.control_zone) for s in signals)
+        self.seed = seed
+        self.n_blocks = round(duration / (setup.step * setup.block_steps))
+        self.duration = duration
+        self.work_dir = Path(work_dir)
+        check_sumo_dir(self.work_dir.resolve(), "work_dir")
+        self.program = program
+        self.sim: Sumo | None = None
+
+    def reset(self) -> dict[str, SignalObservation]:
+        """Start SUMO on the user's net and routes; observe block 0."""
+        self.close()
+        su = self.setup
+        self.work_dir.mkdir(parents=True, exist_ok=True)
+        self.tripinfo_path = self.work_dir / "tripinfo.xml"
+        self.statistics_path = self.work_dir / "statistics.xml"
+        self.sumo_run = SumoRun(
+            net=su.net.resolve(), routes=su.routes.resolve(), step=su.step, seed=self.seed,
+            n_max=su.n_max, tripinfo=self.tripinfo_path.resolve(),
+            extra=("--statistic-output", str(self.statistics_path.resolve())))
+        self.schedules = {s.spec.tl_id: PhaseSchedule(s.spec, su.step, su.block_steps,
+                                                      su.delay_blocks, yellow=su.yellow)
+                          for s in self.signals}
+        self.blocks: list[NetBlock] = []
+        self._block = 0
+        self.collisions: set[tuple[str, str]] = set()
+        self._wall0 = time.perf_counter()
+        self.sim = Sumo(self.sumo_run)
+        self._obs = self._observe(0)
+        return self._obs
+
+    @property
+    def block(self) -> int:
+        return self._block
+
+    @property
+    def done(self) -> bool:
+        return self.block >= self.n_blocks
+
+    @property
+    def observation(self) -> dict[str, SignalObservation]:
+        return self._obs
+
+    def _observe(self, block: int) -> dict[str, SignalObservation]:
+        sim = self.sim
+        assert sim is not None, "reset() first"
+        now = round(sim.steps * self.setup.step, 3)
+        out = {}
+        for s in self.signals:
+            spec = s.spec
+            counts = tuple(
+                sum(1 for x in pos if x >= length - zone)  # within the CZ of the line
+                for pos, length, zone in zip(sim.lane_positions(spec.incoming),
+                                             spec.lane_lengths, s.zones))
+            outgoing, _ = sim.lane_counts(s.outgoing)
+            sched = self.schedules[spec.tl_id]
+            out[spec.tl_id] = SignalObservation(spec.tl_id, block, now, counts,
+                                                tuple(outgoing), sched.pending, sched.previous)
+        return out
+
+    def step_block(self, decisions: Mapping[str, int] | None) -> dict[str, SignalObservation]:
+        """Commit each signal's decision for block k + d_a, run block k, observe k + 1
+        (``decisions`` None with ``program``)."""
+        sim = self.sim
+        assert sim is not None and not self.done, "reset() first; run ended"
+        obs = self._obs
+        for s in self.signals:
+            tl = s.spec.tl_id
+            decided = applied = -1
+            if not self.program:
+                assert decisions is not None, "a decision per signal"
+                sched = self.schedules[tl]
+                prev = sched.previous
+                block: PhaseBlock = sched.commit(decisions[tl])
+                phases = sched.phases(block, prev)
+                # past the committed horizon: all red (reinstalled each block, never shown)
+                sim.install_program(tl, (*phases, Phase(self.setup.block_steps,
+                                                        "r" * s.spec.states_len)))
+                decided, applied = block.decided, block.applied
+            self.blocks.append(NetBlock(tl, self.block, obs[tl].time, decided, applied,
+                                        obs[tl].counts))
+        for _ in range(self.setup.block_steps):
+            sim.step()
+            self.collisions.update(sim.collisions())
+        self._block += 1
+        self._obs = self._observe(self._block)
+        return self._obs
+
+    def close(self) -> None:
+        """Stop SUMO (this writes tripinfo.xml and statistics.xml)."""
+        if self.sim is not None:
+            self.sim.close()
+            self.sim = None
+
+    @property
+    def wall_seconds(self) -> float:
+        return time.perf_counter() - self._wall0

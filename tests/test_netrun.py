@@ -1,0 +1,79 @@
+"""A user's net: the delayed loop per signal, its baselines and its run directory, on the
+test nets of nets.py in the real SUMO."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+
+from avsignal.cli import main
+from avsignal.config import scenario
+from avsignal.netrun import setup_of, simulate_net
+from nets import corridor, four_arm_protected_left, t_junction
+
+BUILD = {"t": t_junction, "four": four_arm_protected_left, "corridor": corridor}
+
+
+@pytest.fixture(scope="module")
+def nets(tmp_path_factory):
+    return {k: f(tmp_path_factory.mktemp(k)) for k, f in BUILD.items()}
+
+
+def _setup(built):
+    return setup_of(scenario("50av"), built.net, built.routes)
+
+
+@pytest.mark.parametrize("name", sorted(BUILD))
+def test_every_signal_decides_its_green_phases_and_the_run_is_written(nets, name, tmp_path):
+    built = nets[name]
+    s = simulate_net(_setup(built), "maxpressure", 1001, 600.0, tmp_path / "run")
+    assert s["signals"] == list(built.tl_ids) and s["vehicles_inserted"] > 50
+    blocks = pd.read_csv(tmp_path / "run" / "blocks.csv")
+    assert len(blocks) == 40 * len(built.tl_ids)  # 600 s of 15 s blocks, per signal
+    assert set(blocks["signal"]) == set(built.tl_ids)
+    # d_a = 2: the green applied at block k is the one decided at k - 2
+    for _, g in blocks.groupby("signal"):
+        assert list(g["applied"])[2:] == list(g["decided"])[:-2]
+    assert all(v > 0 for v in s["switches"].values()) and s["collisions"] == 0
+    vehicles = pd.read_csv(tmp_path / "run" / "vehicles.csv")
+    assert len(vehicles) == s["vehicles_inserted"]
+    assert s["mean_total_delay"] >= s["mean_time_loss"] * len(vehicles) / s[
+        "vehicles_scheduled"] - 1e-9
+    cfg = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert cfg["setup"]["delay_blocks"] == 2 and cfg["controller"] == "maxpressure"
+
+
+def test_a_net_run_is_reproducible_and_its_own_program_is_the_fixed_baseline(nets, tmp_path):
+    setup = _setup(nets["t"])
+    a = simulate_net(setup, "fixed", 1002, 900.0, tmp_path / "a")
+    b = simulate_net(setup, "fixed", 1002, 900.0, tmp_path / "b")
+    assert {k: v for k, v in a.items() if k != "wall_seconds"} == {
+        k: v for k, v in b.items() if k != "wall_seconds"}
+    for f in ("blocks.csv", "vehicles.csv"):
+        assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()
+    assert a["switches"] == {"C": None}  # SUMO ran the net's program: nothing decided
+    # the T-junction's program gives its 42 s greens whatever the traffic; delayed
+    # max-pressure serves what is there (seed 1001, 1800 s: 42.3 against 125.7 s delay)
+    m = simulate_net(setup, "maxpressure", 1002, 900.0, tmp_path / "m")
+    assert m["mean_total_delay"] < a["mean_total_delay"]
+
+
+def test_the_cli_runs_a_users_net_and_refuses_what_it_cannot_read(nets, tmp_path, capsys):
+    t = nets["t"]
+    base = ["simulate", "--net", str(t.net), "--routes", str(t.routes), "--duration", "150"]
+    assert main([*base, "--controller", "maxpressure", "--out", str(tmp_path / "ok")]) == 0
+    assert "1 signals, waiting " in capsys.readouterr().out
+    for args, message in (
+            (["--controller", "qlearning"], "--controller='qlearning': must be one of fixed, "
+                                            "maxpressure on a user's net"),
+            (["--policy", str(t.net)], "is not read on a user's net"),
+            (["--duration", "151"], "--duration=151.0: must be a whole positive multiple"),
+    ):
+        assert main([*base, *args, "--out", str(tmp_path / "bad")]) == 2
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1
+    assert main(["simulate", "--net", str(t.net), "--out", str(tmp_path / "bad")]) == 2
+    assert "--routes='None': must be given with --net and --routes" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
