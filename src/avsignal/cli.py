@@ -59,6 +59,9 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
     tr.add_argument("--overwrite", action="store_true", help="discard an existing run")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
+    tr.add_argument("--net", type=Path, help="a SUMO .net.xml of your own (with --routes): "
+                    "one tabular learner per traffic light")
+    tr.add_argument("--routes", type=Path, help="the routes (.rou.xml) for --net")
 
     rp = sub.add_parser("replay", help="watch a controller or a policy in sumo-gui")
     rsrc = rp.add_mutually_exclusive_group()
@@ -134,14 +137,14 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
 
             out = out_path(args.out)
             sc = load_toml(args.config) if args.config else scenario(args.scenario)
-            for flag, value in (("--policy", args.policy), ("--cyclic-best", args.cyclic_best),
+            for flag, value in (("--cyclic-best", args.cyclic_best),
                                 ("--net", args.net), ("--routes", args.routes)):
                 if (value is None) == (flag in ("--net", "--routes")):
                     raise ConfigError(f"{flag}={str(value)!r}: " + (
                         "must be given with --net and --routes" if value is None else
                         "is not read on a user's net (leave it out)"))
             s = simulate_net(setup_of(sc, args.net, args.routes), args.controller, args.seed,
-                             args.duration, out, overwrite=args.overwrite)
+                             args.duration, out, overwrite=args.overwrite, policy=args.policy)
             print(f"wrote {out}: {len(s['signals'])} signals, waiting "
                   f"{s['mean_waiting_time']:.1f} s, total delay {s['mean_total_delay']:.1f} s, "
                   f"time loss {s['mean_time_loss']:.1f} s ({s['wall_seconds']:.1f} s)")
@@ -165,6 +168,23 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
             for problem in safety_problems(result):
                 print(f"avsignal: warning: {problem} (see summary.json: safety)",
                       file=sys.stderr)
+        elif args.command == "train" and (args.net is not None or args.routes is not None):
+            from avsignal.netlearning import train_net
+            from avsignal.netrun import setup_of
+
+            sc = load_toml(args.config) if args.config else scenario(args.scenario)
+            for flag, value in (("--net", args.net), ("--routes", args.routes),
+                                ("--out", args.out)):
+                if value is None:
+                    raise ConfigError(f"{flag}=None: must be given with --net and --routes")
+            if args.agent not in (None, "qlearning") or args.resume:
+                raise ConfigError(f"--agent={args.agent!r} / --resume: on a user's net only "
+                                  "the tabular agent trains, from the start (leave them out)")
+            s = train_net(setup_of(sc, args.net, args.routes), sc, args.seed, Path(args.out),
+                          blocks=args.blocks, overwrite=args.overwrite)
+            print(f"wrote {args.out}: {len(s['states_visited'])} signals, "
+                  f"{s['training']['simulated_hours']:g} simulated hours "
+                  f"({s['wall_seconds']:.0f} s)")
         elif args.command == "train":
             from avsignal.training import train
 

@@ -34,7 +34,8 @@ from avsignal.netspec import read_signals
 from avsignal.runs import check_out_dir
 from avsignal.sumo import sumo_version
 
-NET_CONTROLLERS = ("fixed", "maxpressure")  # fixed: the net's own programs, run by SUMO
+# fixed: the net's own programs, run by SUMO; qlearning: avsignal train --net's policy
+NET_CONTROLLERS = ("fixed", "maxpressure", "qlearning")
 
 
 class NetController(Protocol):
@@ -67,12 +68,23 @@ class NetMaxPressure:
         return max(range(len(pressure)), key=lambda g: (pressure[g], -g))
 
 
-def make_net_controllers(name: str, loop: NetLoop) -> dict[str, NetController] | None:
-    """One controller per signal (None: ``fixed``, SUMO runs the net's programs)."""
+def make_net_controllers(name: str, loop: NetLoop, policy: Path | None = None
+                         ) -> dict[str, NetController] | None:
+    """One controller per signal (None: ``fixed``, SUMO runs the net's programs);
+    ``qlearning`` reads each signal's table from ``policy`` (avsignal train --net)."""
+    if (policy is None) == (name == "qlearning"):
+        raise ConfigError(f"--policy={str(policy)!r}: " + (
+            "must name the policy.json of avsignal train --net for --controller qlearning"
+            if policy is None else f"is read only by --controller qlearning, not {name}"))
     if name == "fixed":
         return None
     if name == "maxpressure":
         return {s.spec.tl_id: NetMaxPressure(s) for s in loop.signals}
+    if name == "qlearning":
+        from avsignal.netlearning import load_net_policy
+
+        assert policy is not None
+        return dict(load_net_policy(policy, loop.setup, tuple(s.spec for s in loop.signals)))
     raise ConfigError(f"--controller={name!r}: must be one of {', '.join(NET_CONTROLLERS)} "
                       "on a user's net")
 
@@ -159,7 +171,8 @@ def setup_of(sc: Scenario, net: Path, routes: Path) -> NetSetup:
 
 # --- the command -------------------------------------------------------------------------
 def simulate_net(setup: NetSetup, controller: str, seed: int, duration: float, out: Path,
-                 overwrite: bool = False, tl_ids: list[str] | None = None) -> dict:
+                 overwrite: bool = False, tl_ids: list[str] | None = None,
+                 policy: Path | None = None) -> dict:
     """Run ``controller`` on the user's net of ``setup`` and write the run directory
     ``out`` (blocks.csv, vehicles.csv, summary.json, config.json, SUMO's tripinfo and
     statistics); its summary."""
@@ -177,12 +190,14 @@ def simulate_net(setup: NetSetup, controller: str, seed: int, duration: float, o
         raise ConfigError(f"--duration={duration!r}: must be a whole positive multiple of "
                           f"the block ({block:g} s)")
     signals = read_signals(setup.net, tl_ids)
+    # built (and the policy checked) before anything is written
+    loop = NetLoop(setup, signals, seed, duration, out, program=controller == "fixed")
+    controllers = make_net_controllers(controller, loop, policy)
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Staging(out)
     try:
         loop = NetLoop(setup, signals, seed, duration, staging.path,
                        program=controller == "fixed")
-        controllers = make_net_controllers(controller, loop)
         run_net(loop, controllers)
         folder = staging.path
         vehicles = vehicles_frame(loop.tripinfo_path)
@@ -195,6 +210,7 @@ def simulate_net(setup: NetSetup, controller: str, seed: int, duration: float, o
         metrics.write_json(folder / "config.json", {
             "schema": "avsignal.net-run", "schema_version": 1, "controller": controller,
             "seed": seed, "duration": duration,
+            "policy": None if policy is None else str(Path(policy).resolve()),
             "setup": {k: (str(v) if isinstance(v, Path) else v)
                       for k, v in asdict(setup).items()},
             "versions": {"avsignal": avsignal.__version__, "sumo": sumo_version()}})

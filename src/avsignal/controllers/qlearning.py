@@ -46,13 +46,15 @@ def information_state(queues, pending, edges: tuple[int, ...]) -> State:
 
 @dataclass
 class QTable:
-    """Sparse Q(I, a) over two actions; unseen states are 0 for both."""
+    """Sparse Q(I, a) over ``n_actions`` actions (the paper's two pairs by default; a
+    user's signal: its green phases); unseen states are 0 for all."""
 
     values: dict[State, np.ndarray] = field(default_factory=dict)
+    n_actions: int = len(ACTIONS)
 
     def get(self, state: State) -> np.ndarray:
         q = self.values.get(state)
-        return q if q is not None else np.zeros(len(ACTIONS))
+        return q if q is not None else np.zeros(self.n_actions)
 
     def greedy(self, state: State) -> int:
         """argmax_a Q(I, a); ties go to the lowest index, (1,3): deterministic."""
@@ -61,7 +63,7 @@ class QTable:
     def update(self, state: State, action: int, reward: float, next_state: State,
                alpha: float, gamma: float) -> float:
         """Watkins' update Q += alpha (r + gamma max_a' Q(I', a') - Q); returns the TD error."""
-        q = self.values.setdefault(state, np.zeros(len(ACTIONS)))
+        q = self.values.setdefault(state, np.zeros(self.n_actions))
         target = reward + gamma * float(np.max(self.get(next_state)))
         td = target - q[action]
         q[action] += alpha * td
@@ -71,25 +73,29 @@ class QTable:
         return [[list(s), *map(float, q)] for s, q in sorted(self.values.items())]
 
     @classmethod
-    def from_json(cls, rows: Any, where: str, n_bins: int, delay_blocks: int) -> QTable:
-        """A table from its JSON rows [state, q(13), q(24)], checked strictly: a state is
-        4 bin indices in [0, n_bins) and ``delay_blocks`` actions 0 / 1, all integers (no
-        float is truncated); a Q-value is a finite number with |q| <= MAX_Q; no state twice."""
+    def from_json(cls, rows: Any, where: str, n_bins: int, delay_blocks: int,
+                  n_lanes: int = N_ARMS, n_actions: int = len(ACTIONS)) -> QTable:
+        """A table from its JSON rows [state, q(13), q(24)] (a user's signal: a Q-value
+        per green phase), checked strictly: a state is ``n_lanes`` bin indices in
+        [0, n_bins) and ``delay_blocks`` actions in [0, n_actions), all integers (no float
+        is truncated); a Q-value is a finite number with |q| <= MAX_Q; no state twice."""
+        head = "[state, q(13), q(24)]" if n_actions == len(ACTIONS) else \
+            f"[state, {n_actions} Q-values]"
         if not isinstance(rows, list):
-            raise ConfigError(f"{where}: q={short(rows)}: must be a list of "
-                              "[state, q(13), q(24)] rows")
+            raise ConfigError(f"{where}: q={short(rows)}: must be a list of {head} rows")
         values: dict[State, np.ndarray] = {}
-        width = N_ARMS + delay_blocks
+        width = n_lanes + delay_blocks
         for i, row in enumerate(rows):
-            ok = (isinstance(row, list) and len(row) == 1 + len(ACTIONS)
+            ok = (isinstance(row, list) and len(row) == 1 + n_actions
                   and isinstance(row[0], list) and len(row[0]) == width
                   and all(type(x) is int for x in row[0])
-                  and all(0 <= b < n_bins for b in row[0][:N_ARMS])
-                  and all(a in (0, 1) for a in row[0][N_ARMS:]))
+                  and all(0 <= b < n_bins for b in row[0][:n_lanes])
+                  and all(0 <= a < n_actions for a in row[0][n_lanes:]))
             if not ok:
+                acts = "0 / 1" if n_actions == 2 else f"in [0, {n_actions - 1}]"
                 raise ConfigError(
-                    f"{where}: q[{i}]={short(row)}: must be [state, q(13), q(24)] with a state "
-                    f"of {N_ARMS} bins in [0, {n_bins - 1}] and {delay_blocks} actions 0 / 1 "
+                    f"{where}: q[{i}]={short(row)}: must be {head} with a state "
+                    f"of {n_lanes} bins in [0, {n_bins - 1}] and {delay_blocks} actions {acts} "
                     "(integers)")
             q = row[1:]
             if not all(type(x) in (int, float) and math.isfinite(x) and abs(x) <= MAX_Q
@@ -100,16 +106,17 @@ class QTable:
             if state in values:
                 raise ConfigError(f"{where}: q[{i}]: state {list(state)} is listed twice")
             values[state] = np.array(q, dtype=float)
-        return cls(values)
+        return cls(values, n_actions)
 
 
 class QLearningAgent:
     """The learner: epsilon-greedy behaviour, Watkins updates, its own seeded generator."""
 
     def __init__(self, config: QLearning, delay_blocks: int, rng: np.random.Generator,
-                 table: QTable | None = None, steps: int = 0) -> None:
+                 table: QTable | None = None, steps: int = 0,
+                 n_actions: int = len(ACTIONS)) -> None:
         self.config, self.delay_blocks, self.rng = config, delay_blocks, rng
-        self.table = table if table is not None else QTable()
+        self.table = table if table is not None else QTable(n_actions=n_actions)
         self.steps = steps  # training blocks seen (drives epsilon)
 
     def state(self, queues, pending) -> State:
@@ -122,7 +129,7 @@ class QLearningAgent:
     def act(self, state: State, explore: bool = True) -> int:
         """An action index; explores with probability epsilon (one draw per call)."""
         if explore:
-            u, a = self.rng.random(), int(self.rng.integers(len(ACTIONS)))
+            u, a = self.rng.random(), int(self.rng.integers(self.table.n_actions))
             if u < self.epsilon:
                 return a
         return self.table.greedy(state)

@@ -1,0 +1,190 @@
+"""The paper's tabular agent on a user's net: one independent learner per signal.
+
+Each signal learns delayed-action Q-learning (Section III) on its own information state:
+the binned count of each incoming lane's control zone (``qlearning.count_edges``) and its
+d_a pending greens, with one action per green phase of its program. The learners share
+the simulation and nothing else (independent learners, as sumo-rl's and RESCO's IQL):
+each gets its own reward from its own lanes, ``reward.kind`` of the scenario: ``paper``,
+the drop of its CZ count over the block (Eq. 12 on its lanes), or ``count``, minus its CZ
+count at the block's end. Episodes of ``training.episode_blocks`` run on seeds drawn from
+the training seed (``avsignal.env.episode_seed``). The policy is JSON (schema
+``avsignal.net-policy``): per signal its table, with the net's and routes' sha256.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+import avsignal
+from avsignal.config import ConfigError, RewardKind, Scenario, check_seed
+from avsignal.controllers.qlearning import (
+    MAX_POLICY_BYTES,
+    QLearningAgent,
+    QTable,
+    State,
+)
+from avsignal.env import episode_seed
+from avsignal.files import atomic_write, out_path, read_json
+from avsignal.netloop import NetLoop, NetSetup, SignalObservation
+from avsignal.netspec import SignalSpec, read_signals
+from avsignal.sumo import sumo_version
+
+NET_POLICY_SCHEMA = "avsignal.net-policy"
+NET_POLICY_VERSION = 1
+EVALUATION_SEEDS = (1001, 1002, 1003, 1004, 1005)  # held out: no training episode runs on them
+
+
+def net_state(counts, pending, edges: tuple[int, ...]) -> State:
+    """I_k of one signal, binned: (bin of each incoming lane's CZ count, pending greens)."""
+    bins = tuple(int(np.searchsorted(edges, q, side="right")) - 1 for q in counts)
+    return bins + tuple(int(p) for p in pending)
+
+
+def net_reward(kind: RewardKind, before: SignalObservation, after: SignalObservation) -> float:
+    """One signal's reward of the block just run, from its own lanes."""
+    if kind is RewardKind.PAPER:
+        return float(sum(before.counts) - sum(after.counts))
+    if kind is RewardKind.COUNT:
+        return -float(sum(after.counts))
+    raise ConfigError(f"reward.kind={kind.value!r}: must be paper or count on a user's net")
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int | None = None,
+              overwrite: bool = False) -> dict:
+    """Train one learner per signal of ``setup``'s net for ``blocks`` (default
+    ``training.blocks``) blocks; write ``out``/policy.json and training.csv; the summary."""
+    from avsignal.runs import check_out_dir
+
+    check_seed(seed)
+    out = out_path(out)
+    check_out_dir(out, overwrite)
+    if sc.reward.kind not in (RewardKind.PAPER, RewardKind.COUNT):
+        raise ConfigError(f"reward.kind={sc.reward.kind.value!r}: must be paper or count on "
+                          "a user's net")
+    total = sc.training.blocks if blocks is None else blocks
+    per_episode = sc.training.episode_blocks or total
+    if total < 1 or per_episode < 1:
+        raise ConfigError(f"training.blocks={total}: must be >= 1 (and episodes >= 1 block)")
+    signals = read_signals(setup.net)
+    rngs = np.random.SeedSequence(seed).spawn(len(signals))
+    agents = {s.tl_id: QLearningAgent(sc.qlearning, setup.delay_blocks,
+                                      np.random.default_rng(r), n_actions=len(s.greens))
+              for s, r in zip(signals, rngs)}
+    edges = sc.qlearning.count_edges
+    rows: list[dict[str, Any]] = []
+    seeds: list[int] = []
+    wall0 = time.perf_counter()
+    done, episode = 0, 0
+    with tempfile.TemporaryDirectory(prefix="avsignal-net-") as work:
+        while done < total:
+            n = min(per_episode, total - done)
+            ep_seed = episode_seed(seed, episode)
+            if ep_seed in EVALUATION_SEEDS:
+                raise ConfigError(f"--seed={seed}: episode {episode} would run on evaluation "
+                                  f"seed {ep_seed}; must be held out (another seed)")
+            seeds.append(ep_seed)
+            loop = NetLoop(setup, signals, ep_seed, n * setup.step * setup.block_steps,
+                           Path(work) / f"episode{episode}")
+            try:
+                obs = loop.reset()
+                states = {tl: net_state(o.counts, o.pending, edges) for tl, o in obs.items()}
+                for _ in range(n):
+                    actions = {tl: agents[tl].act(states[tl]) for tl in agents}
+                    nxt = loop.step_block(actions)
+                    for tl, agent in agents.items():
+                        r = net_reward(sc.reward.kind, obs[tl], nxt[tl])
+                        s2 = net_state(nxt[tl].counts, nxt[tl].pending, edges)
+                        td = agent.learn(states[tl], actions[tl], r, s2)
+                        rows.append({"block": done, "signal": tl, "action": actions[tl],
+                                     "reward": r, "epsilon": agent.epsilon, "td_error": td})
+                        states[tl] = s2
+                    obs = nxt
+                    done += 1
+            finally:
+                loop.close()
+            episode += 1
+    training = {"seed": seed, "blocks": total, "episode_blocks": per_episode,
+                "episodes": episode, "episode_seeds": seeds,
+                "simulated_hours": total * setup.step * setup.block_steps / 3600.0}
+    policy = {
+        "schema": NET_POLICY_SCHEMA, "schema_version": NET_POLICY_VERSION,
+        "versions": {"avsignal": avsignal.__version__, "sumo": sumo_version()},
+        "net": {"file": Path(setup.net).name, "sha256": _sha256(setup.net)},
+        "routes": {"file": Path(setup.routes).name, "sha256": _sha256(setup.routes)},
+        "setup": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(setup).items()
+                  if k not in ("net", "routes")},
+        "qlearning": {"count_edges": list(edges), "alpha": sc.qlearning.alpha,
+                      "gamma": sc.qlearning.gamma},
+        "reward": sc.reward.kind.value, "training": training,
+        "signals": [{"tl_id": s.tl_id, "incoming": list(s.incoming),
+                     "greens": [g.state for g in s.greens], "q": agents[s.tl_id].table.to_json()}
+                    for s in signals],
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write(out / "policy.json", json.dumps(policy, indent=1) + "\n")
+    log = pd.DataFrame(rows, columns=["block", "signal", "action", "reward", "epsilon",
+                                      "td_error"])
+    atomic_write(out / "training.csv", log.to_csv(index=False, float_format="%.9g"))
+    return {"training": training, "wall_seconds": time.perf_counter() - wall0,
+            "states_visited": {tl: len(a.table.values) for tl, a in agents.items()}}
+
+
+@dataclass
+class NetQLearning:
+    """A trained signal's greedy policy (ties: the first green)."""
+
+    table: QTable
+    edges: tuple[int, ...]
+    name: str = "qlearning"
+
+    def decide(self, obs: SignalObservation) -> int:
+        return self.table.greedy(net_state(obs.counts, obs.pending, self.edges))
+
+
+def load_net_policy(path: Path, setup: NetSetup,
+                    signals: tuple[SignalSpec, ...]) -> dict[str, NetQLearning]:
+    """Each signal's controller from a net policy trained on this very net and routes'
+    geometry (same net file, d_a, lanes and greens); else a one-line ConfigError."""
+    where = f"--policy={str(path)!r}"
+    data = read_json(Path(path), "--policy", MAX_POLICY_BYTES, "a complete JSON policy file")
+    if not isinstance(data, dict) or data.get("schema") != NET_POLICY_SCHEMA:
+        raise ConfigError(f"{where}: must be a net policy (schema {NET_POLICY_SCHEMA!r}) of "
+                          "avsignal train --net")
+    if data.get("schema_version") != NET_POLICY_VERSION:
+        raise ConfigError(f"{where}: schema_version={data.get('schema_version')!r}: must be "
+                          f"{NET_POLICY_VERSION}")
+    if (data.get("net") or {}).get("sha256") != _sha256(setup.net):
+        raise ConfigError(f"{where}: trained on another net than --net={str(setup.net)!r} "
+                          "(its sha256 differs)")
+    d = (data.get("setup") or {}).get("delay_blocks")
+    if d != setup.delay_blocks:
+        raise ConfigError(f"{where}: trained for timing.delay_blocks={d}, not "
+                          f"{setup.delay_blocks}")
+    edges = tuple((data.get("qlearning") or {}).get("count_edges") or ())
+    if not edges or any(type(e) is not int for e in edges):
+        raise ConfigError(f"{where}: qlearning.count_edges={list(edges)}: must be integers")
+    stored = {s.get("tl_id"): s for s in data.get("signals") or [] if isinstance(s, dict)}
+    out = {}
+    for spec in signals:
+        s = stored.get(spec.tl_id)
+        if s is None or s.get("incoming") != list(spec.incoming) or \
+                s.get("greens") != [g.state for g in spec.greens]:
+            raise ConfigError(f"{where}: signal {spec.tl_id!r}: must be in the policy with "
+                              "the net's incoming lanes and green phases")
+        table = QTable.from_json(s.get("q"), f"{where}: signal {spec.tl_id!r}", len(edges),
+                                 setup.delay_blocks, len(spec.incoming), len(spec.greens))
+        out[spec.tl_id] = NetQLearning(table, edges)
+    return out

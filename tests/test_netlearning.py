@@ -1,0 +1,77 @@
+"""One tabular learner per signal on a user's net, trained and evaluated in the real SUMO
+against the net's own program on held-out seeds."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from avsignal.cli import main
+from avsignal.config import ConfigError, scenario, scenario_from_dict
+from avsignal.netlearning import EVALUATION_SEEDS, net_state
+from avsignal.netrun import setup_of, simulate_net
+from nets import corridor, four_arm_protected_left, t_junction
+
+
+def test_the_information_state_bins_each_lane_and_keeps_the_pending_greens():
+    assert net_state((0, 3, 9, 41), (2, 0), (0, 3, 8, 15, 25, 40)) == (0, 1, 2, 5, 2, 0)
+
+
+def _beats_the_program(tmp_path, built, hours: float, seeds=EVALUATION_SEEDS[:2],
+                       duration: float = 1800.0) -> list[tuple[float, float]]:
+    """Train ``hours`` with the paper's reward, then (learned, program) total delays."""
+    sc = scenario("50av")
+    setup = setup_of(sc, built.net, built.routes)
+    out = tmp_path / "train"
+    blocks = round(hours * 240)
+    assert main(["train", "--net", str(built.net), "--routes", str(built.routes), "--blocks",
+                 str(blocks), "--out", str(out)]) == 0
+    pairs = []
+    for s in seeds:
+        q = simulate_net(setup, "qlearning", s, duration, tmp_path / f"q{s}",
+                         policy=out / "policy.json")
+        f = simulate_net(setup, "fixed", s, duration, tmp_path / f"f{s}")
+        pairs.append((q["mean_total_delay"], f["mean_total_delay"]))
+    return pairs
+
+
+def test_a_training_on_the_t_junction_beats_its_program_on_held_out_seeds(tmp_path):
+    # measured (4 h, 30 min runs, seeds 1001-1003): 63.3 / 36.9 / 61.9 s against
+    # 125.7 / 125.8 / 117.7 s for the net's 42 s greens
+    # (2 h is too short: 304 and 257 s)
+    pairs = _beats_the_program(tmp_path, t_junction(tmp_path / "net"), hours=4.0)
+    assert all(q < f for q, f in pairs), pairs
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("build", [four_arm_protected_left, corridor])
+def test_a_training_on_the_other_test_nets_beats_their_programs(tmp_path, build):
+    pairs = _beats_the_program(tmp_path, build(tmp_path / "net"), hours=4.0,
+                               seeds=EVALUATION_SEEDS[:3])
+    assert all(q < f for q, f in pairs), pairs
+
+
+def test_one_seed_gives_one_policy_and_a_foreign_policy_is_refused(tmp_path):
+    t = t_junction(tmp_path / "t")
+    args = ["train", "--net", str(t.net), "--routes", str(t.routes), "--blocks", "40"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    assert main([*args, "--out", str(tmp_path / "b")]) == 0
+    a = (tmp_path / "a" / "policy.json").read_bytes()
+    assert a == (tmp_path / "b" / "policy.json").read_bytes()
+    policy = json.loads(a)
+    assert policy["schema"] == "avsignal.net-policy" and len(policy["signals"]) == 1
+    assert policy["training"]["episode_seeds"] == [1]
+    other = corridor(tmp_path / "c")
+    setup = setup_of(scenario("50av"), other.net, other.routes)
+    with pytest.raises(ConfigError, match="trained on another net than --net="):
+        simulate_net(setup, "qlearning", 1001, 150.0, tmp_path / "x",
+                     policy=tmp_path / "a" / "policy.json")
+    d1 = setup_of(scenario_from_dict({"timing": {"delay_blocks": 1}}, base=scenario("50av")),
+                  t.net, t.routes)
+    with pytest.raises(ConfigError, match="trained for timing.delay_blocks=2, not 1"):
+        simulate_net(d1, "qlearning", 1001, 150.0, tmp_path / "x",
+                     policy=tmp_path / "a" / "policy.json")
+    with pytest.raises(ConfigError, match="must name the policy.json of avsignal train --net"):
+        simulate_net(setup, "qlearning", 1001, 150.0, tmp_path / "x")
+    assert not (tmp_path / "x").exists()
