@@ -49,6 +49,13 @@ def net_state(counts, pending, edges: tuple[int, ...]) -> State:
     return bins + tuple(int(p) for p in pending)
 
 
+def check_net_reward(kind: RewardKind) -> None:
+    """A ConfigError unless ``kind`` is a reward a user's net can give (paper, count)."""
+    if kind not in (RewardKind.PAPER, RewardKind.COUNT):
+        raise ConfigError(f"reward.kind={kind.value!r}: must be paper or count on a user's "
+                          "net")
+
+
 def net_reward(kind: RewardKind, before: SignalObservation, after: SignalObservation) -> float:
     """One signal's reward of the block just run, from its own lanes."""
     if kind is RewardKind.PAPER:
@@ -71,9 +78,7 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
     check_seed(seed)
     out = out_path(out)
     check_out_dir(out, overwrite)
-    if sc.reward.kind not in (RewardKind.PAPER, RewardKind.COUNT):
-        raise ConfigError(f"reward.kind={sc.reward.kind.value!r}: must be paper or count on "
-                          "a user's net")
+    check_net_reward(sc.reward.kind)
     total = sc.training.blocks if blocks is None else blocks
     per_episode = sc.training.episode_blocks or total
     if total < 1 or per_episode < 1:
