@@ -7,14 +7,17 @@ Runs one sweep file, shrunk (each evaluation ``--duration`` seconds, each traini
 ``--blocks`` blocks, the given evaluation seeds), from scratch once per ``--jobs`` value on
 a local Ray instance, and writes ``scale.csv`` (a row per worker count: wall time, tasks,
 the tasks' summed and longest times, speed-up against the first count) and ``SCALE.md``
-with a projection for a cluster. The projection is the bound set by the work and its
-longest task: per stage (the trainings, then the runs), max(sum / W, longest), plus the
-instance's start as measured; Ray's scheduling on a real cluster adds to it.
+with a projection for a cluster: an estimate, per stage (the trainings, then the runs)
+max(sum / W, longest task), plus what the measured run spent beyond its own estimate (Ray's
+start, the table, idle cores); beside it the lower bound no cluster beats, max(all work /
+W, the longest training + the longest run on its policy). The task times are those
+measured here (on a busy machine, inflated by the load; SCALE.md gives it).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import sys
 from pathlib import Path
@@ -53,21 +56,30 @@ def measure(sweep, jobs: int, out: Path) -> dict:
                            f"{r['failures'][0]}")
     train = [s for k, s in r["task_seconds"] if k.startswith("train ")]
     runs = [s for k, s in r["task_seconds"] if not k.startswith("train ")]
+    # a learned controller's run waits for its training: " train<N> seed" in its key
+    learned = [s for k, s in r["task_seconds"] if " train" in k and not k.startswith("train ")]
     return {"jobs": jobs, "wall_s": r["wall_seconds"], "tasks": len(r["task_seconds"]),
             "trainings": len(train), "runs": len(runs), "train_sum_s": sum(train),
             "train_max_s": max(train, default=0.0), "run_sum_s": sum(runs),
-            "run_max_s": max(runs, default=0.0)}
+            "run_max_s": max(runs, default=0.0),
+            "learned_run_max_s": max(learned, default=0.0), "load": os.getloadavg()[0]}
 
 
 def projection(row: dict, workers: int) -> float:
-    """[s] the bound of the wall time on ``workers``: per stage max(sum / W, longest),
-    plus what the measured run spent beyond its own bound (Ray's start, the table)."""
-    def bound(w: int) -> float:
+    """[s] the estimated wall time on ``workers``: per stage max(sum / W, longest), plus
+    what the measured run spent beyond its own estimate (Ray's start, the table)."""
+    def stages(w: int) -> float:
         return (max(row["train_sum_s"] / w, row["train_max_s"])
                 + max(row["run_sum_s"] / w, row["run_max_s"]))
 
-    overhead = max(row["wall_s"] - bound(row["jobs"]), 0.0)
-    return bound(workers) + overhead
+    return stages(workers) + max(row["wall_s"] - stages(row["jobs"]), 0.0)
+
+
+def lower_bound(row: dict, workers: int) -> float:
+    """[s] no run on ``workers`` is faster: all the work spread evenly, or the longest
+    training followed by the longest run that needs a policy."""
+    return max((row["train_sum_s"] + row["run_sum_s"]) / workers,
+               row["train_max_s"] + row["learned_run_max_s"])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -93,6 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     atomic_write(args.out / "scale.csv", frame.to_csv(index=False, float_format="%.3f"))
     last = rows[-1]
+    loads = ", ".join(f"{r['load']:.1f}" for r in rows)
     lines = [
         "# Sweep wall time against Ray workers",
         "",
@@ -100,7 +113,9 @@ def main(argv: list[str] | None = None) -> int:
         f"{' '.join(map(str, args.jobs))} --duration {args.duration:g} --blocks {args.blocks} "
         f"--eval-seeds {' '.join(map(str, args.eval_seeds))}`: sweep `{sweep.name}`, "
         f"{len(sweep.cells)} cells, {last['trainings']} trainings of {args.blocks} blocks and "
-        f"{last['runs']} runs of {args.duration:g} s, from scratch on a local Ray instance.",
+        f"{last['runs']} runs of {args.duration:g} s, from scratch on a local Ray instance "
+        f"of this machine ({os.cpu_count()} cores; load average "
+        f"{loads} at the starts).",
         "",
         "| workers | wall [s] | speed-up | trainings: sum / longest [s] | runs: sum / longest "
         "[s] |",
@@ -109,10 +124,12 @@ def main(argv: list[str] | None = None) -> int:
     for r, s in zip(rows, frame["speedup"]):
         lines.append(f"| {r['jobs']} | {r['wall_s']:.1f} | {s:.2f}x | {r['train_sum_s']:.1f} / "
                      f"{r['train_max_s']:.1f} | {r['run_sum_s']:.1f} / {r['run_max_s']:.1f} |")
-    lines += ["", f"Projected from the {last['jobs']}-worker run (per stage max(sum / W, "
-              "longest task), plus its measured overhead):", "",
-              "| workers | wall [s] |", "|---|---|"]
-    lines += [f"| {w} | {projection(last, w):.1f} |" for w in PROJECT]
+    lines += ["", f"Projected from the {last['jobs']}-worker run: an estimate (per stage "
+              "max(sum / W, longest task), plus its measured overhead) and the lower bound "
+              "(max(all work / W, longest training + longest run on its policy)):", "",
+              "| workers | estimate [s] | lower bound [s] |", "|---|---|---|"]
+    lines += [f"| {w} | {projection(last, w):.1f} | {lower_bound(last, w):.1f} |"
+              for w in PROJECT]
     atomic_write(args.out / "SCALE.md", "\n".join(lines) + "\n")
     print(f"wrote {args.out / 'SCALE.md'} and scale.csv: " + ", ".join(
         f"{r['jobs']} workers {r['wall_s']:.1f} s" for r in rows))

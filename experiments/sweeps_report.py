@@ -63,26 +63,28 @@ def series(frame: pd.DataFrame, x: str, others: list[str]) -> dict[str, pd.DataF
     return out
 
 
-def paired_change(part: pd.DataFrame, x: str, col: str) -> tuple[Any, Any, float, float, int]:
+def paired_change(part: pd.DataFrame, x: str, col: str, order: list | None = None
+                  ) -> tuple[Any, Any, float, float, int]:
     """(first x, last x, mean and CI half-width of the per-seed difference last - first,
-    the seeds paired): one line's change along x, paired by evaluation (and training) seed."""
-    xs = sorted(part[x].dropna().unique())
+    the seeds paired): one line's change along x (in the grid's ``order``, else sorted),
+    paired by evaluation seed (several training seeds: their mean per evaluation seed)."""
+    present = set(part[x].dropna())
+    xs = [v for v in order if v in present] if order else sorted(present)
     if len(xs) < 2:
         return (xs[0] if xs else None), None, math.nan, math.nan, 0
-    pair = (part["seed"].astype(str) + "/"
-            + part["train_seed"].astype("Float64").fillna(-1).astype(int).astype(str))
-    at = {v: part.loc[part[x] == v, col].set_axis(pair[part[x] == v]) for v in (xs[0], xs[-1])}
+    at = {v: part[part[x] == v].groupby("seed")[col].mean() for v in (xs[0], xs[-1])}
     d = (at[xs[-1]] - at[xs[0]]).dropna()
     m, h = ci95(d)
     return xs[0], xs[-1], m, h, len(d)
 
 
-def answer(frame: pd.DataFrame, x: str, others: list[str]) -> list[str]:
+def answer(frame: pd.DataFrame, x: str, others: list[str], order: list | None = None
+           ) -> list[str]:
     """The sweep's answer: per line, what going from the first x to the last changes, as
     paired differences with their 95 % CI; first a sentence on the largest and smallest."""
     found = []
     for label, part in lines_of(frame, others):
-        x0, x1, m, h, n = paired_change(part, x, "waiting_s")
+        x0, x1, m, h, n = paired_change(part, x, "waiting_s", order)
         if n:
             found.append((label, x0, x1, m, h, n, part))
     if not found:
@@ -101,7 +103,7 @@ def answer(frame: pd.DataFrame, x: str, others: list[str]) -> list[str]:
         for col, what, unit in (("delay_s", "total delay", "s"), ("av_fuel_g", "AV fuel",
                                                                   "g"),
                                 ("hdv_fuel_g", "HDV fuel", "g")):
-            _, _, cm, ch, cn = paired_change(part, x, col)
+            _, _, cm, ch, cn = paired_change(part, x, col, order)
             if cn:
                 rest.append(f"{what} {_fmt(cm, ch)} {unit}")
         out.append(f"- {label}: from {x} = {x0} to {x1}, waiting {_fmt(m, h)} s"
@@ -173,7 +175,8 @@ def section(folder: Path, root: Path) -> str | None:
     others = [k for k in spec["grid"] if k != x]
     lines = series(frame, x, others)
     png = figure(name, lines, x, root)
-    text = [head + "\n".join(answer(frame, x, others)) + f"\n\n![{name}]({png})\n"]
+    text = [head + "\n".join(answer(frame, x, others, list(spec["grid"][x])))
+            + f"\n\n![{name}]({png})\n"]
     rows = ["| line | " + x + " | n | " + " | ".join(PANELS) + " |",
             "|---|---|---|" + "---|" * len(PANELS)]
     for label, d in lines.items():

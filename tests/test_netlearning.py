@@ -79,6 +79,15 @@ def test_one_seed_gives_one_policy_and_a_foreign_policy_is_refused(tmp_path):
     with pytest.raises(ConfigError, match="trained for timing.delay_blocks=2, not 1"):
         simulate_net(d1, "qlearning", 1001, 150.0, tmp_path / "x",
                      policy=tmp_path / "a" / "policy.json")
+    with pytest.raises(ConfigError, match="--seed=1: a training episode of --policy=.* ran on "
+                       "it; must be held out"):
+        simulate_net(setup_of(scenario("50av"), t.net, t.routes), "qlearning", 1, 150.0,
+                     tmp_path / "x", policy=tmp_path / "a" / "policy.json")
+    cz = setup_of(scenario_from_dict({"geometry": {"control_zone": 200.0}},
+                                     base=scenario("50av")), t.net, t.routes)
+    with pytest.raises(ConfigError, match="trained for geometry.control_zone=400.0, not 200.0"):
+        simulate_net(cz, "qlearning", 1001, 150.0, tmp_path / "x",
+                     policy=tmp_path / "a" / "policy.json")
     with pytest.raises(ConfigError, match="must name the policy.json of avsignal train --net"):
         simulate_net(setup, "qlearning", 1001, 150.0, tmp_path / "x")
     assert not (tmp_path / "x").exists()

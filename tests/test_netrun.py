@@ -66,9 +66,12 @@ def test_the_cli_runs_a_users_net_and_refuses_what_it_cannot_read(nets, tmp_path
     assert main([*base, "--controller", "maxpressure", "--out", str(tmp_path / "ok")]) == 0
     assert "1 signals, waiting " in capsys.readouterr().out
     for args, message in (
-            (["--controller", "qlearning"], "--controller='qlearning': must be one of fixed, "
-                                            "maxpressure on a user's net"),
-            (["--policy", str(t.net)], "is not read on a user's net"),
+            (["--controller", "actuated"], "--controller='actuated': must be one of fixed, "
+                                           "maxpressure, qlearning on a user's net"),
+            (["--controller", "qlearning"], "--policy='None': must name the policy.json of "
+                                            "avsignal train --net"),
+            (["--policy", str(t.net)], "is read only by --controller qlearning, not fixed"),
+            (["--cyclic-best", str(t.net)], "is not read on a user's net"),
             (["--duration", "151"], "--duration=151.0: must be a whole positive multiple"),
     ):
         assert main([*base, *args, "--out", str(tmp_path / "bad")]) == 2
@@ -77,3 +80,33 @@ def test_the_cli_runs_a_users_net_and_refuses_what_it_cannot_read(nets, tmp_path
     assert main(["simulate", "--net", str(t.net), "--out", str(tmp_path / "bad")]) == 2
     assert "--routes='None': must be given with --net and --routes" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
+
+
+def test_the_never_inserted_count_in_the_waiting_and_the_delay(nets, tmp_path):
+    # the corridor's flows oversaturate it: vehicles wait for insertion at the run's end
+    s = simulate_net(_setup(nets["corridor"]), "fixed", 1001, 900.0, tmp_path / "run")
+    v = pd.read_csv(tmp_path / "run" / "vehicles.csv")
+    waiting = s["vehicles_never_inserted"]
+    assert waiting > 0 and s["vehicles_scheduled"] == len(v) + waiting
+    inserted_only = (v["depart_delay"] + v["time_loss"]).mean()
+    # the never-inserted's depart delay so far (SUMO's departDelayWaiting) adds to the mean
+    held = s["mean_total_delay"] * s["vehicles_scheduled"] - (
+        v["depart_delay"] + v["time_loss"]).sum()
+    assert held > 0 and s["mean_total_delay"] != pytest.approx(inserted_only)
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("delay_blocks", -1, "delay_blocks=-1: must be an integer >= 0"),
+    ("step", 0.0, "step=0.0: must be a finite number > 0"),
+    ("block_steps", 1.5, "block_steps=1.5: must be an integer >= 1"),
+    ("control_zone", float("nan"), "control_zone=nan: must be a finite number > 0"),
+])
+def test_a_bad_net_setup_is_a_config_error(nets, field, value, message):
+    import dataclasses
+
+    from avsignal.config import ConfigError
+
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(")):
+        dataclasses.replace(_setup(nets["t"]), **{field: value})
+    with pytest.raises(ConfigError, match="routes='nowhere.rou.xml': must be an existing file"):
+        dataclasses.replace(_setup(nets["t"]), routes="nowhere.rou.xml")

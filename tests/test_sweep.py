@@ -254,6 +254,9 @@ def test_a_failed_cell_is_reported_and_the_others_complete(ray_local, tmp_path):
     ('eval_only = ["timing.delay_blocks"]\n' + TINY.replace('["qlearning", "fixed"]',
                                                                '["fixed"]'),
      "eval_only=['timing.delay_blocks']: must be left out (no learned controller"),
+    ('eval_only = ["timing.delay_blocks"]\n' + TINY,
+     "grid cell delay_blocks=0: eval_only: the policy trained at delay_blocks=2: trained for "
+     "timing.delay_blocks=2, not 0"),
     (TINY.replace('["qlearning", "fixed"]', '["ppo", "fixed"]'),
      "grid cell delay_blocks=0: agents.ppo: training.blocks=8: must be a multiple "
      "of deep.ppo_n_steps (240 blocks)"),

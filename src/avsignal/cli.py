@@ -42,7 +42,7 @@ def _parser() -> argparse.ArgumentParser:
                      help="best.json of search-cyclic: its pattern for --controller cyclic")
     sim.add_argument("--net", type=Path, help="a SUMO .net.xml of your own (with --routes): "
                      "every traffic light decided d_a blocks ahead; --controller fixed (the "
-                     "net's programs) or maxpressure")
+                     "net's programs), maxpressure or qlearning (--policy of train --net)")
     sim.add_argument("--routes", type=Path, help="the routes (.rou.xml) for --net")
 
     tr = sub.add_parser("train", help="train the Q-learning agent or, with --agent, a "

@@ -135,6 +135,8 @@ def bounded(default: Any, lo: float, hi: float, unit: str = "", *, lo_open: bool
                                             "length": length})
 
 
+# the held-out seeds every comparison evaluates on (no training episode may run on them)
+EVALUATION_SEEDS = (1001, 1002, 1003, 1004, 1005)
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
 NAME_RULE = ("a name of 1-64 letters, digits, '.', '-' or '_' starting with a letter or "
              "digit (it becomes a folder name)")

@@ -24,6 +24,7 @@ import pandas as pd
 import avsignal
 from avsignal import metrics
 from avsignal.config import (
+    EVALUATION_SEEDS,
     ConfigError,
     Pair,
     Scenario,
@@ -36,7 +37,6 @@ from avsignal.files import out_path, path_error, quoted, read_json
 from avsignal.runs import check_out_dir, run_is_complete, simulate
 from avsignal.sumo import sumo_version
 
-EVALUATION_SEEDS = (1001, 1002, 1003, 1004, 1005)  # held out for every comparison
 DEFAULT_MAX_LENGTH = 4
 MAX_SEARCH_LENGTH = 10  # [blocks] 224 patterns of length 2-10; 12 would be 670
 MAX_SEEDS = 100

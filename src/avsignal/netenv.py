@@ -23,8 +23,14 @@ from pettingzoo import ParallelEnv
 
 from avsignal.config import ConfigError, RewardKind, check_seed
 from avsignal.env import episode_seed
-from avsignal.netlearning import check_net_reward, net_reward
-from avsignal.netloop import NetLoop, NetSetup, NetSignal, SignalObservation
+from avsignal.netloop import (
+    NetLoop,
+    NetSetup,
+    NetSignal,
+    SignalObservation,
+    check_net_reward,
+    net_reward,
+)
 from avsignal.netspec import read_signals
 
 VEHICLE_SPACING = 5.0  # [m] at least a vehicle's length and gap: bounds a zone's count

@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 
 import avsignal
-from avsignal.config import ConfigError, RewardKind, Scenario, check_seed
+from avsignal.config import EVALUATION_SEEDS, ConfigError, Reward, Scenario, check_seed
 from avsignal.controllers.qlearning import (
     MAX_POLICY_BYTES,
     QLearningAgent,
@@ -33,36 +33,25 @@ from avsignal.controllers.qlearning import (
     State,
 )
 from avsignal.env import episode_seed
-from avsignal.files import atomic_write, out_path, read_json
-from avsignal.netloop import NetLoop, NetSetup, SignalObservation
+from avsignal.files import Staging, atomic_write, out_path, read_json
+from avsignal.netloop import (
+    NetLoop,
+    NetSetup,
+    SignalObservation,
+    check_net_reward,
+    net_reward,
+)
 from avsignal.netspec import SignalSpec, read_signals
 from avsignal.sumo import sumo_version
 
 NET_POLICY_SCHEMA = "avsignal.net-policy"
 NET_POLICY_VERSION = 1
-EVALUATION_SEEDS = (1001, 1002, 1003, 1004, 1005)  # held out: no training episode runs on them
 
 
 def net_state(counts, pending, edges: tuple[int, ...]) -> State:
     """I_k of one signal, binned: (bin of each incoming lane's CZ count, pending greens)."""
     bins = tuple(int(np.searchsorted(edges, q, side="right")) - 1 for q in counts)
     return bins + tuple(int(p) for p in pending)
-
-
-def check_net_reward(kind: RewardKind) -> None:
-    """A ConfigError unless ``kind`` is a reward a user's net can give (paper, count)."""
-    if kind not in (RewardKind.PAPER, RewardKind.COUNT):
-        raise ConfigError(f"reward.kind={kind.value!r}: must be paper or count on a user's "
-                          "net")
-
-
-def net_reward(kind: RewardKind, before: SignalObservation, after: SignalObservation) -> float:
-    """One signal's reward of the block just run, from its own lanes."""
-    if kind is RewardKind.PAPER:
-        return float(sum(before.counts) - sum(after.counts))
-    if kind is RewardKind.COUNT:
-        return -float(sum(after.counts))
-    raise ConfigError(f"reward.kind={kind.value!r}: must be paper or count on a user's net")
 
 
 def _sha256(path: Path) -> str:
@@ -79,6 +68,9 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
     out = out_path(out)
     check_out_dir(out, overwrite)
     check_net_reward(sc.reward.kind)
+    if sc.reward.weights != Reward().weights:
+        raise ConfigError(f"reward.weights={list(sc.reward.weights)}: must be left at 1 on a "
+                          "user's net (it weighs the built-in net's four arms)")
     total = sc.training.blocks if blocks is None else blocks
     per_episode = sc.training.episode_blocks or total
     if total < 1 or per_episode < 1:
@@ -138,11 +130,16 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
                      "greens": [g.state for g in s.greens], "q": agents[s.tl_id].table.to_json()}
                     for s in signals],
     }
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write(out / "policy.json", json.dumps(policy, indent=1) + "\n")
     log = pd.DataFrame(rows, columns=["block", "signal", "action", "reward", "epsilon",
                                       "td_error"])
-    atomic_write(out / "training.csv", log.to_csv(index=False, float_format="%.9g"))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Staging(out)  # the run directory swapped in whole: never half a training
+    try:
+        atomic_write(staging.path / "policy.json", json.dumps(policy, indent=1) + "\n")
+        atomic_write(staging.path / "training.csv", log.to_csv(index=False, float_format="%.9g"))
+        staging.swap_into()
+    finally:
+        staging.release()
     return {"training": training, "wall_seconds": time.perf_counter() - wall0,
             "states_visited": {tl: len(a.table.values) for tl, a in agents.items()}}
 
@@ -159,10 +156,11 @@ class NetQLearning:
         return self.table.greedy(net_state(obs.counts, obs.pending, self.edges))
 
 
-def load_net_policy(path: Path, setup: NetSetup,
-                    signals: tuple[SignalSpec, ...]) -> dict[str, NetQLearning]:
-    """Each signal's controller from a net policy trained on this very net and routes'
-    geometry (same net file, d_a, lanes and greens); else a one-line ConfigError."""
+def load_net_policy(path: Path, setup: NetSetup, signals: tuple[SignalSpec, ...],
+                    seed: int | None = None) -> dict[str, NetQLearning]:
+    """Each signal's controller from a net policy trained on this very net (same file,
+    lanes and greens) with the same timing and control zone; ``seed``, the run's, must
+    not be one its training episodes ran on. Else a one-line ConfigError."""
     where = f"--policy={str(path)!r}"
     data = read_json(Path(path), "--policy", MAX_POLICY_BYTES, "a complete JSON policy file")
     if not isinstance(data, dict) or data.get("schema") != NET_POLICY_SCHEMA:
@@ -174,10 +172,17 @@ def load_net_policy(path: Path, setup: NetSetup,
     if (data.get("net") or {}).get("sha256") != _sha256(setup.net):
         raise ConfigError(f"{where}: trained on another net than --net={str(setup.net)!r} "
                           "(its sha256 differs)")
-    d = (data.get("setup") or {}).get("delay_blocks")
-    if d != setup.delay_blocks:
-        raise ConfigError(f"{where}: trained for timing.delay_blocks={d}, not "
-                          f"{setup.delay_blocks}")
+    stored_setup = data.get("setup") or {}
+    for field, name in (("delay_blocks", "timing.delay_blocks"), ("step", "timing.step"),
+                        ("block_steps", "timing.block / timing.step"),
+                        ("control_zone", "geometry.control_zone")):
+        if stored_setup.get(field) != getattr(setup, field):
+            raise ConfigError(f"{where}: trained for {name}={stored_setup.get(field)!r}, not "
+                              f"{getattr(setup, field)!r}")
+    episodes = (data.get("training") or {}).get("episode_seeds") or []
+    if seed is not None and seed in episodes:
+        raise ConfigError(f"--seed={seed}: a training episode of {where} ran on it; must be "
+                          "held out (another seed)")
     edges = tuple((data.get("qlearning") or {}).get("count_edges") or ())
     if not edges or any(type(e) is not int for e in edges):
         raise ConfigError(f"{where}: qlearning.count_edges={list(edges)}: must be integers")

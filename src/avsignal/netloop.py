@@ -14,11 +14,13 @@ drives them (the planner's approach on any lane is not here yet).
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+from avsignal.config import ConfigError, RewardKind
 from avsignal.files import check_sumo_dir
 from avsignal.netspec import SignalSpec, control_zone_lengths
 from avsignal.phase_plan import PhaseBlock, PhaseSchedule
@@ -39,6 +41,26 @@ class NetSetup:
     yellow: float = 3.0  # [s] a yellow where the program has no transition between greens
     n_max: int = 10_000  # [veh] SUMO's --max-num-vehicles
 
+    def __post_init__(self) -> None:
+        def bad(field: str, allowed: str) -> None:
+            raise ConfigError(f"{field}={getattr(self, field)!r}: must be {allowed}")
+
+        for field in ("net", "routes"):
+            path = Path(getattr(self, field))
+            if not path.is_file():
+                bad(field, "an existing file")
+            check_sumo_dir(path.resolve(), field)
+        numbers = {"step": (self.step, 0.0), "control_zone": (self.control_zone, 0.0),
+                   "yellow": (self.yellow, 0.0)}
+        for field, (value, lo) in numbers.items():
+            if not isinstance(value, int | float) or isinstance(value, bool) or \
+                    not math.isfinite(value) or value <= lo:
+                bad(field, f"a finite number > {lo:g}")
+        for field, lo in (("block_steps", 1), ("delay_blocks", 0), ("n_max", 1)):
+            value = getattr(self, field)
+            if not isinstance(value, int) or isinstance(value, bool) or value < lo:
+                bad(field, f"an integer >= {lo}")
+
 
 @dataclass(frozen=True)
 class SignalObservation:
@@ -51,6 +73,24 @@ class SignalObservation:
     outgoing: tuple[int, ...]  # [veh] per outgoing lane of its links (NetSignal.outgoing)
     pending: tuple[int, ...]  # greens decided for blocks k .. k + d_a - 1
     previous: int | None  # the green of the block before (None at block 0)
+
+
+def check_net_reward(kind: RewardKind) -> None:
+    """A ConfigError unless ``kind`` is a reward a user's net can give (paper, count)."""
+    if kind not in (RewardKind.PAPER, RewardKind.COUNT):
+        raise ConfigError(f"reward.kind={kind.value!r}: must be paper or count on a user's "
+                          "net")
+
+
+def net_reward(kind: RewardKind, before: SignalObservation, after: SignalObservation) -> float:
+    """One signal's reward of the block just run, from its own lanes: ``paper``, the drop
+    of its CZ count (Eq. 12 on its lanes); ``count``, minus its CZ count at the block's end
+    (without the insertion backlog the built-in net's ``count`` adds)."""
+    if kind is RewardKind.PAPER:
+        return float(sum(before.counts) - sum(after.counts))
+    if kind is RewardKind.COUNT:
+        return -float(sum(after.counts))
+    raise ConfigError(f"reward.kind={kind.value!r}: must be paper or count on a user's net")
 
 
 @dataclass(frozen=True)

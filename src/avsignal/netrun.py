@@ -84,7 +84,8 @@ def make_net_controllers(name: str, loop: NetLoop, policy: Path | None = None
         from avsignal.netlearning import load_net_policy
 
         assert policy is not None
-        return dict(load_net_policy(policy, loop.setup, tuple(s.spec for s in loop.signals)))
+        return dict(load_net_policy(policy, loop.setup, tuple(s.spec for s in loop.signals),
+                                    seed=loop.seed))
     raise ConfigError(f"--controller={name!r}: must be one of {', '.join(NET_CONTROLLERS)} "
                       "on a user's net")
 
@@ -179,9 +180,6 @@ def simulate_net(setup: NetSetup, controller: str, seed: int, duration: float, o
     out = out_path(out)
     check_out_dir(out, overwrite)
     check_seed(seed)
-    for field_, path in (("--net", setup.net), ("--routes", setup.routes)):
-        if not Path(path).is_file():
-            raise ConfigError(f"{field_}={str(path)!r}: must be an existing file")
     if controller not in NET_CONTROLLERS:
         raise ConfigError(f"--controller={controller!r}: must be one of "
                           f"{', '.join(NET_CONTROLLERS)} on a user's net")

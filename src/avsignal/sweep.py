@@ -68,6 +68,7 @@ from pathlib import Path
 from typing import Any
 
 from avsignal.config import (
+    EVALUATION_SEEDS,
     NAME_PATTERN,
     NAME_RULE,
     ConfigError,
@@ -86,7 +87,7 @@ LEARNED = ("qlearning", "dqn", "ppo")  # the controllers a sweep trains (the age
 AGENT_SECTIONS = {"qlearning": ("reward", "training", "qlearning"),
                   "dqn": ("reward", "training", "deep"), "ppo": ("reward", "training", "deep")}
 DEFAULT_CONTROLLERS = ("qlearning", "fixed", "maxpressure", "actuated")
-DEFAULT_EVAL_SEEDS = (1001, 1002, 1003, 1004, 1005)
+DEFAULT_EVAL_SEEDS = EVALUATION_SEEDS
 MAX_VALUES = 100  # values of one grid key
 MAX_CELLS = 1000  # cells of one sweep
 MAX_SEEDS = 100  # training or evaluation seeds
@@ -341,6 +342,8 @@ def sweep_from_dict(data: Any, name: str) -> Sweep:  # noqa: C901
     if len({c.label for c in cells}) != len(cells):
         _fail("grid", {k: list(v) for k, v in grid}, "values that differ in a folder name "
               "(letters, digits, '.', '-', '_', '+')")
+    if eval_only:
+        _check_shared(cells)
     n_learned = sum(c in LEARNED for c in controllers)
     n_tasks = len(cells) * (len(train_seeds) * n_learned + len(eval_seeds) * (
         len(controllers) - n_learned + n_learned * len(train_seeds)))
@@ -349,6 +352,25 @@ def sweep_from_dict(data: Any, name: str) -> Sweep:  # noqa: C901
               f"runs (here {n_tasks})")
     return Sweep(name, description, base, tuple(grid), tuple(cells), tuple(controllers),
                  train_seeds, eval_seeds, float(duration), x, agents, eval_only)
+
+
+def _check_shared(cells: list[Cell]) -> None:
+    """Cells sharing a training folder (eval_only) share one training scenario, and each
+    can run its policy: what the policy's inputs mean is the same in its world."""
+    from avsignal.controllers.deep import check_compatible as deep_compatible
+    from avsignal.controllers.qlearning import Policy, QTable
+
+    home: dict[str, tuple] = {}
+    for c in cells:
+        if home.setdefault(c.trains_in, c.trainings) != c.trainings:
+            _fail("eval_only", c.label, "keys whose base value and grid values differ in a "
+                  f"folder name (cell {c.label}'s training would share {c.trains_in}'s)")
+        for agent, trained in c.trainings:
+            where = f"grid cell {c.label}: eval_only: the policy trained at {c.trains_in}"
+            if agent == "qlearning":
+                Policy(QTable(), trained, {}).check_compatible(c.scenario, where)
+            else:
+                deep_compatible(trained, c.scenario, where)
 
 
 def _overrides(values) -> dict:
