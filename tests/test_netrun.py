@@ -110,3 +110,18 @@ def test_a_bad_net_setup_is_a_config_error(nets, field, value, message):
         dataclasses.replace(_setup(nets["t"]), **{field: value})
     with pytest.raises(ConfigError, match="routes='nowhere.rou.xml': must be an existing file"):
         dataclasses.replace(_setup(nets["t"]), routes="nowhere.rou.xml")
+
+
+def test_a_config_toml_names_the_net_in_its_net_table(nets, tmp_path, capsys):
+    t = nets["t"]
+    toml = t.net.parent / "mine.toml"
+    toml.write_text(f'base = "50av"\n[timing]\ndelay_blocks = 1\n[net]\nfile = "{t.net.name}"\n'
+                    f'routes = "{t.routes.name}"\n')
+    args = ["simulate", "--config", str(toml), "--controller", "maxpressure", "--duration",
+            "150", "--out"]
+    assert main([*args, str(tmp_path / "run")]) == 0, capsys.readouterr().err
+    cfg = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert cfg["setup"]["delay_blocks"] == 1 and cfg["setup"]["net"] == str(t.net)
+    toml.write_text('base = "50av"\n[net]\nfile = "x.net.xml"\n')
+    assert main([*args, str(tmp_path / "bad")]) == 2
+    assert "net={'file': 'x.net.xml'}: must be a table of file = " in capsys.readouterr().err

@@ -128,15 +128,34 @@ def safety_problems(result) -> list[str]:
     return out
 
 
+def _config(args) -> tuple:
+    """(scenario, the TOML's [net] files or None) of --config / --scenario; --net and
+    --routes, when given, take the place of the TOML's."""
+    from avsignal.config import load_config
+
+    sc, files = load_config(args.config) if args.config else (scenario(args.scenario), None)
+    if files is not None:
+        args.net = args.net if args.net is not None else files.net
+        args.routes = args.routes if args.routes is not None else files.routes
+    return sc, files
+
+
+def _on_net(args, sc_files) -> bool:
+    """Whether this run is on a user's net (--net, --routes or a TOML's [net])."""
+    return args.net is not None or args.routes is not None or sc_files[1] is not None
+
+
 # C901: one branch per subcommand, each a few lines handing over to its module
 def main(argv: list[str] | None = None) -> int:  # noqa: C901
     args = _parser().parse_args(argv)
     try:
-        if args.command == "simulate" and (args.net is not None or args.routes is not None):
+        # simulate and train read --config once: its scenario and its [net] table
+        sc_files = _config(args) if args.command in ("simulate", "train") else (None, None)
+        if args.command == "simulate" and _on_net(args, sc_files):
             from avsignal.netrun import setup_of, simulate_net
 
             out = out_path(args.out)
-            sc = load_toml(args.config) if args.config else scenario(args.scenario)
+            sc = sc_files[0]
             for flag, value in (("--cyclic-best", args.cyclic_best),
                                 ("--net", args.net), ("--routes", args.routes)):
                 if (value is None) == (flag in ("--net", "--routes")):
@@ -152,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
             from avsignal.runs import simulate
 
             out = out_path(args.out)
-            sc = load_toml(args.config) if args.config else scenario(args.scenario)
+            sc = sc_files[0]
             if args.cyclic_best is not None:
                 from avsignal.cyclic_search import load_best
 
@@ -168,11 +187,11 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
             for problem in safety_problems(result):
                 print(f"avsignal: warning: {problem} (see summary.json: safety)",
                       file=sys.stderr)
-        elif args.command == "train" and (args.net is not None or args.routes is not None):
+        elif args.command == "train" and _on_net(args, sc_files):
             from avsignal.netlearning import train_net
             from avsignal.netrun import setup_of
 
-            sc = load_toml(args.config) if args.config else scenario(args.scenario)
+            sc = sc_files[0]
             for flag, value in (("--net", args.net), ("--routes", args.routes),
                                 ("--out", args.out)):
                 if value is None:
@@ -188,7 +207,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
         elif args.command == "train":
             from avsignal.training import train
 
-            sc = load_toml(args.config) if args.config else scenario(args.scenario)
+            sc = sc_files[0]
             changes = {k: v for k, v in (("blocks", args.blocks), ("agent", args.agent))
                        if v is not None}
             if changes:

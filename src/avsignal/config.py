@@ -1103,6 +1103,34 @@ def read_toml(path: Path, where: str) -> dict[str, Any]:
         _fail(where, str(path), f"valid TOML ({why})")
 
 
+@dataclass(frozen=True)
+class NetFiles:
+    """A user's own net and its routes: a --config TOML's ``[net]`` table (``file`` and
+    ``routes``, paths relative to the TOML's folder), as ``--net`` and ``--routes``."""
+
+    net: Path
+    routes: Path
+
+
+def load_config(path: str | Path) -> tuple[Scenario, NetFiles | None]:
+    """A --config TOML: its scenario (:func:`load_toml`) and its ``[net]`` table, if any."""
+    path = Path(path)
+    data = read_toml(path, "--config")
+    table = data.pop("net", None)
+    if table is None:
+        return load_toml(path), None
+    if not isinstance(table, dict) or set(table) != {"file", "routes"} or not all(
+            isinstance(v, str) and v for v in table.values()):
+        _fail("net", table, "a table of file = \"NET.net.xml\" and routes = "
+              "\"ROUTES.rou.xml\" (paths relative to the TOML file)")
+    files = NetFiles(path.parent / table["file"], path.parent / table["routes"])
+    if "name" not in data and not NAME_PATTERN.fullmatch(path.stem):
+        _fail("name", path.stem, f"{NAME_RULE}; it is the file's name unless the file sets "
+              "name = \"...\"")
+    data.setdefault("name", path.stem)
+    return scenario_from_dict(data), files
+
+
 def load_toml(path: str | Path) -> Scenario:
     """A scenario from a TOML file whose tables mirror the dataclasses above.
 
