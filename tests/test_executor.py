@@ -61,3 +61,12 @@ def test_importing_the_executor_starts_nothing():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_the_bar_counts_groups_as_their_last_task_ends(ray_local, capsys):
+    tasks = [Task(f"t{i}", math.sqrt, (float(i),)) for i in range(5)]
+    groups = {"t0": "a", "t1": "a", "t2": "b", "t3": "b", "t4": "b"}
+    out = run_tasks(tasks, progress=True, groups=groups, unit="cell", desc="tiny")
+    assert all(o.ok for o in out)
+    err = capsys.readouterr().err
+    assert "tiny: 100%" in err and "cells=2/2" in err.splitlines()[-1].split("\r")[-1]

@@ -200,14 +200,17 @@ def outcome_line(o: Outcome) -> str:
 # C901: Ray's start, submission, waiting, and the wording of each way a task fails
 def run_tasks(tasks: Sequence[Task], jobs: int | None = None, address: str | None = None,  # noqa: C901
               progress: bool = True, on_done: Callable[[Outcome], None] | None = None,
-              desc: str = "tasks", fresh: bool = False) -> list[Outcome]:
+              desc: str = "tasks", fresh: bool = False,
+              groups: Mapping[str, str] | None = None, unit: str = "group") -> list[Outcome]:
     """Run ``tasks`` on Ray (see the module's docstring); their outcomes in task order.
 
     ``on_done`` is called in this process with each outcome as it comes (printing from it
     goes above the progress bar; :func:`outcome_line` words one). ``fresh``: a new worker
-    process per task. Interrupted (Ctrl-C), the running tasks are cancelled and the local
-    instance stopped; the runs they were writing leave only staging folders, which
-    the next run on the same directory removes."""
+    process per task. ``groups`` (task key -> its group, e.g. a sweep's cell): the bar
+    also shows how many groups have ended, all their tasks done or failed (``unit``).
+    Interrupted (Ctrl-C), the running tasks are cancelled and the local instance stopped;
+    the runs they were writing leave only staging folders, which the next run on the same
+    directory removes."""
     jobs = check_jobs(jobs)
     address = check_address(address)
     tasks = list(tasks)
@@ -218,14 +221,26 @@ def run_tasks(tasks: Sequence[Task], jobs: int | None = None, address: str | Non
     from tqdm import tqdm
 
     bar = tqdm(total=len(tasks), unit="task", desc=desc, disable=not progress, leave=True)
+    left: dict[str, int] = {}  # per group: its tasks not ended yet
+    for t in tasks:
+        if groups is not None and t.key in groups:
+            left[groups[t.key]] = left.get(groups[t.key], 0) + 1
+    n_groups = len(left)
 
     def finish(o: Outcome) -> None:
         outcomes[o.key] = o
         if on_done is not None:
             with tqdm.external_write_mode():  # its lines above the bar, not through it
                 on_done(o)
-        if not o.ok:
-            bar.set_postfix(failed=sum(not x.ok for x in outcomes.values()), refresh=False)
+        post: dict[str, Any] = {}
+        if groups is not None and o.key in groups:
+            left[groups[o.key]] -= 1
+            post[f"{unit}s"] = f"{sum(v == 0 for v in left.values())}/{n_groups}"
+        failed = sum(not x.ok for x in outcomes.values())
+        if failed:
+            post["failed"] = failed
+        if post:
+            bar.set_postfix(post, refresh=False)
         bar.update(1)
 
     inst = RayInstance(jobs, address)

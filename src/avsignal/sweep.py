@@ -779,8 +779,12 @@ def run_sweep(sweep: Sweep, out: Path, jobs: int | None = None, address: str | N
         else:
             log(f"{'skipped' if o.skipped else 'failed'}: {o.key}: {o.error}")
 
+    # the bar counts the cells too: a task is 'train <cell> ...' or 'eval <cell> ...' (a
+    # shared training counts for the cell whose folder holds it); labels hold no space
+    cell_of = {t.key: t.key.split(" ", 2)[1] for t in tasks}
     outcomes = run_tasks(tasks, jobs=jobs, address=address, progress=progress, on_done=done,
-                         desc=f"sweep {sweep.name}") if tasks else []
+                         desc=f"sweep {sweep.name}", groups=cell_of,
+                         unit="cell") if tasks else []
     frame = table(sweep, out)
     try:
         write_table(frame, out)
