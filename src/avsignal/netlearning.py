@@ -31,6 +31,7 @@ from avsignal.controllers.qlearning import (
     QLearningAgent,
     QTable,
     State,
+    bin_counts,
 )
 from avsignal.env import episode_seed
 from avsignal.files import Staging, atomic_write, out_path, read_json
@@ -50,8 +51,7 @@ NET_POLICY_VERSION = 1
 
 def net_state(counts, pending, edges: tuple[int, ...]) -> State:
     """I_k of one signal, binned: (bin of each incoming lane's CZ count, pending greens)."""
-    bins = tuple(int(np.searchsorted(edges, q, side="right")) - 1 for q in counts)
-    return bins + tuple(int(p) for p in pending)
+    return bin_counts(counts, edges) + tuple(int(p) for p in pending)
 
 
 def _sha256(path: Path) -> str:

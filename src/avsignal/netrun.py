@@ -68,10 +68,12 @@ class NetMaxPressure:
         return max(range(len(pressure)), key=lambda g: (pressure[g], -g))
 
 
-def make_net_controllers(name: str, loop: NetLoop, policy: Path | None = None
+def make_net_controllers(name: str, setup: NetSetup, signals: tuple[NetSignal, ...],
+                         seed: int, policy: Path | None = None
                          ) -> dict[str, NetController] | None:
     """One controller per signal (None: ``fixed``, SUMO runs the net's programs);
-    ``qlearning`` reads each signal's table from ``policy`` (avsignal train --net)."""
+    ``qlearning`` reads each signal's table from ``policy`` (avsignal train --net), which
+    must not have trained on the run's ``seed``."""
     if (policy is None) == (name == "qlearning"):
         raise ConfigError(f"--policy={str(policy)!r}: " + (
             "must name the policy.json of avsignal train --net for --controller qlearning"
@@ -79,13 +81,13 @@ def make_net_controllers(name: str, loop: NetLoop, policy: Path | None = None
     if name == "fixed":
         return None
     if name == "maxpressure":
-        return {s.spec.tl_id: NetMaxPressure(s) for s in loop.signals}
+        return {s.spec.tl_id: NetMaxPressure(s) for s in signals}
     if name == "qlearning":
         from avsignal.netlearning import load_net_policy
 
         assert policy is not None
-        return dict(load_net_policy(policy, loop.setup, tuple(s.spec for s in loop.signals),
-                                    seed=loop.seed))
+        return dict(load_net_policy(policy, setup, tuple(s.spec for s in signals),
+                                    seed=seed))
     raise ConfigError(f"--controller={name!r}: must be one of {', '.join(NET_CONTROLLERS)} "
                       "on a user's net")
 
@@ -188,9 +190,10 @@ def simulate_net(setup: NetSetup, controller: str, seed: int, duration: float, o
         raise ConfigError(f"--duration={duration!r}: must be a whole positive multiple of "
                           f"the block ({block:g} s)")
     signals = read_signals(setup.net, tl_ids)
-    # built (and the policy checked) before anything is written
-    loop = NetLoop(setup, signals, seed, duration, out, program=controller == "fixed")
-    controllers = make_net_controllers(controller, loop, policy)
+    # the controllers (a policy checked) before anything is written
+    controllers = make_net_controllers(
+        controller, setup, tuple(NetSignal.of(s, setup.control_zone) for s in signals), seed,
+        policy)
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Staging(out)
     try:

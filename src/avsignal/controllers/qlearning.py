@@ -38,10 +38,14 @@ POLICY_VERSION = 1
 State = tuple[int, ...]
 
 
+def bin_counts(counts, edges: tuple[int, ...]) -> State:
+    """Each count's bin: the index of the last lower edge at or below it."""
+    return tuple(int(np.searchsorted(edges, q, side="right")) - 1 for q in counts)
+
+
 def information_state(queues, pending, edges: tuple[int, ...]) -> State:
     """I_k binned: (bin(X_1) .. bin(X_4), a_{k-d_a} .. a_{k-1}) with actions as 0 / 1."""
-    bins = tuple(int(np.searchsorted(edges, q, side="right")) - 1 for q in queues)
-    return bins + tuple(action_of(p) for p in pending)
+    return bin_counts(queues, edges) + tuple(action_of(p) for p in pending)
 
 
 @dataclass
