@@ -46,6 +46,16 @@ def quoted(path: Any) -> str:
     return repr(text) if len(text) <= 500 else short(text)
 
 
+def file_sha256(path: str | os.PathLike[str], where: str, allowed: str) -> str:
+    """The sha256 of a file's bytes; a PathError ``where=path: must be allowed (...)``."""
+    import hashlib
+
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError as exc:
+        raise path_error(where, path, allowed, exc) from None
+
+
 def path_error(where: str, path: Any, allowed: str, exc: OSError) -> PathError:
     """``where=path: must be allowed (reason)`` as a PathError."""
     return PathError(f"{where}={quoted(path)}: must be {allowed} ({reason(exc)})")

@@ -13,7 +13,6 @@ the training seed (``avsignal.env.episode_seed``). The policy is JSON (schema
 
 from __future__ import annotations
 
-import hashlib
 import json
 import tempfile
 import time
@@ -34,7 +33,7 @@ from avsignal.controllers.qlearning import (
     bin_counts,
 )
 from avsignal.env import episode_seed
-from avsignal.files import Staging, atomic_write, out_path, read_json
+from avsignal.files import Staging, atomic_write, file_sha256, out_path, read_json
 from avsignal.netloop import (
     NetLoop,
     NetSetup,
@@ -54,8 +53,8 @@ def net_state(counts, pending, edges: tuple[int, ...]) -> State:
     return bin_counts(counts, edges) + tuple(int(p) for p in pending)
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+def _net_sha256(setup: NetSetup) -> str:
+    return file_sha256(setup.net, "net", "a readable SUMO net")
 
 
 def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int | None = None,
@@ -119,8 +118,9 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
     policy = {
         "schema": NET_POLICY_SCHEMA, "schema_version": NET_POLICY_VERSION,
         "versions": {"avsignal": avsignal.__version__, "sumo": sumo_version()},
-        "net": {"file": Path(setup.net).name, "sha256": _sha256(setup.net)},
-        "routes": {"file": Path(setup.routes).name, "sha256": _sha256(setup.routes)},
+        "net": {"file": Path(setup.net).name, "sha256": _net_sha256(setup)},
+        "routes": {"file": Path(setup.routes).name,
+                   "sha256": file_sha256(setup.routes, "routes", "a readable routes file")},
         "setup": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(setup).items()
                   if k not in ("net", "routes")},
         "qlearning": {"count_edges": list(edges), "alpha": sc.qlearning.alpha,
@@ -169,7 +169,7 @@ def load_net_policy(path: Path, setup: NetSetup, signals: tuple[SignalSpec, ...]
     if data.get("schema_version") != NET_POLICY_VERSION:
         raise ConfigError(f"{where}: schema_version={data.get('schema_version')!r}: must be "
                           f"{NET_POLICY_VERSION}")
-    if (data.get("net") or {}).get("sha256") != _sha256(setup.net):
+    if (data.get("net") or {}).get("sha256") != _net_sha256(setup):
         raise ConfigError(f"{where}: trained on another net than --net={str(setup.net)!r} "
                           "(its sha256 differs)")
     stored_setup = data.get("setup") or {}

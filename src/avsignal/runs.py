@@ -9,7 +9,6 @@ is self-contained: every path in its files is relative to it (``config.json``'s
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -29,7 +28,7 @@ from avsignal.config import (
     short,
 )
 from avsignal.controllers import check_policy_arg, make_controller
-from avsignal.files import PathError, Staging, out_path, path_error, reason
+from avsignal.files import PathError, Staging, file_sha256, out_path, path_error, reason
 from avsignal.loop import ControlLoop, RunResult, run
 from avsignal.sumo import sumo_version
 
@@ -84,17 +83,10 @@ def run_config(scenario: Scenario, controller: str, seed: int, duration: float,
         "duration": duration,
         "policy": None if policy is None else {
             "path": _policy_ref(policy, out) if out is not None else str(policy),
-            "sha256": _sha256(policy)},
+            "sha256": file_sha256(policy, "--policy", "a readable policy file")},
         "versions": {"avsignal": avsignal.__version__, "sumo": sumo_version()},
         "sumo_command": sumo_command,
     }
-
-
-def _sha256(path: Path) -> str:
-    try:
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-    except OSError as exc:
-        raise path_error("--policy", path, "a readable policy file", exc) from None
 
 
 def run_is_complete(out: Path, scenario: Scenario, controller: str, seed: int,
