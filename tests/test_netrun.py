@@ -66,8 +66,8 @@ def test_the_cli_runs_a_users_net_and_refuses_what_it_cannot_read(nets, tmp_path
     assert main([*base, "--controller", "maxpressure", "--out", str(tmp_path / "ok")]) == 0
     assert "1 signals, waiting " in capsys.readouterr().out
     for args, message in (
-            (["--controller", "actuated"], "--controller='actuated': must be one of fixed, "
-                                           "maxpressure, qlearning on a user's net"),
+            (["--controller", "cyclic"], "--controller='cyclic': must be one of actuated, "
+                                         "fixed, maxpressure, qlearning on a user's net"),
             (["--controller", "qlearning"], "--policy='None': must name the policy.json of "
                                             "avsignal train --net"),
             (["--policy", str(t.net)], "is read only by --controller qlearning, not fixed"),
@@ -125,3 +125,36 @@ def test_a_config_toml_names_the_net_in_its_net_table(nets, tmp_path, capsys):
     toml.write_text('base = "50av"\n[net]\nfile = "x.net.xml"\n')
     assert main([*args, str(tmp_path / "bad")]) == 2
     assert "net={'file': 'x.net.xml'}: must be a table of file = " in capsys.readouterr().err
+
+
+def test_sumos_actuated_logic_runs_over_the_nets_own_program(nets, tmp_path):
+    import xml.etree.ElementTree as ET
+
+    from avsignal.netcontrollers import actuated_program
+    from avsignal.netspec import read_signals
+
+    built = nets["four"]
+    specs = read_signals(built.net)
+    program = actuated_program(specs)
+    logics = ET.fromstring(f"<additional>{program.xml}</additional>").findall("tlLogic")
+    assert [t.get("id") for t in logics] == [s.tl_id for s in specs]
+    for spec, logic in zip(specs, logics):
+        assert logic.get("type") == "actuated"
+        phases = logic.findall("phase")
+        # the program's phases in its order; its greens extended 5..50 s, its
+        # transitions kept
+        assert [p.get("state") for p in phases] == [p.state for p in spec.phases]
+        greens = {g.index for g in spec.greens}
+        for i, (p, own) in enumerate(zip(phases, spec.phases)):
+            if i in greens:
+                assert (p.get("minDur"), p.get("maxDur")) == ("5", "50")
+            else:
+                assert p.get("minDur") is None and float(p.get("duration")) == own.duration
+    setup = _setup(built)
+    a = simulate_net(setup, "actuated", 1001, 900.0, tmp_path / "a")
+    f = simulate_net(setup, "fixed", 1001, 900.0, tmp_path / "f")
+    assert a["switches"] == {tl: None for tl in built.tl_ids} and a["collisions"] == 0
+    # SUMO ran its actuated logic, not the net's fixed times: the lights differ
+    assert (tmp_path / "a" / "vehicles.csv").read_bytes() != (
+        tmp_path / "f" / "vehicles.csv").read_bytes()
+    assert a["vehicles_inserted"] > 50 and a["mean_total_delay"] != f["mean_total_delay"]

@@ -38,3 +38,23 @@ def test_replay_shows_the_lights_and_the_vehicles(tmp_path):
     assert ((b > 0.8) & (r < 0.2)).sum() > 20  # AVs (blue)
     assert ((r > 0.9) & (g > 0.7) & (b < 0.2)).sum() > 20  # HDVs (yellow)
     assert len(np.unique((img * 255).astype(int).reshape(-1, 3), axis=0)) > 10
+
+
+def test_replay_on_a_users_net_shows_its_lights(tmp_path):
+    from nets import t_junction
+
+    built = t_junction(tmp_path / "net")
+    shot = tmp_path / "view.png"
+    res = subprocess.run(
+        ["xvfb-run", "-a", "-s", "-screen 0 1280x1024x24", sys.executable, "-m",
+         "avsignal.cli", "replay", "--net", str(built.net), "--routes", str(built.routes),
+         "--controller", "maxpressure", "--duration", "90", "--delay", "0",
+         "--screenshot", str(shot)],
+        capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert "replayed 90 s of " in res.stdout and "with maxpressure: 1 signals" in res.stdout
+    img = image.imread(shot)[..., :3]
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    assert img.std() > 0.05  # not blank
+    assert ((g > 0.7) & (r < 0.2) & (b < 0.2)).sum() > 5  # a green link light
+    assert ((r > 0.8) & (g < 0.2) & (b < 0.2)).sum() > 5  # a red one

@@ -44,6 +44,9 @@ def _parser() -> argparse.ArgumentParser:
                      "every traffic light decided d_a blocks ahead; --controller fixed (the "
                      "net's programs), maxpressure or qlearning (--policy of train --net)")
     sim.add_argument("--routes", type=Path, help="the routes (.rou.xml) for --net")
+    sim.add_argument("--av-type", action="append", dest="av_types", metavar="VTYPE",
+                    help="with --net: the vehicles of this vType are AVs that hear the "
+                    "plan and plan their approach (repeatable)")
 
     tr = sub.add_parser("train", help="train the Q-learning agent or, with --agent, a "
                         "stable-baselines3 one (runs/<scenario>/seed<N>)")
@@ -62,6 +65,9 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--net", type=Path, help="a SUMO .net.xml of your own (with --routes): "
                     "one tabular learner per traffic light")
     tr.add_argument("--routes", type=Path, help="the routes (.rou.xml) for --net")
+    tr.add_argument("--av-type", action="append", dest="av_types", metavar="VTYPE",
+                    help="with --net: the vehicles of this vType are AVs that hear the "
+                    "plan and plan their approach (repeatable)")
 
     rp = sub.add_parser("replay", help="watch a controller or a policy in sumo-gui")
     rsrc = rp.add_mutually_exclusive_group()
@@ -74,6 +80,11 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--duration", type=float, default=900.0, help="[s] simulated time")
     rp.add_argument("--screenshot", type=Path, help="save the final view as PNG")
     rp.add_argument("--delay", type=int, default=20, help="[ms] sumo-gui delay per step")
+    rp.add_argument("--net", type=Path, help="a SUMO .net.xml of your own (with --routes)")
+    rp.add_argument("--routes", type=Path, help="the routes (.rou.xml) for --net")
+    rp.add_argument("--av-type", action="append", dest="av_types", metavar="VTYPE",
+                    help="with --net: the vehicles of this vType are AVs that hear the "
+                    "plan and plan their approach (repeatable)")
 
     sc_ = sub.add_parser("search-cyclic", help="the best cyclic fixed-time pattern, searched "
                          "on training seeds (DIR/best.json, DIR/cyclic_search.csv)")
@@ -133,10 +144,12 @@ def _config(args) -> tuple:
     --routes, when given, take the place of the TOML's."""
     from avsignal.config import load_config
 
-    sc, files = load_config(args.config) if args.config else (scenario(args.scenario), None)
+    sc, files = (load_config(args.config) if args.config
+                 else (scenario(args.scenario or "50av"), None))
     if files is not None:
         args.net = args.net if args.net is not None else files.net
         args.routes = args.routes if args.routes is not None else files.routes
+        args.av_types = args.av_types if args.av_types else list(files.av_types)
     return sc, files
 
 
@@ -145,14 +158,45 @@ def _on_net(args, sc_files) -> bool:
     return args.net is not None or args.routes is not None or sc_files[1] is not None
 
 
+def _net_setup(args, sc):
+    """The user's net of --net / --routes / --av-type with scenario ``sc``'s settings."""
+    from avsignal.netrun import setup_of
+
+    return setup_of(sc, args.net, args.routes, tuple(args.av_types or ()))
+
+
+def _replay_net(args, sc) -> int:
+    """``avsignal replay`` on a user's net (--net/--routes or a TOML's [net]) with the
+    timing and control zone of scenario ``sc``."""
+    from avsignal.config import EVALUATION_SEEDS
+    from avsignal.netrun import replay_net
+
+    for flag, value in (("--net", args.net), ("--routes", args.routes)):
+        if value is None:
+            raise ConfigError(f"{flag}=None: must be given with --net and --routes")
+    # a policy is refused on its training seeds: the first held-out seed by default
+    seed = args.seed if args.seed is not None else (
+        EVALUATION_SEEDS[0] if args.policy is not None else 1)
+    name = args.controller or ("qlearning" if args.policy is not None else "fixed")
+    s = replay_net(_net_setup(args, sc), name, seed, args.duration,
+                   policy=args.policy, screenshot=args.screenshot, delay_ms=args.delay)
+    print(f"replayed {s['duration']:g} s of {Path(args.net).name} with {name}: "
+          f"{len(s['signals'])} signals, total delay {s['mean_total_delay']:.1f} s")
+    return 0
+
+
 # C901: one branch per subcommand, each a few lines handing over to its module
 def main(argv: list[str] | None = None) -> int:  # noqa: C901
     args = _parser().parse_args(argv)
     try:
         # simulate and train read --config once: its scenario and its [net] table
         sc_files = _config(args) if args.command in ("simulate", "train") else (None, None)
+        if args.command == "replay" and (args.config or args.net or args.routes):
+            sc_files = _config(args)
+            if _on_net(args, sc_files):
+                return _replay_net(args, sc_files[0])
         if args.command == "simulate" and _on_net(args, sc_files):
-            from avsignal.netrun import setup_of, simulate_net
+            from avsignal.netrun import simulate_net
 
             out = out_path(args.out)
             sc = sc_files[0]
@@ -162,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
                     raise ConfigError(f"{flag}={str(value)!r}: " + (
                         "must be given with --net and --routes" if value is None else
                         "is not read on a user's net (leave it out)"))
-            s = simulate_net(setup_of(sc, args.net, args.routes), args.controller, args.seed,
+            s = simulate_net(_net_setup(args, sc), args.controller, args.seed,
                              args.duration, out, overwrite=args.overwrite, policy=args.policy)
             print(f"wrote {out}: {len(s['signals'])} signals, waiting "
                   f"{s['mean_waiting_time']:.1f} s, total delay {s['mean_total_delay']:.1f} s, "
@@ -189,7 +233,6 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
                       file=sys.stderr)
         elif args.command == "train" and _on_net(args, sc_files):
             from avsignal.netlearning import train_net
-            from avsignal.netrun import setup_of
 
             sc = sc_files[0]
             for flag, value in (("--net", args.net), ("--routes", args.routes),
@@ -199,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
             if args.agent not in (None, "qlearning") or args.resume:
                 raise ConfigError(f"--agent={args.agent!r} / --resume: on a user's net only "
                                   "the tabular agent trains, from the start (leave them out)")
-            s = train_net(setup_of(sc, args.net, args.routes), sc, args.seed, Path(args.out),
+            s = train_net(_net_setup(args, sc), sc, args.seed, Path(args.out),
                           blocks=args.blocks, overwrite=args.overwrite)
             print(f"wrote {args.out}: {len(s['states_visited'])} signals, "
                   f"{s['training']['simulated_hours']:g} simulated hours "

@@ -27,7 +27,7 @@ import reprlib
 import tomllib
 import typing
 from dataclasses import dataclass, field
-from pathlib import Path
+from pathlib import Path, PurePath
 from typing import Any
 
 
@@ -951,14 +951,17 @@ class Scenario:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready data (pairs as 13 / 24)."""
-        return _plain(dataclasses.asdict(self))
+        return plain(dataclasses.asdict(self))
 
 
-def _plain(obj: Any) -> Any:
+def plain(obj: Any) -> Any:
+    """``obj`` (dicts, lists, tuples, enums, paths) as JSON-ready data."""
     if isinstance(obj, dict):
-        return {k: _plain(v) for k, v in obj.items()}
+        return {k: plain(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
+        return [plain(v) for v in obj]
+    if isinstance(obj, PurePath):
+        return str(obj)
     if isinstance(obj, enum.IntEnum):
         return int(obj)
     if isinstance(obj, enum.Enum):
@@ -1106,10 +1109,12 @@ def read_toml(path: Path, where: str) -> dict[str, Any]:
 @dataclass(frozen=True)
 class NetFiles:
     """A user's own net and its routes: a --config TOML's ``[net]`` table (``file`` and
-    ``routes``, paths relative to the TOML's folder), as ``--net`` and ``--routes``."""
+    ``routes``, paths relative to the TOML's folder, as ``--net`` and ``--routes``; and
+    ``av_types``, the vTypes whose vehicles are AVs, as ``--av-type``)."""
 
     net: Path
     routes: Path
+    av_types: tuple[str, ...] = ()
 
 
 def load_config(path: str | Path) -> tuple[Scenario, NetFiles | None]:
@@ -1119,11 +1124,16 @@ def load_config(path: str | Path) -> tuple[Scenario, NetFiles | None]:
     table = data.pop("net", None)
     if table is None:
         return load_toml(path), None
+    av_types = table.pop("av_types", []) if isinstance(table, dict) else []
     if not isinstance(table, dict) or set(table) != {"file", "routes"} or not all(
             isinstance(v, str) and v for v in table.values()):
         _fail("net", table, "a table of file = \"NET.net.xml\" and routes = "
-              "\"ROUTES.rou.xml\" (paths relative to the TOML file)")
-    files = NetFiles(path.parent / table["file"], path.parent / table["routes"])
+              "\"ROUTES.rou.xml\" (paths relative to the TOML file), and optionally "
+              "av_types = [\"VTYPE\", ...]")
+    if not isinstance(av_types, list) or not all(isinstance(v, str) and v for v in av_types):
+        _fail("net.av_types", av_types, "a list of vType ids of the routes (strings)")
+    files = NetFiles(path.parent / table["file"], path.parent / table["routes"],
+                     tuple(av_types))
     if "name" not in data and not NAME_PATTERN.fullmatch(path.stem):
         _fail("name", path.stem, f"{NAME_RULE}; it is the file's name unless the file sets "
               "name = \"...\"")

@@ -33,8 +33,8 @@ from avsignal.config import (
     scenario_from_dict,
     short,
 )
-from avsignal.files import out_path, path_error, quoted, read_json
-from avsignal.runs import check_out_dir, run_is_complete, simulate
+from avsignal.files import check_out_dir, out_path, path_error, quoted, read_json
+from avsignal.runs import run_is_complete, simulate
 from avsignal.sumo import sumo_version
 
 DEFAULT_MAX_LENGTH = 4

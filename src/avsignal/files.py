@@ -311,3 +311,30 @@ def _take(lock: Path) -> int | None:
         os.close(fd)
         return None
     return fd
+
+
+def check_out_dir(out: Path, overwrite: bool) -> None:
+    """A ConfigError unless ``out`` is new, empty, or may be overwritten."""
+    out = out_path(out)
+    where = f"--out={str(out)!r}"
+    try:
+        if out.exists() and not out.is_dir():
+            raise ConfigError(f"{where}: must be a directory, not a file")
+        if out.is_dir():
+            if os.path.ismount(out):
+                raise ConfigError(f"{where}: must not be a mount point (a run directory is "
+                                  "replaced as a whole; use a folder inside it)")
+            if any(out.iterdir()) and not overwrite:
+                raise ConfigError(f"{where}: must be a new or empty directory "
+                                  "(or pass --overwrite)")
+    except OSError as exc:
+        raise path_error("--out", out, "a readable directory", exc) from None
+    parent = out.parent
+    for p in (parent, *parent.parents):  # the nearest existing ancestor must be writable
+        if p.exists():
+            if not p.is_dir():
+                raise ConfigError(f"{where}: must be inside a directory ({str(p)!r} is a file)")
+            if not os.access(p, os.W_OK | os.X_OK):
+                raise ConfigError(f"{where}: must be in a writable directory ({str(p)!r} "
+                                  "is not writable)")
+            break

@@ -183,11 +183,13 @@ class Fleet:
             if heard is not None and r.vehicle not in heard:
                 self._missed(st)
                 continue
-            green = r.lane in green_lanes
+            green = self._green_for(r, green_lanes)
             if st.mode is Mode.RED and not green:
                 continue  # red again: the stop plan stands
-            plan = (self.planner.green(t_k, r.pos, r.speed, amber, t_now=t_now) if green
-                    else self.planner.red(t_k, r.pos, r.speed, t_now=t_now))
+            plan = self._plan_for(r, green, t_k, amber, t_now)
+            if plan is None:  # nothing announced to plan against yet: the world drives it
+                self._set(st, Mode.FREE)
+                continue
             st.plans += 1
             st.solve_times.append(plan.solve_time)
             if plan.status is PlanStatus.SOLVER_FAILED:
@@ -196,6 +198,17 @@ class Fleet:
             self._set(st, Mode.GREEN if green else Mode.RED)
             if green and plan.t_cross is not None:
                 st.planned_t_cross = plan.t_cross
+
+    def _green_for(self, r: AVReading, green_lanes: tuple[int, ...]) -> bool:
+        """Whether the broadcast is a green for ``r`` (the paper: its lane is green in
+        block k + d_a)."""
+        return r.lane in green_lanes
+
+    def _plan_for(self, r: AVReading, green: bool, t_k: float, amber: bool,
+                  t_now: float | None) -> Plan | None:
+        """The paper's P1 for a green, P2 for a red (None: no plan, the AV is FREE)."""
+        return (self.planner.green(t_k, r.pos, r.speed, amber, t_now=t_now) if green
+                else self.planner.red(t_k, r.pos, r.speed, t_now=t_now))
 
     def speeds(self, t: float, readings: dict[str, AVReading],
                light: Callable[[int, float], str] = lambda lane, t: "G",

@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 import avsignal
-from avsignal.config import EVALUATION_SEEDS, ConfigError, Reward, Scenario, check_seed
+from avsignal.config import EVALUATION_SEEDS, ConfigError, Reward, Scenario, check_seed, plain
 from avsignal.controllers.qlearning import (
     MAX_POLICY_BYTES,
     QLearningAgent,
@@ -33,7 +33,7 @@ from avsignal.controllers.qlearning import (
     bin_counts,
 )
 from avsignal.env import episode_seed
-from avsignal.files import Staging, atomic_write, file_sha256, out_path, read_json
+from avsignal.files import Staging, atomic_write, check_out_dir, file_sha256, out_path, read_json
 from avsignal.netloop import (
     NetLoop,
     NetSetup,
@@ -61,8 +61,6 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
               overwrite: bool = False) -> dict:
     """Train one learner per signal of ``setup``'s net for ``blocks`` (default
     ``training.blocks``) blocks; write ``out``/policy.json and training.csv; the summary."""
-    from avsignal.runs import check_out_dir
-
     check_seed(seed)
     out = out_path(out)
     check_out_dir(out, overwrite)
@@ -121,8 +119,7 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
         "net": {"file": Path(setup.net).name, "sha256": _net_sha256(setup)},
         "routes": {"file": Path(setup.routes).name,
                    "sha256": file_sha256(setup.routes, "routes", "a readable routes file")},
-        "setup": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(setup).items()
-                  if k not in ("net", "routes")},
+        "setup": {k: v for k, v in plain(asdict(setup)).items() if k not in ("net", "routes")},
         "qlearning": {"count_edges": list(edges), "alpha": sc.qlearning.alpha,
                       "gamma": sc.qlearning.gamma},
         "reward": sc.reward.kind.value, "training": training,

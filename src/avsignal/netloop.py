@@ -7,25 +7,41 @@ whose action at block k is the green phase of its own program that runs in block
 each signal's controller sees at a block's start (:class:`SignalObservation`) is the
 information state of the paper on its approaches: the vehicles on each incoming lane
 within the control zone of its stop line, and the d_a decisions pending. With
-``program=True`` SUMO runs the net's own programs and nothing is decided (the net's
-fixed-time baseline). The routes are the user's; vehicles of the AV vType drive as SUMO
+a ``program`` SUMO runs programs by itself and nothing is decided: the net's own
+(:data:`NET_PROGRAMS`, the fixed-time baseline) or ones loaded beside it (SUMO's actuated
+logic). The routes are the user's; vehicles of the AV vType drive as SUMO
 drives them (the planner's approach on any lane is not here yet).
 """
 
 from __future__ import annotations
 
+import enum
 import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from avsignal.config import ConfigError, RewardKind
-from avsignal.files import check_sumo_dir
+from avsignal.config import (
+    AfterLine,
+    AVMode,
+    AVs,
+    ConfigError,
+    PlannerConfig,
+    Planning,
+    RewardKind,
+    short,
+)
+from avsignal.files import atomic_write, check_sumo_dir
+from avsignal.netavs import Approach, NetAVs
 from avsignal.netspec import SignalSpec, control_zone_lengths
 from avsignal.phase_plan import PhaseBlock, PhaseSchedule
+from avsignal.protocol import SumoProgram
 from avsignal.signal import Phase
 from avsignal.sumo import Sumo, SumoRun
+
+# the net's own programs: SUMO runs what it loaded with the net, nothing is added
+NET_PROGRAMS = SumoProgram(program_id="", xml="")
 
 
 @dataclass(frozen=True)
@@ -40,6 +56,11 @@ class NetSetup:
     control_zone: float = 400.0  # [m] counted before each stop line (or the whole lane)
     yellow: float = 3.0  # [s] a yellow where the program has no transition between greens
     n_max: int = 10_000  # [veh] SUMO's --max-num-vehicles
+    # the vTypes whose vehicles are AVs: they hear their signal's plan and plan their
+    # approach (:mod:`avsignal.netavs`); none: every vehicle drives as SUMO drives it
+    av_types: tuple[str, ...] = ()
+    avs: AVs = AVs()  # how AVs plan (mode planner or idm, the paper's leaders, ideal V2I)
+    planner: PlannerConfig = PlannerConfig()  # the P1 / P2 planner's settings
 
     def __post_init__(self) -> None:
         def bad(field: str, allowed: str) -> None:
@@ -60,6 +81,33 @@ class NetSetup:
             value = getattr(self, field)
             if not isinstance(value, int) or isinstance(value, bool) or value < lo:
                 bad(field, f"an integer >= {lo}")
+        if not isinstance(self.av_types, tuple) or not all(
+                isinstance(t, str) and t for t in self.av_types):
+            bad("av_types", "a tuple of vType ids (non-empty strings)")
+        if not isinstance(self.avs, AVs) or not isinstance(self.planner, PlannerConfig):
+            raise ConfigError(f"avs={short(self.avs)}, planner={short(self.planner)}: must "
+                              "be an AVs and a PlannerConfig")
+        check_net_avs(self.avs)
+
+
+def check_net_avs(avs: AVs) -> None:
+    """A ConfigError unless the AVs' settings are ones a user's net runs: the paper's
+    leaders planning (or no planning, mode idm) over an ideal channel, SUMO's world past
+    the line."""
+    # field -> (its value here, the value a user's net runs, why)
+    rules = {
+        "mode": (avs.mode, (AVMode.PLANNER, AVMode.IDM), "planner or idm"),
+        "planning": (avs.planning, (Planning.LEADERS,), "leaders"),
+        "after_line": (avs.after_line, (AfterLine.WORLD,), "world"),
+        "v2i_loss": (avs.v2i_loss, (0.0,), "0"),
+        "v2i_latency": (avs.v2i_latency, (0.0,), "0"),
+        "price_regain": (avs.price_regain, (False,), "false"),
+    }
+    for field, (value, allowed, text) in rules.items():
+        if value not in allowed:
+            shown = value.value if isinstance(value, enum.Enum) else value
+            raise ConfigError(f"avs.{field}={shown!r}: must be {text} on a user's net "
+                              "(README, Bring your own net: limits)")
 
 
 @dataclass(frozen=True)
@@ -123,8 +171,12 @@ class NetLoop:
     """Steps SUMO block by block on a user's net; per signal one delayed decision."""
 
     def __init__(self, setup: NetSetup, signals: tuple[SignalSpec, ...], seed: int,
-                 duration: float, work_dir: Path, program: bool = False) -> None:
-        """``program``: SUMO runs the net's own programs (no decision is committed)."""
+                 duration: float, work_dir: Path, program: SumoProgram | None = None,
+                 gui: bool = False, sumo_extra: tuple[str, ...] = ()) -> None:
+        """``program``: SUMO runs it on every signal and no decision is committed (its
+        ``xml``, one ``<tlLogic>`` per signal, is loaded as an additional file; empty,
+        :data:`NET_PROGRAMS`: the net's own). ``gui``: sumo-gui, with ``sumo_extra``
+        options (the replay's view)."""
         self.setup = setup
         self.signals = tuple(NetSignal.of(s, setup.control_zone) for s in signals)
         self.seed = seed
@@ -133,6 +185,7 @@ class NetLoop:
         self.work_dir = Path(work_dir)
         check_sumo_dir(self.work_dir.resolve(), "work_dir")
         self.program = program
+        self.gui, self.sumo_extra = gui, tuple(sumo_extra)
         self.sim: Sumo | None = None
 
     def reset(self) -> dict[str, SignalObservation]:
@@ -142,10 +195,16 @@ class NetLoop:
         self.work_dir.mkdir(parents=True, exist_ok=True)
         self.tripinfo_path = self.work_dir / "tripinfo.xml"
         self.statistics_path = self.work_dir / "statistics.xml"
+        own: tuple[Path, ...] = ()
+        if self.program is not None and self.program.xml:
+            own = (self.work_dir / "program.add.xml",)
+            atomic_write(own[0], f"<additional>\n{self.program.xml}</additional>\n")
         self.sumo_run = SumoRun(
             net=su.net.resolve(), routes=su.routes.resolve(), step=su.step, seed=self.seed,
             n_max=su.n_max, tripinfo=self.tripinfo_path.resolve(),
-            extra=("--statistic-output", str(self.statistics_path.resolve())))
+            additional=tuple(p.resolve() for p in own), gui=self.gui,
+            extra=("--statistic-output", str(self.statistics_path.resolve()),
+                   *self.sumo_extra))
         self.schedules = {s.spec.tl_id: PhaseSchedule(s.spec, su.step, su.block_steps,
                                                       su.delay_blocks, yellow=su.yellow)
                           for s in self.signals}
@@ -153,9 +212,59 @@ class NetLoop:
         self._block = 0
         self.collisions: set[tuple[str, str]] = set()
         self._wall0 = time.perf_counter()
+        self.avs = self._make_avs()
+        self._is_av: dict[str, bool] = {}  # vehicle -> of an AV vType (while it runs)
         self.sim = Sumo(self.sumo_run)
+        if own:
+            assert self.program is not None, "own: the program's file"
+            for s in self.signals:
+                self.sim.set_program(s.spec.tl_id, self.program.program_id)
         self._obs = self._observe(0)
         return self._obs
+
+    def _make_avs(self) -> NetAVs | None:
+        """The AV fleets, when AVs hear a plan: AV vTypes named, mode planner, and the
+        signals deciding (under a program nothing is announced: they drive as SUMO)."""
+        su = self.setup
+        if not su.av_types or su.avs.mode is not AVMode.PLANNER or self.program is not None:
+            return None
+        return NetAVs((s.spec for s in self.signals), su.avs, su.planner, su.control_zone,
+                      su.step * su.block_steps, su.delay_blocks, su.yellow,
+                      {s.spec.tl_id: min(s.spec.lane_speeds) for s in self.signals})
+
+    def _approaching(self, s: NetSignal) -> dict[str, Approach]:
+        """The AVs on signal ``s``'s incoming lanes within their control zones."""
+        sim = self.sim
+        assert sim is not None, "reset() first"
+        out = {}
+        tl, is_av, av_types = s.spec.tl_id, self._is_av, self.setup.av_types
+        for vids, zone in zip(sim.lane_vehicles(s.spec.incoming), s.zones):
+            for vid in vids:
+                av = is_av.get(vid)
+                if av is None:
+                    av = is_av[vid] = sim.vehicle_type(vid) in av_types
+                if av and (a := sim.approach(vid, tl)) is not None and a[1] <= zone:
+                    out[vid] = Approach(vid, *a)
+        return out
+
+    def _announce(self, tl: str, committed: tuple[int, ...], before: int | None,
+                  t_k: float) -> None:
+        """Signal ``tl``'s committed greens of blocks k .. k + d_a, to its AVs."""
+        assert self.avs is not None, "called with AVs"
+        signal = next(s for s in self.signals if s.spec.tl_id == tl)
+        self.avs.announce(tl, t_k, committed, before, self._approaching(signal).values())
+
+    def _drive_avs(self) -> None:
+        """Command the speeds of the AVs each signal drives, for the next step."""
+        sim, avs = self.sim, self.avs
+        assert sim is not None and avs is not None, "called with AVs, after reset()"
+        t = round((sim.steps + 1) * self.setup.step, 3)  # the step ending at t
+        # SUMO's default speed mode stays: its safe speed, right of way and red lights cap
+        # every command (measured on the T-junction, seed 1001: modes 7, 15 and 31 give the
+        # same delay to 0.1 s)
+        for s in self.signals:
+            speeds = avs.speeds(s.spec.tl_id, t, self._approaching(s), self.setup.step)
+            sim.set_speeds(speeds.keys(), speeds.values())
 
     @property
     def block(self) -> int:
@@ -195,11 +304,13 @@ class NetLoop:
         for s in self.signals:
             tl = s.spec.tl_id
             decided = applied = -1
-            if not self.program:
+            if self.program is None:
                 assert decisions is not None, "a decision per signal"
                 sched = self.schedules[tl]
                 prev = sched.previous
                 block: PhaseBlock = sched.commit(decisions[tl])
+                if self.avs is not None:
+                    self._announce(tl, block.committed, prev, obs[tl].time)
                 phases = sched.phases(block, prev)
                 # past the committed horizon: all red (reinstalled each block, never shown)
                 sim.install_program(tl, (*phases, Phase(self.setup.block_steps,
@@ -208,8 +319,13 @@ class NetLoop:
             self.blocks.append(NetBlock(tl, self.block, obs[tl].time, decided, applied,
                                         obs[tl].counts))
         for _ in range(self.setup.block_steps):
+            if self.avs is not None:
+                self._drive_avs()
             sim.step()
             self.collisions.update(sim.collisions())
+            if self.avs is not None:
+                for vid in sim.arrived():
+                    self._is_av.pop(vid, None)
         self._block += 1
         self._obs = self._observe(self._block)
         return self._obs

@@ -1,11 +1,8 @@
-"""A run on a user's net: its controllers, its measures and its run directory.
+"""A run on a user's net: its measures, its run directory and its sumo-gui replay.
 
-Controllers see one signal's :class:`~avsignal.netloop.SignalObservation` and return the
-index of the green phase for block k + d_a (``decide(obs) -> int``), one controller per
-signal. Baselines on any net: ``fixed`` (the net's own programs, run by SUMO: its fixed
-time, or its actuated logic where the net has one) and ``maxpressure`` (delayed
-max-pressure over the program's green phases). Measures, from SUMO's tripinfo (unfinished
-trips written too) and statistics outputs, over every vehicle the routes scheduled:
+The controllers are :mod:`avsignal.netcontrollers`'s. Measures, from SUMO's tripinfo
+(unfinished trips written too) and statistics outputs, over every vehicle the routes
+scheduled:
 
 - ``mean_time_loss``: SUMO's timeLoss of the inserted vehicles (the delay of the RL
   benchmarks: time lost against driving at the desired speed);
@@ -18,85 +15,39 @@ trips written too) and statistics outputs, over every vehicle the routes schedul
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+import tempfile
+from dataclasses import asdict
 from pathlib import Path
-from typing import Protocol
 
 import pandas as pd
 import sumolib
 
 import avsignal
 from avsignal import metrics
-from avsignal.config import ConfigError, Scenario, check_seed
-from avsignal.files import Staging, out_path
-from avsignal.netloop import NetLoop, NetSetup, NetSignal, SignalObservation
-from avsignal.netspec import read_signals
-from avsignal.runs import check_out_dir
+from avsignal.config import ConfigError, Scenario, check_seed, plain
+from avsignal.files import Staging, check_out_dir, out_path
+from avsignal.netcontrollers import (
+    NET_CONTROLLERS,
+    NetController,
+    make_net_controllers,
+    net_program,
+)
+from avsignal.netloop import NetLoop, NetSetup, NetSignal
+from avsignal.netspec import SignalSpec, read_signals
+from avsignal.protocol import SumoProgram
 from avsignal.sumo import sumo_version
 
-# fixed: the net's own programs, run by SUMO; qlearning: avsignal train --net's policy
-NET_CONTROLLERS = ("fixed", "maxpressure", "qlearning")
 
-
-class NetController(Protocol):
-    """One signal's controller: the green phase (index of its greens) for block k + d_a."""
-
-    name: str
-
-    def decide(self, obs: SignalObservation) -> int: ...
-
-
-@dataclass
-class NetMaxPressure:
-    """Delayed max-pressure over green phases: the green whose green links carry the most
-    vehicles in the control zones minus on their outgoing lanes (ties: the first)."""
-
-    signal: NetSignal
-    name: str = "maxpressure"
-
-    def __post_init__(self) -> None:
-        spec = self.signal.spec
-        lane_in = {lane: i for i, lane in enumerate(spec.incoming)}
-        lane_out = {lane: i for i, lane in enumerate(self.signal.outgoing)}
-        # per green, the (incoming, outgoing) lane indices of its green links
-        self._moves = [[(lane_in[k.from_lane], lane_out[k.to_lane]) for k in spec.links
-                        if g.state[k.index] in "Gg"] for g in spec.greens]
-
-    def decide(self, obs: SignalObservation) -> int:
-        pressure = [sum(obs.counts[i] - obs.outgoing[o] for i, o in moves)
-                    for moves in self._moves]
-        return max(range(len(pressure)), key=lambda g: (pressure[g], -g))
-
-
-def make_net_controllers(name: str, setup: NetSetup, signals: tuple[NetSignal, ...],
-                         seed: int, policy: Path | None = None
-                         ) -> dict[str, NetController] | None:
-    """One controller per signal (None: ``fixed``, SUMO runs the net's programs);
-    ``qlearning`` reads each signal's table from ``policy`` (avsignal train --net), which
-    must not have trained on the run's ``seed``."""
-    if (policy is None) == (name == "qlearning"):
-        raise ConfigError(f"--policy={str(policy)!r}: " + (
-            "must name the policy.json of avsignal train --net for --controller qlearning"
-            if policy is None else f"is read only by --controller qlearning, not {name}"))
-    if name == "fixed":
-        return None
-    if name == "maxpressure":
-        return {s.spec.tl_id: NetMaxPressure(s) for s in signals}
-    if name == "qlearning":
-        from avsignal.netlearning import load_net_policy
-
-        assert policy is not None
-        return dict(load_net_policy(policy, setup, tuple(s.spec for s in signals),
-                                    seed=seed))
-    raise ConfigError(f"--controller={name!r}: must be one of {', '.join(NET_CONTROLLERS)} "
-                      "on a user's net")
-
-
-def run_net(loop: NetLoop, controllers: dict[str, NetController] | None) -> None:
-    """Drive ``loop`` to its end; SUMO is closed whatever happens."""
+def run_net(loop: NetLoop, controllers: dict[str, NetController] | None,
+            screenshot: Path | None = None) -> None:
+    """Drive ``loop`` to its end; SUMO is closed whatever happens. ``screenshot``: sumo-gui
+    saves its view there at the last step."""
     try:
         obs = loop.reset()
-        for _ in range(loop.n_blocks):
+        for k in range(loop.n_blocks):
+            if screenshot is not None and k == loop.n_blocks - 1:
+                assert loop.sim is not None, "reset() started SUMO"
+                loop.sim.screenshot(screenshot)  # taken at the next step
             decisions = None if controllers is None else {
                 tl: c.decide(obs[tl]) for tl, c in controllers.items()}
             obs = loop.step_block(decisions)
@@ -111,17 +62,21 @@ TRIP_FIELDS = ["id", "depart", "departDelay", "arrival", "routeLength", "waiting
 
 
 def vehicles_frame(tripinfo: Path) -> pd.DataFrame:
-    """A row per inserted vehicle from tripinfo (unfinished ones: arrival NaN)."""
+    """A row per inserted vehicle from tripinfo (unfinished ones: arrival NaN), with SUMO's
+    emissions device's fuel and CO2 over the trip so far [g]."""
     rows = []
-    for t in sumolib.xml.parse_fast(str(tripinfo), "tripinfo", TRIP_FIELDS):
+    for t, em in sumolib.xml.parse_fast_nested(str(tripinfo), "tripinfo", TRIP_FIELDS,
+                                               "emissions", ["CO2_abs", "fuel_abs"]):
         arrival = float(t.arrival)
         rows.append({"vehicle": t.id, "vtype": t.vType, "depart": float(t.depart),
                      "depart_delay": float(t.departDelay),
                      "arrival": arrival if arrival >= 0 else math.nan,
                      "waiting_time": float(t.waitingTime), "time_loss": float(t.timeLoss),
-                     "route_length": float(t.routeLength)})
+                     "route_length": float(t.routeLength),
+                     # the device sums mg over the trip
+                     "fuel": float(em.fuel_abs) * 1e-3, "co2": float(em.CO2_abs) * 1e-3})
     cols = ["vehicle", "vtype", "depart", "depart_delay", "arrival", "waiting_time",
-            "time_loss", "route_length"]
+            "time_loss", "route_length", "fuel", "co2"]
     return pd.DataFrame(rows, columns=cols)
 
 
@@ -154,7 +109,12 @@ def summary(loop: NetLoop, vehicles: pd.DataFrame, controller: str) -> dict:
         "mean_waiting_time": over_all(vehicles["depart_delay"] + vehicles["waiting_time"]),
         "mean_total_delay": over_all(vehicles["depart_delay"] + vehicles["time_loss"]),
         "mean_time_loss": float(vehicles["time_loss"].mean()) if len(vehicles) else math.nan,
+        # [g] per vType, the mean over the vehicles that completed their trips
+        "mean_fuel_by_vtype": {vt: float(g["fuel"].mean()) for vt, g in
+                               vehicles[finished].groupby("vtype")},
         "collisions": len(loop.collisions),
+        "av_types": list(loop.setup.av_types),
+        **(loop.avs.summary() if loop.avs is not None else {}),
         # per signal, blocks whose green differs from the block before (None: the program)
         "switches": {tl: (None if loop.program else int((g["applied"].diff().fillna(0) != 0)
                                                         .sum()))
@@ -163,24 +123,29 @@ def summary(loop: NetLoop, vehicles: pd.DataFrame, controller: str) -> dict:
     }
 
 
-def setup_of(sc: Scenario, net: Path, routes: Path) -> NetSetup:
+def setup_of(sc: Scenario, net: Path, routes: Path,
+             av_types: tuple[str, ...] = ()) -> NetSetup:
     """A user's net run with a scenario's timing (T_S, T_RL, d_a, T_alert as the yellow
-    where the program has none) and control-zone length."""
+    where the program has none), control-zone length, and its AVs' and planner's settings
+    for the vehicles of ``av_types``. The vehicles drive as their vTypes say (SUMO's
+    world): the paper's commanded drivers are refused."""
+    if sc.driver.paper:
+        raise ConfigError(f"driver.model={sc.driver.model.value!r}: must be sumo on a user's "
+                          "net (its vTypes' own car following drives every vehicle)")
     t = sc.timing
     return NetSetup(net=Path(net), routes=Path(routes), step=t.step,
                     block_steps=t.block_steps, delay_blocks=t.delay_blocks,
-                    control_zone=sc.geometry.control_zone, yellow=t.amber)
+                    control_zone=sc.geometry.control_zone, yellow=t.amber,
+                    av_types=tuple(av_types), avs=sc.avs, planner=sc.planner)
 
 
-# --- the command -------------------------------------------------------------------------
-def simulate_net(setup: NetSetup, controller: str, seed: int, duration: float, out: Path,
-                 overwrite: bool = False, tl_ids: list[str] | None = None,
-                 policy: Path | None = None) -> dict:
-    """Run ``controller`` on the user's net of ``setup`` and write the run directory
-    ``out`` (blocks.csv, vehicles.csv, summary.json, config.json, SUMO's tripinfo and
-    statistics); its summary."""
-    out = out_path(out)
-    check_out_dir(out, overwrite)
+# --- the commands ------------------------------------------------------------------------
+def _checked(setup: NetSetup, controller: str, seed: int, duration: float,
+             tl_ids: list[str] | None, policy: Path | None
+             ) -> tuple[tuple[SignalSpec, ...], dict[str, NetController] | None,
+                        SumoProgram | None]:
+    """Every argument of a run checked (a policy read) before anything runs or is written:
+    the signals, their controllers and the program SUMO runs (one of the two is None)."""
     check_seed(seed)
     if controller not in NET_CONTROLLERS:
         raise ConfigError(f"--controller={controller!r}: must be one of "
@@ -189,16 +154,26 @@ def simulate_net(setup: NetSetup, controller: str, seed: int, duration: float, o
     if duration <= 0 or not math.isclose(round(duration / block) * block, duration):
         raise ConfigError(f"--duration={duration!r}: must be a whole positive multiple of "
                           f"the block ({block:g} s)")
-    signals = read_signals(setup.net, tl_ids)
-    # the controllers (a policy checked) before anything is written
-    controllers = make_net_controllers(
-        controller, setup, tuple(NetSignal.of(s, setup.control_zone) for s in signals), seed,
-        policy)
+    specs = read_signals(setup.net, tl_ids)
+    signals = tuple(NetSignal.of(s, setup.control_zone) for s in specs)
+    controllers = make_net_controllers(controller, setup, signals, seed, policy)
+    return specs, controllers, net_program(controller, signals)
+
+
+def simulate_net(setup: NetSetup, controller: str, seed: int, duration: float, out: Path,
+                 overwrite: bool = False, tl_ids: list[str] | None = None,
+                 policy: Path | None = None) -> dict:
+    """Run ``controller`` on the user's net of ``setup`` and write the run directory
+    ``out`` (blocks.csv, vehicles.csv, summary.json, config.json, SUMO's tripinfo and
+    statistics); its summary."""
+    out = out_path(out)
+    check_out_dir(out, overwrite)
+    signals, controllers, program = _checked(setup, controller, seed, duration, tl_ids,
+                                             policy)
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Staging(out)
     try:
-        loop = NetLoop(setup, signals, seed, duration, staging.path,
-                       program=controller == "fixed")
+        loop = NetLoop(setup, signals, seed, duration, staging.path, program=program)
         run_net(loop, controllers)
         folder = staging.path
         vehicles = vehicles_frame(loop.tripinfo_path)
@@ -212,10 +187,32 @@ def simulate_net(setup: NetSetup, controller: str, seed: int, duration: float, o
             "schema": "avsignal.net-run", "schema_version": 1, "controller": controller,
             "seed": seed, "duration": duration,
             "policy": None if policy is None else str(Path(policy).resolve()),
-            "setup": {k: (str(v) if isinstance(v, Path) else v)
-                      for k, v in asdict(setup).items()},
+            "setup": plain(asdict(setup)),
             "versions": {"avsignal": avsignal.__version__, "sumo": sumo_version()}})
         staging.swap_into()
         return result
     finally:
         staging.release()
+
+
+def replay_net(setup: NetSetup, controller: str, seed: int, duration: float,
+               tl_ids: list[str] | None = None, policy: Path | None = None,
+               screenshot: Path | None = None, delay_ms: int = 20) -> dict:
+    """The same run in sumo-gui, the whole net in view (SUMO draws each link's light at
+    its stop line); ``screenshot`` saves the view at the end. The display and every
+    argument are checked before sumo-gui starts; nothing is written but the screenshot.
+    Its summary."""
+    from avsignal.runs import check_display, check_gui_args, gui_options
+
+    check_display()
+    check_gui_args(delay_ms, screenshot)
+    signals, controllers, program = _checked(setup, controller, seed, duration, tl_ids,
+                                             policy)
+    (x0, y0), (x1, y1) = sumolib.net.readNet(str(setup.net)).getBBoxXY()
+    with tempfile.TemporaryDirectory(prefix="avsignal-replay-") as tmp:
+        extra = gui_options(Path(tmp), 90.0, ((x0 + x1) / 2, (y0 + y1) / 2), delay_ms)
+        loop = NetLoop(setup, signals, seed, duration, Path(tmp) / "run", program=program,
+                       gui=True, sumo_extra=extra)
+        shot = None if screenshot is None else Path(screenshot).resolve()
+        run_net(loop, controllers, screenshot=shot)
+        return summary(loop, vehicles_frame(loop.tripinfo_path), controller)

@@ -92,6 +92,7 @@ class SignalSpec:
     lane_lengths: tuple[float, ...]  # [m] length of each lane of ``incoming``
     # the whole program, greens and transitions (empty: transition() synthesizes all)
     phases: tuple[ProgramPhase, ...] = ()
+    lane_speeds: tuple[float, ...] = ()  # [m/s] speed limit of each lane of ``incoming``
 
     def transition(self, a: int, b: int,
                    yellow: float = DEFAULT_YELLOW) -> tuple[tuple[str, float], ...]:
@@ -193,6 +194,7 @@ def _spec(tls: sumolib.net.TLS, where: str) -> SignalSpec:
         links=links, incoming=incoming,
         lane_lengths=tuple(float(lanes[lane].getLength()) for lane in incoming),
         phases=phases,
+        lane_speeds=tuple(float(lanes[lane].getSpeed()) for lane in incoming),
     )
 
 

@@ -28,7 +28,15 @@ from avsignal.config import (
     short,
 )
 from avsignal.controllers import check_policy_arg, make_controller
-from avsignal.files import PathError, Staging, file_sha256, out_path, path_error, reason
+from avsignal.files import (
+    PathError,
+    Staging,
+    check_out_dir,
+    file_sha256,
+    out_path,
+    path_error,
+    reason,
+)
 from avsignal.loop import ControlLoop, RunResult, run
 from avsignal.sumo import sumo_version
 
@@ -36,33 +44,6 @@ RUN_FILES = ("config.json", "blocks.csv", "vehicles.csv", "summary.json", "tripi
              "tls_states.xml", "statistics.xml", "routes.rou.xml", "tls_output.add.xml",
              "avsignal.net.xml")
 SUMO_OUTPUTS = ("tripinfo.xml", "tls_states.xml", "statistics.xml")
-
-
-def check_out_dir(out: Path, overwrite: bool) -> None:
-    """A ConfigError unless ``out`` is new, empty, or may be overwritten."""
-    out = out_path(out)
-    where = f"--out={str(out)!r}"
-    try:
-        if out.exists() and not out.is_dir():
-            raise ConfigError(f"{where}: must be a directory, not a file")
-        if out.is_dir():
-            if os.path.ismount(out):
-                raise ConfigError(f"{where}: must not be a mount point (a run directory is "
-                                  "replaced as a whole; use a folder inside it)")
-            if any(out.iterdir()) and not overwrite:
-                raise ConfigError(f"{where}: must be a new or empty directory "
-                                  "(or pass --overwrite)")
-    except OSError as exc:
-        raise path_error("--out", out, "a readable directory", exc) from None
-    parent = out.parent
-    for p in (parent, *parent.parents):  # the nearest existing ancestor must be writable
-        if p.exists():
-            if not p.is_dir():
-                raise ConfigError(f"{where}: must be inside a directory ({str(p)!r} is a file)")
-            if not os.access(p, os.W_OK | os.X_OK):
-                raise ConfigError(f"{where}: must be in a writable directory ({str(p)!r} "
-                                  "is not writable)")
-            break
 
 
 def _policy_ref(policy: Path, out: Path) -> str:
@@ -214,7 +195,7 @@ GUI_SETTINGS = """<viewsettings>
         <junctions junctionMode="0" drawLinkTLIndex="0" drawLinkJunctionIndex="0"
                    junction_exaggeration="1"/>
     </scheme>
-    <viewport zoom="{zoom}" x="0" y="0"/>
+    <viewport zoom="{zoom}" x="{x}" y="{y}"/>
     <delay value="{delay}"/>
 </viewsettings>
 """
@@ -289,16 +270,9 @@ def check_display(environ: dict[str, str] | None = None, timeout: float = 2.0) -
 MAX_GUI_DELAY = 10_000  # [ms] sumo-gui's delay per step: 10 s a step is already a slide show
 
 
-def replay(scenario: Scenario, controller_name: str, seed: int, duration: float,
-           policy: Path | None = None, screenshot: Path | None = None,
-           delay_ms: int = 20) -> RunResult:
-    """The same run in sumo-gui, driven through traci: the lights, the AVs (blue) and the
-    HDVs (yellow) around the junction. ``screenshot`` saves the view at the end.
-
-    Checks the display first (:func:`check_display`), then every argument, before
-    sumo-gui starts."""
-    check_display()
-    check_policy_arg(policy, controller_name)
+def check_gui_args(delay_ms: int, screenshot: Path | None) -> None:
+    """A ConfigError unless ``delay_ms`` is a sumo-gui delay and ``screenshot`` a file
+    name in a writable directory (checked before sumo-gui starts)."""
     if isinstance(delay_ms, bool) or not isinstance(delay_ms, int) or not (
             0 <= delay_ms <= MAX_GUI_DELAY):
         raise ConfigError(f"--delay={short(delay_ms)}: must be an integer in "
@@ -309,16 +283,37 @@ def replay(scenario: Scenario, controller_name: str, seed: int, duration: float,
         if shot.name in ("", "..") or not folder.is_dir() or not os.access(folder, os.W_OK):
             raise ConfigError(f"--screenshot={str(shot)!r}: must be a file name in a "
                               "writable directory")
+
+
+def gui_options(folder: Path, zoom: float, centre: tuple[float, float],
+                delay_ms: int) -> tuple[str, ...]:
+    """sumo-gui's options for a replay: the view (written into ``folder``) at ``zoom``
+    [%] around ``centre`` (x, y [m]), started at once, closed at the end."""
+    settings = folder / "view.xml"
+    settings.write_text(GUI_SETTINGS.format(zoom=f"{zoom:.0f}", x=f"{centre[0]:.1f}",
+                                            y=f"{centre[1]:.1f}", delay=delay_ms))
+    return ("--gui-settings-file", str(settings), "--start", "true",
+            "--quit-on-end", "true", "--window-size", "1000,1000")
+
+
+def replay(scenario: Scenario, controller_name: str, seed: int, duration: float,
+           policy: Path | None = None, screenshot: Path | None = None,
+           delay_ms: int = 20) -> RunResult:
+    """The same run in sumo-gui, driven through traci: the lights, the AVs (blue) and the
+    HDVs (yellow) around the junction. ``screenshot`` saves the view at the end.
+
+    Checks the display first (:func:`check_display`), then every argument, before
+    sumo-gui starts."""
+    check_display()
+    check_policy_arg(policy, controller_name)
+    check_gui_args(delay_ms, screenshot)
     check_seed(seed)
     run_blocks(scenario, duration)
     controller = make_controller(controller_name, scenario, policy=policy)
     with tempfile.TemporaryDirectory(prefix="avsignal-replay-") as tmp:
-        settings = Path(tmp) / "view.xml"
         g = scenario.geometry
         zoom = 100.0 * 2000.0 / (2 * g.control_zone + g.box)  # the box and ~250 m of CZ
-        settings.write_text(GUI_SETTINGS.format(zoom=f"{zoom:.0f}", delay=delay_ms))
-        extra = ("--gui-settings-file", str(settings), "--start", "true",
-                 "--quit-on-end", "true", "--window-size", "1000,1000")
+        extra = gui_options(Path(tmp), zoom, (0.0, 0.0), delay_ms)
         lights = _LightPainter(scenario)
         loop = ControlLoop(scenario, seed, duration, Path(tmp) / "run", gui=True,
                            sumo_extra=extra, on_step=lights,

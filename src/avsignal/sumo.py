@@ -17,6 +17,7 @@ with cold caches, a getter costs ~0.25 us).
 from __future__ import annotations
 
 import gc
+import math
 import os
 import weakref
 from collections.abc import Iterable, Sequence
@@ -370,6 +371,25 @@ class Sumo:
         getter per vehicle: for block boundaries, not every step."""
         wait, ids = self._api.vehicle.getAccumulatedWaitingTime, self._lane_ids
         return [float(sum(map(wait, ids(ln)))) for ln in lanes]
+
+    # --- one vehicle ----------------------------------------------------------------------
+    def vehicle_type(self, vid: str) -> str:
+        """The vehicle's vType id."""
+        return self._api.vehicle.getTypeID(vid)
+
+    def approach(self, vid: str, tl: str) -> tuple[int, float, float, float] | None:
+        """How the vehicle approaches traffic light ``tl`` after the last step: (the link
+        index its route takes there, distance [m] to that stop line, speed [m/s], bumper
+        gap [m] to its leader, inf with none), or None once ``tl`` is behind it."""
+        veh = self._api.vehicle
+        nxt = next((n for n in veh.getNextTLS(vid) if n[0] == tl), None)
+        if nxt is None:
+            return None
+        leader = veh.getLeader(vid, nxt[2])  # only a leader short of the line matters
+        # SUMO's leader distance is net of the follower's minGap: add it for the bumper gap
+        gap = (math.inf if not leader or leader[0] == ""
+               else float(leader[1]) + veh.getMinGap(vid))
+        return int(nxt[1]), float(nxt[2]), float(self._speed(vid)), gap
 
     # --- traffic light --------------------------------------------------------------------
     def tls_state(self, tl: str) -> str:
