@@ -37,9 +37,9 @@ def _beats_the_program(tmp_path, built, hours: float, seeds=EVALUATION_SEEDS[:2]
 
 
 def test_a_training_on_the_t_junction_beats_its_program_on_held_out_seeds(tmp_path):
-    # measured (4 h, 30 min runs, seeds 1001-1003): 63.3 / 36.9 / 61.9 s against
-    # 125.7 / 125.8 / 117.7 s for the net's 42 s greens
-    # (2 h is too short: 304 and 257 s)
+    # measured (4 h, 30 min runs, seeds 1001-1003; the state per green phase): 65.7 /
+    # 70.6 / 58.2 s against 125.7 / 125.8 / 117.7 s for the net's 42 s greens (the state
+    # per lane, policy schema 1: 63.3 / 36.9 / 61.9 s; 2 h was too short for it)
     pairs = _beats_the_program(tmp_path, t_junction(tmp_path / "net"), hours=4.0)
     assert all(q < f for q, f in pairs), pairs
 

@@ -1,14 +1,22 @@
 """The paper's tabular agent on a user's net: one independent learner per signal.
 
-Each signal learns delayed-action Q-learning (Section III) on its own information state:
-the binned count of each incoming lane's control zone (``qlearning.count_edges``) and its
-d_a pending greens, with one action per green phase of its program. The learners share
-the simulation and nothing else (independent learners, as sumo-rl's and RESCO's IQL):
-each gets its own reward from its own lanes, ``reward.kind`` of the scenario: ``paper``,
-the drop of its CZ count over the block (Eq. 12 on its lanes), or ``count``, minus its CZ
-count at the block's end. Episodes of ``training.episode_blocks`` run on seeds drawn from
-the training seed (``avsignal.env.episode_seed``). The policy is JSON (schema
-``avsignal.net-policy``): per signal its table, with the net's and routes' sha256.
+Each signal learns delayed-action Q-learning (Section III) on its own information state,
+with one action per green phase of its program. The paper's state is the binned count of
+each lane's control zone and the d_a pending decisions (four lanes, two actions). On a
+user's junction that table grows as bins^lanes (6^8 = 1.7 M states for the four-arm test
+net, mostly unvisited after hours of training, and an unvisited state's greedy tie holds
+the first green). So the state here is per green phase (choice, policy schema 2): the
+binned count (``qlearning.count_edges``) of the vehicles in the control zones of the
+lanes that green serves (a lane with a link green in it), then the pending greens; the
+paper's pairs are the case of one green per pair. Schema-1 policies (per lane) still load.
+
+The learners share the simulation and nothing else (independent learners, as sumo-rl's
+and RESCO's IQL): each gets its own reward from its own lanes, ``reward.kind`` of the
+scenario: ``paper``, the drop of its CZ count over the block (Eq. 12 on its lanes), or
+``count``, minus its CZ count at the block's end. Episodes of ``training.episode_blocks``
+run on seeds drawn from the training seed (``avsignal.env.episode_seed``). The policy is
+JSON (schema ``avsignal.net-policy``): per signal its table, with the net's and routes'
+sha256.
 """
 
 from __future__ import annotations
@@ -45,11 +53,24 @@ from avsignal.netspec import SignalSpec, read_signals
 from avsignal.sumo import sumo_version
 
 NET_POLICY_SCHEMA = "avsignal.net-policy"
-NET_POLICY_VERSION = 1
+NET_POLICY_VERSION = 2
+NET_POLICY_VERSIONS = (1, 2)  # 1: the state per incoming lane; 2: per green phase
 
 
-def net_state(counts, pending, edges: tuple[int, ...]) -> State:
-    """I_k of one signal, binned: (bin of each incoming lane's CZ count, pending greens)."""
+def served_lanes(spec: SignalSpec) -> tuple[tuple[int, ...], ...]:
+    """Per green phase of ``spec``, the indices (into ``spec.incoming``) of the lanes it
+    serves: those with a link green ('G' or 'g') in it."""
+    lane = {name: i for i, name in enumerate(spec.incoming)}
+    return tuple(tuple(sorted({lane[k.from_lane] for k in spec.links
+                               if g.state[k.index] in "Gg"})) for g in spec.greens)
+
+
+def net_state(counts, pending, edges: tuple[int, ...],
+              served: tuple[tuple[int, ...], ...] | None = None) -> State:
+    """I_k of one signal, binned: per green phase the vehicles on the lanes it serves
+    (``served``; None: per incoming lane, schema 1), then the pending greens."""
+    if served is not None:
+        counts = [sum(counts[i] for i in lanes) for lanes in served]
     return bin_counts(counts, edges) + tuple(int(p) for p in pending)
 
 
@@ -77,6 +98,7 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
     agents = {s.tl_id: QLearningAgent(sc.qlearning, setup.delay_blocks,
                                       np.random.default_rng(r), n_actions=len(s.greens))
               for s, r in zip(signals, rngs)}
+    served = {s.tl_id: served_lanes(s) for s in signals}
     edges = sc.qlearning.count_edges
     rows: list[dict[str, Any]] = []
     seeds: list[int] = []
@@ -94,13 +116,14 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
                            Path(work) / f"episode{episode}")
             try:
                 obs = loop.reset()
-                states = {tl: net_state(o.counts, o.pending, edges) for tl, o in obs.items()}
+                states = {tl: net_state(o.counts, o.pending, edges, served[tl])
+                          for tl, o in obs.items()}
                 for _ in range(n):
                     actions = {tl: agents[tl].act(states[tl]) for tl in agents}
                     nxt = loop.step_block(actions)
                     for tl, agent in agents.items():
                         r = net_reward(sc.reward.kind, obs[tl], nxt[tl])
-                        s2 = net_state(nxt[tl].counts, nxt[tl].pending, edges)
+                        s2 = net_state(nxt[tl].counts, nxt[tl].pending, edges, served[tl])
                         td = agent.learn(states[tl], actions[tl], r, s2)
                         rows.append({"block": done, "signal": tl, "action": actions[tl],
                                      "reward": r, "epsilon": agent.epsilon, "td_error": td})
@@ -120,7 +143,8 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
         "routes": {"file": Path(setup.routes).name,
                    "sha256": file_sha256(setup.routes, "routes", "a readable routes file")},
         "setup": {k: v for k, v in plain(asdict(setup)).items() if k not in ("net", "routes")},
-        "qlearning": {"count_edges": list(edges), "alpha": sc.qlearning.alpha,
+        "qlearning": {"state": "per green phase", "count_edges": list(edges),
+                      "alpha": sc.qlearning.alpha,
                       "gamma": sc.qlearning.gamma},
         "reward": sc.reward.kind.value, "training": training,
         "signals": [{"tl_id": s.tl_id, "incoming": list(s.incoming),
@@ -147,10 +171,11 @@ class NetQLearning:
 
     table: QTable
     edges: tuple[int, ...]
+    served: tuple[tuple[int, ...], ...] | None  # per green its lanes (None: per lane, v1)
     name: str = "qlearning"
 
     def decide(self, obs: SignalObservation) -> int:
-        return self.table.greedy(net_state(obs.counts, obs.pending, self.edges))
+        return self.table.greedy(net_state(obs.counts, obs.pending, self.edges, self.served))
 
 
 def load_net_policy(path: Path, setup: NetSetup, signals: tuple[SignalSpec, ...],
@@ -163,9 +188,10 @@ def load_net_policy(path: Path, setup: NetSetup, signals: tuple[SignalSpec, ...]
     if not isinstance(data, dict) or data.get("schema") != NET_POLICY_SCHEMA:
         raise ConfigError(f"{where}: must be a net policy (schema {NET_POLICY_SCHEMA!r}) of "
                           "avsignal train --net")
-    if data.get("schema_version") != NET_POLICY_VERSION:
-        raise ConfigError(f"{where}: schema_version={data.get('schema_version')!r}: must be "
-                          f"{NET_POLICY_VERSION}")
+    version = data.get("schema_version")
+    if version not in NET_POLICY_VERSIONS:
+        raise ConfigError(f"{where}: schema_version={version!r}: must be one of "
+                          f"{', '.join(map(str, NET_POLICY_VERSIONS))}")
     if (data.get("net") or {}).get("sha256") != _net_sha256(setup):
         raise ConfigError(f"{where}: trained on another net than --net={str(setup.net)!r} "
                           "(its sha256 differs)")
@@ -191,7 +217,10 @@ def load_net_policy(path: Path, setup: NetSetup, signals: tuple[SignalSpec, ...]
                 s.get("greens") != [g.state for g in spec.greens]:
             raise ConfigError(f"{where}: signal {spec.tl_id!r}: must be in the policy with "
                               "the net's incoming lanes and green phases")
+        served = served_lanes(spec) if version >= 2 else None
         table = QTable.from_json(s.get("q"), f"{where}: signal {spec.tl_id!r}", len(edges),
-                                 setup.delay_blocks, len(spec.incoming), len(spec.greens))
-        out[spec.tl_id] = NetQLearning(table, edges)
+                                 setup.delay_blocks,
+                                 len(spec.incoming) if served is None else len(served),
+                                 len(spec.greens))
+        out[spec.tl_id] = NetQLearning(table, edges, served)
     return out
