@@ -67,10 +67,12 @@ def test_the_cli_runs_a_users_net_and_refuses_what_it_cannot_read(nets, tmp_path
     assert "1 signals, waiting " in capsys.readouterr().out
     for args, message in (
             (["--controller", "cyclic"], "--controller='cyclic': must be one of actuated, "
-                                         "fixed, maxpressure, qlearning on a user's net"),
+                                         "dqn, fixed, maxpressure, ppo, qlearning on a "
+                                         "user's net"),
             (["--controller", "qlearning"], "--policy='None': must name the policy.json of "
                                             "avsignal train --net"),
-            (["--policy", str(t.net)], "is read only by --controller qlearning, not fixed"),
+            (["--policy", str(t.net)], "is read only by --controller dqn | ppo | qlearning, "
+                                       "not fixed"),
             (["--cyclic-best", str(t.net)], "is not read on a user's net"),
             (["--duration", "151"], "--duration=151.0: must be a whole positive multiple"),
     ):

@@ -42,7 +42,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="best.json of search-cyclic: its pattern for --controller cyclic")
     sim.add_argument("--net", type=Path, help="a SUMO .net.xml of your own (with --routes): "
                      "every traffic light decided d_a blocks ahead; --controller fixed (the "
-                     "net's programs), maxpressure or qlearning (--policy of train --net)")
+                     "net's programs), actuated, maxpressure, or qlearning | dqn | ppo "
+                     "(--policy of train --net)")
     sim.add_argument("--routes", type=Path, help="the routes (.rou.xml) for --net")
     sim.add_argument("--av-type", action="append", dest="av_types", metavar="VTYPE",
                     help="with --net: the vehicles of this vType are AVs that hear the "
@@ -63,7 +64,8 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--overwrite", action="store_true", help="discard an existing run")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
     tr.add_argument("--net", type=Path, help="a SUMO .net.xml of your own (with --routes): "
-                    "one tabular learner per traffic light")
+                    "one tabular learner per traffic light, or with --agent dqn | ppo one "
+                    "network shared by them")
     tr.add_argument("--routes", type=Path, help="the routes (.rou.xml) for --net")
     tr.add_argument("--av-type", action="append", dest="av_types", metavar="VTYPE",
                     help="with --net: the vehicles of this vType are AVs that hear the "
@@ -232,21 +234,40 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
                 print(f"avsignal: warning: {problem} (see summary.json: safety)",
                       file=sys.stderr)
         elif args.command == "train" and _on_net(args, sc_files):
-            from avsignal.netlearning import train_net
-
             sc = sc_files[0]
             for flag, value in (("--net", args.net), ("--routes", args.routes),
                                 ("--out", args.out)):
                 if value is None:
                     raise ConfigError(f"{flag}=None: must be given with --net and --routes")
-            if args.agent not in (None, "qlearning") or args.resume:
-                raise ConfigError(f"--agent={args.agent!r} / --resume: on a user's net only "
-                                  "the tabular agent trains, from the start (leave them out)")
-            s = train_net(_net_setup(args, sc), sc, args.seed, Path(args.out),
-                          blocks=args.blocks, overwrite=args.overwrite)
-            print(f"wrote {args.out}: {len(s['states_visited'])} signals, "
-                  f"{s['training']['simulated_hours']:g} simulated hours "
-                  f"({s['wall_seconds']:.0f} s)")
+            if args.resume:
+                raise ConfigError("--resume=True: on a user's net a training runs from the "
+                                  "start (leave it out; --overwrite replaces a run)")
+            if args.agent is not None:
+                sc = scenario_from_dict({"training": {"agent": args.agent}}, base=sc)
+            if sc.training.agent is Agent.QLEARNING:
+                from avsignal.netlearning import train_net
+
+                s = train_net(_net_setup(args, sc), sc, args.seed, Path(args.out),
+                              blocks=args.blocks, overwrite=args.overwrite)
+                print(f"wrote {args.out}: {len(s['states_visited'])} signals, "
+                      f"{s['training']['simulated_hours']:g} simulated hours "
+                      f"({s['wall_seconds']:.0f} s)")
+            else:
+                from avsignal.config import RewardKind
+                from avsignal.netdeep import train_net_deep
+
+                if sc.reward.kind is RewardKind.PAPER:
+                    print("avsignal: warning: reward.kind = paper telescopes to minus the "
+                          "last count; a network trained on it starves lanes (README: "
+                          "Deep agents); reward.kind = count prices every vehicle's delay",
+                          file=sys.stderr)
+                s = train_net_deep(_net_setup(args, sc), sc, args.seed, Path(args.out),
+                                   blocks=args.blocks, overwrite=args.overwrite,
+                                   progress=not args.no_progress)
+                print(f"wrote {args.out}: one {s['agent']} network for "
+                      f"{len(s['signals'])} signals, "
+                      f"{s['training']['simulated_hours']:g} simulated hours "
+                      f"({s['wall_seconds']:.0f} s)")
         elif args.command == "train":
             from avsignal.training import train
 

@@ -6,7 +6,9 @@ index of the green phase for block k + d_a (``decide(obs) -> int``). Baselines o
 the net has one); ``actuated``, SUMO's actuated logic over the net's own program (what
 netconvert's ``--tls.default-type actuated`` gives, loaded beside the net); and
 ``maxpressure``, delayed max-pressure over the program's green phases. ``qlearning`` is
-the paper's agent per signal, trained by ``avsignal train --net``.
+the paper's agent per signal, trained by ``avsignal train --net``; ``dqn`` and ``ppo``, one
+stable-baselines3 network shared by the signals (``train --net --agent dqn|ppo``,
+:mod:`avsignal.netdeep`).
 """
 
 from __future__ import annotations
@@ -21,8 +23,9 @@ from avsignal.netloop import NET_PROGRAMS, NetSetup, NetSignal, SignalObservatio
 from avsignal.netspec import SignalSpec, is_green_state
 from avsignal.protocol import SumoProgram
 
-# fixed, actuated: programs SUMO runs; qlearning: avsignal train --net's policy
-NET_CONTROLLERS = ("actuated", "fixed", "maxpressure", "qlearning")
+# fixed, actuated: programs SUMO runs; qlearning, dqn, ppo: avsignal train --net's policy
+NET_CONTROLLERS = ("actuated", "dqn", "fixed", "maxpressure", "ppo", "qlearning")
+NET_POLICY_CONTROLLERS = ("dqn", "ppo", "qlearning")  # the ones that read --policy
 PROGRAM_CONTROLLERS = ("actuated", "fixed")
 
 # netconvert's defaults for an actuated light (--tls.min-dur, --tls.max-dur): the users'
@@ -67,12 +70,14 @@ def make_net_controllers(name: str, setup: NetSetup, signals: tuple[NetSignal, .
                          ) -> dict[str, NetController] | None:
     """One controller per signal (None: ``fixed`` or ``actuated``, a program SUMO runs,
     :func:`net_program`);
-    ``qlearning`` reads each signal's table from ``policy`` (avsignal train --net), which
-    must not have trained on the run's ``seed``."""
-    if (policy is None) == (name == "qlearning"):
+    ``qlearning`` reads each signal's table from ``policy`` (avsignal train --net), ``dqn``
+    and ``ppo`` the shared network (train --net --agent dqn|ppo); it must not have
+    trained on the run's ``seed``."""
+    if (policy is None) == (name in NET_POLICY_CONTROLLERS):
         raise ConfigError(f"--policy={str(policy)!r}: " + (
-            "must name the policy.json of avsignal train --net for --controller qlearning"
-            if policy is None else f"is read only by --controller qlearning, not {name}"))
+            f"must name the policy.json of avsignal train --net for --controller {name}"
+            if policy is None else f"is read only by --controller "
+            f"{' | '.join(NET_POLICY_CONTROLLERS)}, not {name}"))
     if name in PROGRAM_CONTROLLERS:
         return None
     if name == "maxpressure":
@@ -83,6 +88,12 @@ def make_net_controllers(name: str, setup: NetSetup, signals: tuple[NetSignal, .
         assert policy is not None
         return dict(load_net_policy(policy, setup, tuple(s.spec for s in signals),
                                     seed=seed))
+    if name in ("dqn", "ppo"):
+        from avsignal.netdeep import load_net_deep_policy
+
+        assert policy is not None
+        return dict(load_net_deep_policy(policy, setup, tuple(s.spec for s in signals),
+                                         seed=seed, agent=name))
     raise ConfigError(f"--controller={name!r}: must be one of {', '.join(NET_CONTROLLERS)} "
                       "on a user's net")
 

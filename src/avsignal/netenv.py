@@ -40,6 +40,7 @@ class NetParallelEnv(ParallelEnv):
     """Every signal of ``setup``'s net an agent (see the module's docstring)."""
 
     metadata = {"name": "avsignal_net_v0", "render_modes": []}
+    render_mode = None  # it renders nothing (SuperSuit's vector env reads the attribute)
 
     def __init__(self, setup: NetSetup, seed: int = 1, episode_blocks: int = 240,
                  reward: RewardKind = RewardKind.PAPER) -> None:

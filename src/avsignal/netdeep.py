@@ -1,0 +1,498 @@
+"""One stable-baselines3 network (DQN or PPO) for every signal of a user's net.
+
+Parameter sharing over :class:`~avsignal.netenv.NetParallelEnv` through SuperSuit, the
+usual PettingZoo-to-SB3 route (PettingZoo's own SB3 tutorials), in this order:
+
+1. ``observation_lambda_v0``: each signal's MultiDiscrete vector (per incoming lane its CZ
+   count, then its d_a pending greens) divided by ``nvec - 1`` (1 where nvec is 1), a
+   float32 Box in [0, 1]; ``reward_lambda_v0``: rewards times ``deep.reward_scale``;
+2. ``pad_observations_v0``: zeros appended up to the longest signal's vector;
+3. ``pad_action_space_v0``: every signal gets Discrete(the most greens of a signal). An
+   action a signal does not have (index >= its greens) is SuperSuit's
+   ``homogenize_ops.dehomogenize_actions``: it becomes action 0, the signal's first green
+   (so does the controller here, :func:`green_of`; training.csv records the green run);
+4. ``agent_indicator_v0``: one entry per signal appended, 1.0 (the Box's high) at the
+   signal's index in the net's signal order (``possible_agents``) and 0 elsewhere: the one
+   network knows which signal it drives;
+5. ``pettingzoo_env_to_vec_env_v1`` (a vector-env slot per signal) and
+   ``concat_vec_envs_v1(..., num_cpus=0, base_class="stable_baselines3")``.
+
+Then ``_SB3Adapter``, for two gaps of SuperSuit 3.11's SB3 wrapper: it has no
+``seed()``, which SB3 calls on a seeded model (here a no-op: episode e runs SUMO on
+``episode_seed(seed, e)`` of the env's own seed), and it drops truncation, which SB3 reads
+from ``info["TimeLimit.truncated"]`` to bootstrap at a time limit (every episode end here
+is one: the env never terminates).
+
+SB3 counts transitions, one per signal and block. The budget (``training.blocks``) and
+DQN's ``learning_starts``, buffer and target update (``deep.*``, in blocks) are multiplied
+by the number of signals; a DQN gradient step follows each block; PPO's ``n_steps`` is per
+slot, so a rollout holds ``ppo_n_steps`` blocks of every signal (the budget is a multiple
+of it, as the scenario checks). The run directory: ``model.zip`` (SB3's
+format, read back weights only, :func:`avsignal.deep.read_weights`), ``policy.json``
+(schema ``avsignal.net-deep-policy``) and ``training.csv`` (a row per block and signal).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from gymnasium import spaces
+
+import avsignal
+from avsignal.config import (
+    EVALUATION_SEEDS,
+    Agent,
+    ConfigError,
+    Reward,
+    Scenario,
+    check_seed,
+    plain,
+    scenario_from_dict,
+    short,
+    stored_scenario,
+)
+from avsignal.env import episode_seed
+from avsignal.files import Staging, atomic_write, check_out_dir, file_sha256, out_path, read_json
+from avsignal.netenv import NetParallelEnv
+from avsignal.netloop import NetSetup, SignalObservation, check_net_reward
+from avsignal.netspec import SignalSpec
+from avsignal.sumo import sumo_version
+
+NET_DEEP_SCHEMA = "avsignal.net-deep-policy"
+NET_DEEP_VERSION = 1
+MODEL_FILE = "model.zip"
+MAX_JSON_BYTES = 4 << 20  # [bytes] a few hundred bytes a signal; ample for any net
+# the setup fields a network's inputs depend on: (NetSetup field, its configuration name)
+SETUP_FIELDS = (("delay_blocks", "timing.delay_blocks"), ("step", "timing.step"),
+                ("block_steps", "timing.block / timing.step"),
+                ("control_zone", "geometry.control_zone"))
+TRAINING_COLUMNS = ["block", "signal", "action", "reward", "epsilon"]
+
+
+def require_supersuit(agent: Agent) -> None:
+    """A one-line ConfigError unless stable-baselines3, torch and SuperSuit import."""
+    from avsignal.deep import require_sb3
+
+    require_sb3(agent)
+    try:
+        import supersuit  # noqa: F401
+    except ImportError as exc:
+        raise ConfigError(f"training.agent={agent.value!r}: on a user's net needs supersuit "
+                          f"(pip install -e '.[sb3]'; {exc})") from None
+
+
+# --- the observation, as the vector env builds it ------------------------------------------
+@dataclass(frozen=True)
+class NetDeepLayout:
+    """How the shared network sees the signals: their order (the agent indicator's) and
+    per signal its observation's ``nvec`` (per incoming lane the most vehicles counted
+    + 1 [veh], then d_a times its number of greens) and its number of greens."""
+
+    signals: tuple[str, ...]
+    nvec: tuple[tuple[int, ...], ...]
+    greens: tuple[int, ...]
+
+    @property
+    def padded(self) -> int:
+        """[entries] a signal's vector padded (pad_observations_v0), before the indicator."""
+        return max(len(v) for v in self.nvec)
+
+    @property
+    def size(self) -> int:
+        """[entries] the network's input: the padded vector, then the indicator."""
+        return self.padded + len(self.signals)
+
+    @property
+    def actions(self) -> int:
+        """The network's outputs (pad_action_space_v0): the most greens of a signal."""
+        return max(self.greens)
+
+    @classmethod
+    def of(cls, env: NetParallelEnv) -> NetDeepLayout:
+        agents = tuple(env.possible_agents)
+        return cls(agents,
+                   tuple(tuple(int(x) for x in env.observation_space(a).nvec) for a in agents),
+                   tuple(int(env.action_space(a).n) for a in agents))
+
+
+def scaled(vector: np.ndarray, nvec: np.ndarray) -> np.ndarray:
+    """A signal's MultiDiscrete vector in [0, 1] (float32): each entry over nvec - 1."""
+    top = np.maximum(np.asarray(nvec, dtype=np.int64) - 1, 1).astype(np.float32)
+    return (np.asarray(vector).astype(np.float32) / top).astype(np.float32)
+
+
+def signal_vector(obs: SignalObservation, nvec) -> np.ndarray:
+    """The env's MultiDiscrete vector of ``obs`` (counts capped at the space's top)."""
+    top = np.asarray(nvec[:len(obs.counts)], dtype=np.int64) - 1
+    return np.concatenate([np.minimum(obs.counts, top), obs.pending]).astype(np.int64)
+
+
+def net_observation(layout: NetDeepLayout, signal: str, obs: SignalObservation) -> np.ndarray:
+    """What the shared network sees of signal ``signal``'s ``obs``: scaled, padded with
+    zeros, then the agent indicator (the vector env's very float32 vector)."""
+    i = layout.signals.index(signal)
+    nvec = layout.nvec[i]
+    out = np.zeros(layout.size, dtype=np.float32)
+    out[:len(nvec)] = scaled(signal_vector(obs, nvec), np.asarray(nvec))
+    out[layout.padded + i] = 1.0
+    return out
+
+
+def green_of(action: int, greens: int) -> int:
+    """The green a padded ``action`` runs at a signal of ``greens`` greens: SuperSuit's
+    ``dehomogenize_actions`` (an action beyond its greens is its first, 0)."""
+    return int(action) if int(action) < greens else 0
+
+
+# --- the vector env -----------------------------------------------------------------------
+def _sb3_adapter():
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class _SB3Adapter(VecEnvWrapper):
+        """SuperSuit's SB3 vector env with ``seed()`` (a no-op: the env seeds its
+        episodes) and every episode end marked a time limit (see the module docstring)."""
+
+        def reset(self):
+            return self.venv.reset()
+
+        def step_wait(self):
+            obs, rewards, dones, infos = self.venv.step_wait()
+            for done, info in zip(dones, infos):
+                if done:
+                    info["TimeLimit.truncated"] = True
+            return obs, rewards, dones, infos
+
+        def seed(self, seed=None):
+            return [None] * self.num_envs
+
+        def get_attr(self, attr_name, indices=None):
+            if attr_name == "render_mode":  # (SuperSuit's ConcatVecEnv has no get_attr)
+                return [None] * self.num_envs
+            return super().get_attr(attr_name, indices)
+
+    return _SB3Adapter
+
+
+def make_net_vec_env(setup: NetSetup, sc: Scenario, seed: int, episode_blocks: int):
+    """(the SB3 vector env of the module's docstring, the NetParallelEnv it steps, its
+    layout); one slot per signal of ``setup``'s net, episode e on episode_seed(seed, e)."""
+    import supersuit as ss
+
+    raw = NetParallelEnv(setup, seed=seed, episode_blocks=episode_blocks,
+                         reward=sc.reward.kind)
+    layout = NetDeepLayout.of(raw)
+    scale = sc.deep.reward_scale
+    try:
+        env = ss.observation_lambda_v0(
+            raw, lambda obs, space: scaled(obs, space.nvec),
+            lambda space: spaces.Box(0.0, 1.0, shape=space.shape, dtype=np.float32))
+        env = ss.reward_lambda_v0(env, lambda r: r * scale)
+        env = ss.pad_observations_v0(env)
+        env = ss.pad_action_space_v0(env)
+        env = ss.agent_indicator_v0(env)
+        vec = ss.pettingzoo_env_to_vec_env_v1(env)
+        # it runs a copy of the env (cloudpickle's), which shares and removes its temp dir
+        vec = ss.concat_vec_envs_v1(vec, 1, num_cpus=0, base_class="stable_baselines3")
+    except BaseException:
+        raw.close()
+        raise
+    running = vec.venv.vec_envs[0].par_env.unwrapped
+    return _sb3_adapter()(vec), running, layout
+
+
+# --- training ------------------------------------------------------------------------------
+def _model_kwargs(sc: Scenario, n: int) -> dict:
+    """SB3's keyword arguments (:func:`avsignal.deep.hyperparameters`) with the counts in
+    blocks made transitions of ``n`` signals."""
+    from avsignal.deep import hyperparameters
+
+    kw = hyperparameters(sc)
+    if sc.training.agent is Agent.DQN:
+        d = sc.deep
+        kw.update(buffer_size=d.dqn_buffer * n, learning_starts=d.dqn_learning_starts * n,
+                  target_update_interval=d.dqn_target_update * n)
+    return kw
+
+
+def _recorder(layout: NetDeepLayout, rows: list, scale: float, bar):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    n = len(layout.signals)
+
+    class Recorder(BaseCallback):
+        """A training.csv row per block and signal: the green run, its reward
+        (unscaled), DQN's exploration rate (1 before learning starts; PPO: nan)."""
+
+        def _on_step(self) -> bool:
+            block = self.model.num_timesteps // n - 1
+            eps = float(getattr(self.model, "exploration_rate", math.nan))
+            if block * n < getattr(self.model, "learning_starts", -1):
+                eps = 1.0
+            actions, rewards = self.locals["actions"], self.locals["rewards"]
+            for i, tl in enumerate(layout.signals):
+                rows.append((block, tl, green_of(actions[i], layout.greens[i]),
+                             float(rewards[i]) / scale, eps))
+            if bar is not None:
+                bar.update(1)
+            return True
+
+    return Recorder()
+
+
+def train_net_deep(setup: NetSetup, sc: Scenario, seed: int, out: Path,
+                   blocks: int | None = None, overwrite: bool = False,
+                   progress: bool = False) -> dict:
+    """Train one ``sc.training.agent`` (dqn | ppo) network shared by every signal of
+    ``setup``'s net for ``blocks`` (default ``training.blocks``) blocks; write ``out``/
+    model.zip, policy.json and training.csv; the summary. Everything is checked first."""
+    check_seed(seed)
+    out = out_path(out)
+    check_out_dir(out, overwrite)
+    agent = sc.training.agent
+    if agent is Agent.QLEARNING:
+        raise ConfigError("training.agent='qlearning': must be dqn or ppo here "
+                          "(avsignal.netlearning.train_net trains the tabular agent)")
+    check_net_reward(sc.reward.kind)
+    if sc.reward.weights != Reward().weights:
+        raise ConfigError(f"reward.weights={list(sc.reward.weights)}: must be left at 1 on a "
+                          "user's net (it weighs the built-in net's four arms)")
+    if blocks is not None:
+        sc = scenario_from_dict({"training": {"blocks": blocks}}, base=sc)
+    total = sc.training.blocks
+    per_episode = sc.training.episode_blocks or total
+    episodes = math.ceil(total / per_episode)
+    seeds = [episode_seed(seed, e) for e in range(episodes)]
+    for e, s in enumerate(seeds):
+        if s in EVALUATION_SEEDS:
+            raise ConfigError(f"--seed={seed}: episode {e} would run on evaluation seed {s}; "
+                              "must be held out (another seed)")
+    require_supersuit(agent)
+    import stable_baselines3
+    import supersuit
+    import torch
+    from stable_baselines3 import DQN, PPO
+
+    from avsignal.deep import save_model
+
+    wall0 = time.perf_counter()
+    vec, env, layout = make_net_vec_env(setup, sc, seed, per_episode)
+    rows: list[tuple] = []
+    bar = None
+    try:
+        n = len(layout.signals)
+        torch.set_num_threads(sc.deep.threads)
+        algorithm = DQN if agent is Agent.DQN else PPO
+        model = algorithm("MlpPolicy", vec, seed=seed, device="cpu", verbose=0,
+                          **_model_kwargs(sc, n))
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=total, unit="block", desc=f"train {agent.value} "
+                       f"{Path(setup.net).name} seed{seed}")
+        model.learn(total * n, callback=_recorder(layout, rows, sc.deep.reward_scale, bar))
+        assert model.num_timesteps == total * n, "SB3 ran the blocks planned"
+    finally:
+        if bar is not None:
+            bar.close()
+        vec.close()
+    training = {"seed": seed, "blocks": total, "episode_blocks": per_episode,
+                "episodes": episodes, "episode_seeds": seeds,
+                "simulated_hours": total * setup.step * setup.block_steps / 3600.0}
+    policy: dict[str, Any] = {
+        "schema": NET_DEEP_SCHEMA, "schema_version": NET_DEEP_VERSION,
+        "versions": {"avsignal": avsignal.__version__, "sumo": sumo_version(),
+                     "stable_baselines3": stable_baselines3.__version__,
+                     "torch": torch.__version__, "supersuit": _version(supersuit)},
+        "net": {"file": Path(setup.net).name,
+                "sha256": file_sha256(setup.net, "net", "a readable SUMO net")},
+        "routes": {"file": Path(setup.routes).name,
+                   "sha256": file_sha256(setup.routes, "routes", "a readable routes file")},
+        "setup": {k: v for k, v in plain(asdict(setup)).items() if k not in ("net", "routes")},
+        "agent": agent.value, "reward": sc.reward.kind.value, "scenario": sc.to_dict(),
+        "training": training,
+        "observation": {"scaling": "each entry / (nvec - 1), 1 where nvec is 1",
+                        "padded_size": layout.padded, "size": layout.size,
+                        "indicator": list(layout.signals)},
+        "actions": {"padded_size": layout.actions,
+                    "beyond_a_signals_greens": "its first green (0), as SuperSuit's"},
+        "signals": [{"tl_id": tl, "incoming": list(spec.incoming),
+                     "greens": [g.state for g in spec.greens], "nvec": list(nvec)}
+                    for tl, spec, nvec in zip(layout.signals, env.specs, layout.nvec)],
+        "model": MODEL_FILE,
+    }
+    log = pd.DataFrame(rows, columns=TRAINING_COLUMNS)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Staging(out)  # the run directory swapped in whole: never half a training
+    try:
+        policy["weights_sha256"] = save_model(model, staging.path / MODEL_FILE)
+        atomic_write(staging.path / "policy.json", json.dumps(policy, indent=1) + "\n")
+        atomic_write(staging.path / "training.csv", log.to_csv(index=False, float_format="%.6g"))
+        staging.swap_into()
+    finally:
+        staging.release()
+    return {"training": training, "agent": agent.value, "signals": list(layout.signals),
+            "weights_sha256": policy["weights_sha256"],
+            "wall_seconds": time.perf_counter() - wall0}
+
+
+def _version(module) -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(module.__name__)
+    except PackageNotFoundError:
+        return str(getattr(module, "__version__", "unknown"))
+
+
+# --- evaluation ----------------------------------------------------------------------------
+@dataclass  # not frozen: NetController's ``name`` is a plain attribute
+class NetDeepController:
+    """One signal driven by the shared network, greedily: it builds the vector the vector
+    env gave in training (:func:`net_observation`) and runs an action beyond the signal's
+    greens as SuperSuit did (:func:`green_of`)."""
+
+    network: Any  # an SB3 BasePolicy, in evaluation mode
+    layout: NetDeepLayout
+    signal: str
+    name: str = "dqn"
+
+    def observe(self, obs: SignalObservation) -> np.ndarray:
+        return net_observation(self.layout, self.signal, obs)
+
+    def decide(self, obs: SignalObservation) -> int:
+        action, _ = self.network.predict(self.observe(obs), deterministic=True)
+        return green_of(int(action), self.layout.greens[self.layout.signals.index(self.signal)])
+
+
+def _stored_layout(data: dict, where: str, delay_blocks: int) -> NetDeepLayout:
+    """The layout policy.json describes, each part checked against the others."""
+    signals = data.get("signals")
+    if not isinstance(signals, list) or not signals or not all(
+            isinstance(s, dict) and isinstance(s.get("tl_id"), str) for s in signals):
+        raise ConfigError(f"{where}: signals={short(signals)}: must be a list of signals")
+    nvec, greens = [], []
+    for s in signals:
+        v, g, lanes = s.get("nvec"), s.get("greens"), s.get("incoming")
+        if not (isinstance(v, list) and isinstance(g, list) and isinstance(lanes, list)
+                and g and all(type(x) is int and x >= 1 for x in v)
+                and len(v) == len(lanes) + delay_blocks
+                and v[len(lanes):] == [len(g)] * delay_blocks):
+            raise ConfigError(f"{where}: signal {s['tl_id']!r}: nvec={short(v)}: must be per "
+                              f"incoming lane an integer >= 1, then {delay_blocks} times its "
+                              "number of greens")
+        nvec.append(tuple(v))
+        greens.append(len(g))
+    layout = NetDeepLayout(tuple(s["tl_id"] for s in signals), tuple(nvec), tuple(greens))
+    obs, act = data.get("observation") or {}, data.get("actions") or {}
+    for field, value, expected in (
+            ("observation.indicator", obs.get("indicator"), list(layout.signals)),
+            ("observation.padded_size", obs.get("padded_size"), layout.padded),
+            ("observation.size", obs.get("size"), layout.size),
+            ("actions.padded_size", act.get("padded_size"), layout.actions)):
+        if value != expected:
+            raise ConfigError(f"{where}: {field}={short(value)}: must be {short(expected)}, "
+                              "as its signals give")
+    return layout
+
+
+def _network(sc: Scenario, layout: NetDeepLayout):
+    """An untrained SB3 policy network of the layout's sizes (to load weights into)."""
+    import torch
+
+    torch.set_num_threads(sc.deep.threads)
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.dqn.policies import DQNPolicy
+
+    cls = DQNPolicy if sc.training.agent is Agent.DQN else ActorCriticPolicy
+    lr = sc.deep.learning_rate
+    return cls(spaces.Box(0.0, 1.0, shape=(layout.size,), dtype=np.float32),
+               spaces.Discrete(layout.actions), lambda _: lr, net_arch=list(sc.deep.net_arch))
+
+
+def _load_network(path: Path, data: dict, sc: Scenario, layout: NetDeepLayout, where: str):
+    """The shared network of the model zip policy.json ``data`` names (beside ``path``),
+    read weights only, its weights' sha256 the one policy.json holds."""
+    from avsignal.deep import read_weights, weights_digest
+
+    model = data.get("model")
+    if not isinstance(model, str) or Path(model).name != model:
+        raise ConfigError(f"{where}: model={short(model)}: must name a file beside it")
+    digest = data.get("weights_sha256")
+    if not isinstance(digest, str):
+        raise ConfigError(f"{where}: weights_sha256={short(digest)}: must be the weights' "
+                          "sha256 (hex)")
+    require_supersuit(sc.training.agent)
+    zip_where = f"--policy model {str(path.parent / model)!r}"
+    (state,) = read_weights(path.parent / model, zip_where)
+    if weights_digest(state) != digest:
+        raise ConfigError(f"{zip_where}: must hold the weights its policy.json was saved "
+                          "with (their sha256 differs)")
+    network = _network(sc, layout)
+    try:
+        network.load_state_dict(state)
+    except (RuntimeError, KeyError, TypeError) as exc:
+        raise ConfigError(f"{zip_where}: its weights do not fit the network of its policy "
+                          f"({str(exc).splitlines()[0][:120]})") from None
+    network.set_training_mode(False)
+    return network
+
+
+def load_net_deep_policy(path: Path, setup: NetSetup, specs: tuple[SignalSpec, ...],
+                         seed: int | None = None, agent: str | None = None
+                         ) -> dict[str, NetDeepController]:
+    """Each signal's controller from a shared network trained on this very net (same file,
+    lanes and greens) with the same timing and control zone, its model.zip holding the
+    weights policy.json names; ``seed``, the run's, must not be one its training episodes
+    ran on; ``agent`` (dqn | ppo), the kind the caller expects. Else a one-line
+    ConfigError."""
+    path = Path(path)
+    where = f"--policy={str(path)!r}"
+    data = read_json(path, "--policy", MAX_JSON_BYTES, "a complete JSON policy file")
+    if not isinstance(data, dict) or data.get("schema") != NET_DEEP_SCHEMA:
+        raise ConfigError(f"{where}: must be a net deep-agent policy (schema "
+                          f"{NET_DEEP_SCHEMA!r}) of avsignal train --net --agent dqn|ppo")
+    if data.get("schema_version") != NET_DEEP_VERSION:
+        raise ConfigError(f"{where}: schema_version={short(data.get('schema_version'))}: "
+                          f"must be {NET_DEEP_VERSION}")
+    kind = data.get("agent")
+    if kind not in (Agent.DQN.value, Agent.PPO.value):
+        raise ConfigError(f"{where}: agent={short(kind)}: must be dqn or ppo")
+    if agent is not None and kind != agent:
+        raise ConfigError(f"{where}: holds a {kind} agent, not {agent} (use --controller "
+                          f"{kind})")
+    if (data.get("net") or {}).get("sha256") != file_sha256(setup.net, "net",
+                                                             "a readable SUMO net"):
+        raise ConfigError(f"{where}: trained on another net than --net={str(setup.net)!r} "
+                          "(its sha256 differs)")
+    stored_setup = data.get("setup") or {}
+    for field, name in SETUP_FIELDS:
+        if stored_setup.get(field) != getattr(setup, field):
+            raise ConfigError(f"{where}: trained for {name}={short(stored_setup.get(field))}, "
+                              f"not {getattr(setup, field)!r}")
+    episodes = (data.get("training") or {}).get("episode_seeds") or []
+    if seed is not None and seed in episodes:
+        raise ConfigError(f"--seed={seed}: a training episode of {where} ran on it; must be "
+                          "held out (another seed)")
+    sc = stored_scenario(data.get("scenario"), where)
+    if sc.training.agent.value != kind:
+        raise ConfigError(f"{where}: agent={kind!r}: must be its scenario's training.agent "
+                          f"({sc.training.agent.value!r})")
+    layout = _stored_layout(data, where, setup.delay_blocks)
+    stored = {s["tl_id"]: s for s in data["signals"]}
+    for spec in specs:
+        s = stored.get(spec.tl_id)
+        if s is None or s.get("incoming") != list(spec.incoming) or \
+                s.get("greens") != [g.state for g in spec.greens]:
+            raise ConfigError(f"{where}: signal {spec.tl_id!r}: must be in the policy with "
+                              "the net's incoming lanes and green phases")
+    network = _load_network(path, data, sc, layout, where)
+    return {spec.tl_id: NetDeepController(network, layout, spec.tl_id, name=kind)
+            for spec in specs}
+
