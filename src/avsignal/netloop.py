@@ -167,6 +167,68 @@ class NetBlock:
     counts: tuple[int, ...]  # [veh] the observation's, at the block's start
 
 
+class NetAVDriver:
+    """The AVs of a user's net in the loop: it reads them from SUMO as plain
+    :class:`~avsignal.netavs.Approach` data for :class:`~avsignal.netavs.NetAVs` (pure)
+    and sets the speeds it returns."""
+
+    def __init__(self, avs: NetAVs, av_types: tuple[str, ...], signals: tuple[NetSignal, ...],
+                 sim: Sumo, step: float) -> None:
+        self.fleets, self.av_types, self.signals = avs, av_types, signals
+        self.sim, self.step = sim, step
+        self._is_av: dict[str, bool] = {}  # vehicle -> of an AV vType (while it runs)
+
+    @classmethod
+    def of(cls, setup: NetSetup, signals: tuple[NetSignal, ...], sim: Sumo,
+           program: SumoProgram | None) -> NetAVDriver | None:
+        """The driver when AVs hear a plan: AV vTypes named, mode planner, and the signals
+        deciding (under a program nothing is announced: they drive as SUMO)."""
+        su = setup
+        if not su.av_types or su.avs.mode is not AVMode.PLANNER or program is not None:
+            return None
+        avs = NetAVs((s.spec for s in signals), su.avs, su.planner, su.control_zone,
+                     su.step * su.block_steps, su.delay_blocks, su.yellow,
+                     {s.spec.tl_id: min(s.spec.lane_speeds) for s in signals})
+        return cls(avs, su.av_types, signals, sim, su.step)
+
+    def approaching(self, s: NetSignal) -> dict[str, Approach]:
+        """The AVs on signal ``s``'s incoming lanes within their control zones."""
+        sim, is_av, tl = self.sim, self._is_av, s.spec.tl_id
+        out = {}
+        for vids, zone in zip(sim.lane_vehicles(s.spec.incoming), s.zones):
+            for vid in vids:
+                av = is_av.get(vid)
+                if av is None:
+                    av = is_av[vid] = sim.vehicle_type(vid) in self.av_types
+                if av and (a := sim.approach(vid, tl)) is not None and a[1] <= zone:
+                    out[vid] = Approach(vid, *a)
+        return out
+
+    def announce(self, s: NetSignal, committed: tuple[int, ...], before: int | None,
+                 t_k: float) -> None:
+        """Signal ``s``'s committed greens of blocks k .. k + d_a, to its AVs."""
+        self.fleets.announce(s.spec.tl_id, t_k, committed, before,
+                             self.approaching(s).values())
+
+    def drive(self) -> None:
+        """Command the speeds of the AVs each signal drives, for the next step. SUMO's
+        default speed mode stays: its safe speed, right of way and red lights cap every
+        command (measured on the T-junction, seed 1001: modes 7, 15 and 31 give the same
+        delay to 0.1 s)."""
+        t = round((self.sim.steps + 1) * self.step, 3)  # the step ending at t
+        for s in self.signals:
+            speeds = self.fleets.speeds(s.spec.tl_id, t, self.approaching(s), self.step)
+            self.sim.set_speeds(speeds.keys(), speeds.values())
+
+    def forget(self, arrived) -> None:
+        """Vehicles that left the net."""
+        for vid in arrived:
+            self._is_av.pop(vid, None)
+
+    def summary(self) -> dict:
+        return self.fleets.summary()
+
+
 class NetLoop:
     """Steps SUMO block by block on a user's net; per signal one delayed decision."""
 
@@ -212,59 +274,14 @@ class NetLoop:
         self._block = 0
         self.collisions: set[tuple[str, str]] = set()
         self._wall0 = time.perf_counter()
-        self.avs = self._make_avs()
-        self._is_av: dict[str, bool] = {}  # vehicle -> of an AV vType (while it runs)
         self.sim = Sumo(self.sumo_run)
+        self.avs = NetAVDriver.of(self.setup, self.signals, self.sim, self.program)
         if own:
             assert self.program is not None, "own: the program's file"
             for s in self.signals:
                 self.sim.set_program(s.spec.tl_id, self.program.program_id)
         self._obs = self._observe(0)
         return self._obs
-
-    def _make_avs(self) -> NetAVs | None:
-        """The AV fleets, when AVs hear a plan: AV vTypes named, mode planner, and the
-        signals deciding (under a program nothing is announced: they drive as SUMO)."""
-        su = self.setup
-        if not su.av_types or su.avs.mode is not AVMode.PLANNER or self.program is not None:
-            return None
-        return NetAVs((s.spec for s in self.signals), su.avs, su.planner, su.control_zone,
-                      su.step * su.block_steps, su.delay_blocks, su.yellow,
-                      {s.spec.tl_id: min(s.spec.lane_speeds) for s in self.signals})
-
-    def _approaching(self, s: NetSignal) -> dict[str, Approach]:
-        """The AVs on signal ``s``'s incoming lanes within their control zones."""
-        sim = self.sim
-        assert sim is not None, "reset() first"
-        out = {}
-        tl, is_av, av_types = s.spec.tl_id, self._is_av, self.setup.av_types
-        for vids, zone in zip(sim.lane_vehicles(s.spec.incoming), s.zones):
-            for vid in vids:
-                av = is_av.get(vid)
-                if av is None:
-                    av = is_av[vid] = sim.vehicle_type(vid) in av_types
-                if av and (a := sim.approach(vid, tl)) is not None and a[1] <= zone:
-                    out[vid] = Approach(vid, *a)
-        return out
-
-    def _announce(self, tl: str, committed: tuple[int, ...], before: int | None,
-                  t_k: float) -> None:
-        """Signal ``tl``'s committed greens of blocks k .. k + d_a, to its AVs."""
-        assert self.avs is not None, "called with AVs"
-        signal = next(s for s in self.signals if s.spec.tl_id == tl)
-        self.avs.announce(tl, t_k, committed, before, self._approaching(signal).values())
-
-    def _drive_avs(self) -> None:
-        """Command the speeds of the AVs each signal drives, for the next step."""
-        sim, avs = self.sim, self.avs
-        assert sim is not None and avs is not None, "called with AVs, after reset()"
-        t = round((sim.steps + 1) * self.setup.step, 3)  # the step ending at t
-        # SUMO's default speed mode stays: its safe speed, right of way and red lights cap
-        # every command (measured on the T-junction, seed 1001: modes 7, 15 and 31 give the
-        # same delay to 0.1 s)
-        for s in self.signals:
-            speeds = avs.speeds(s.spec.tl_id, t, self._approaching(s), self.setup.step)
-            sim.set_speeds(speeds.keys(), speeds.values())
 
     @property
     def block(self) -> int:
@@ -310,7 +327,7 @@ class NetLoop:
                 prev = sched.previous
                 block: PhaseBlock = sched.commit(decisions[tl])
                 if self.avs is not None:
-                    self._announce(tl, block.committed, prev, obs[tl].time)
+                    self.avs.announce(s, block.committed, prev, obs[tl].time)
                 phases = sched.phases(block, prev)
                 # past the committed horizon: all red (reinstalled each block, never shown)
                 sim.install_program(tl, (*phases, Phase(self.setup.block_steps,
@@ -320,12 +337,11 @@ class NetLoop:
                                         obs[tl].counts))
         for _ in range(self.setup.block_steps):
             if self.avs is not None:
-                self._drive_avs()
+                self.avs.drive()
             sim.step()
             self.collisions.update(sim.collisions())
             if self.avs is not None:
-                for vid in sim.arrived():
-                    self._is_av.pop(vid, None)
+                self.avs.forget(sim.arrived())
         self._block += 1
         self._obs = self._observe(self._block)
         return self._obs
