@@ -44,11 +44,11 @@ def test_a_training_on_the_t_junction_beats_its_program_on_held_out_seeds(tmp_pa
     assert all(q < f for q, f in pairs), pairs
 
 
-# Not yet: measured (4 h, seeds 1001-1003, 30 min): four-arm 580 / 591 / 576 s against the
-# program's 72 / 70 / 48 s; corridor 592 / 599 / 588 s against 608 / 707 / 528 s. The
-# table over 8 lanes x 6 bins (and 4 + 4 greens) is mostly unvisited after 4 h, and an
-# unvisited state's greedy tie holds the first green, starving the others. Strict: a
-# change that makes it pass must drop the mark.
+# Not yet: measured (4 h, seeds 1001-1003, 30 min; the state per green phase): four-arm
+# 557 / 319 / 228 s against the program's 72 / 70 / 48 s (per lane, schema 1: 580 / 591 /
+# 576 s; corridor 592 / 599 / 588 s against 608 / 707 / 528 s). With reward.kind = count
+# the four-arm agent needs 40 h to beat the program on 2 of 3 seeds (52 / 62 / 143 s;
+# README, Bring your own net). Strict: a change that makes it pass must drop the mark.
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="the tabular agent does not beat these programs in "
                    "4 h (numbers above)")
