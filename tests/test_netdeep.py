@@ -207,7 +207,7 @@ def test_what_a_policy_cannot_drive_is_a_one_line_error(nets, tmp_path, capsys):
              "--controller dqn"),
             (["train", "--config", str(nets["config"]), "--net", str(t.net), "--routes",
               str(t.routes), "--agent", "dqn", "--resume", "--out", str(tmp_path / "bad")],
-             "--resume=True: on a user's net a training runs from the start"),
+             "--resume=True: on a user's net only the tabular agent's training resumes"),
     ):
         assert main(args) == 2, args
         err = capsys.readouterr().err

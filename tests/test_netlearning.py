@@ -91,3 +91,28 @@ def test_one_seed_gives_one_policy_and_a_foreign_policy_is_refused(tmp_path):
     with pytest.raises(ConfigError, match="must name the policy.json of avsignal train --net"):
         simulate_net(setup, "qlearning", 1001, 150.0, tmp_path / "x")
     assert not (tmp_path / "x").exists()
+
+
+def test_a_stopped_net_training_resumes_exactly(tmp_path, capsys):
+    """Checkpoints at episode ends: 3 episodes at once, or 2 then --resume to 3, give the
+    same policy.json and training.csv; a checkpoint of another configuration is refused."""
+    t = t_junction(tmp_path / "net")
+    toml = t.net.parent / "short.toml"
+    toml.write_text(f'base = "50av"\n[training]\nepisode_blocks = 8\n[net]\n'
+                    f'file = "{t.net.name}"\nroutes = "{t.routes.name}"\n')
+    train = ["train", "--config", str(toml), "--out"]
+    assert main([*train, str(tmp_path / "whole"), "--blocks", "24"]) == 0
+    assert main([*train, str(tmp_path / "part"), "--blocks", "16"]) == 0
+    assert len(list((tmp_path / "part" / "checkpoints").glob("block*.json"))) == 2
+    assert main([*train, str(tmp_path / "part"), "--blocks", "16"]) == 2
+    assert "pass --resume to continue it" in capsys.readouterr().err
+    assert main([*train, str(tmp_path / "part"), "--blocks", "24", "--resume"]) == 0
+    for f in ("policy.json", "training.csv"):
+        whole, part = ((tmp_path / d / f).read_text() for d in ("whole", "part"))
+        if f == "policy.json":  # the same but for the versions (none here) and budget
+            whole, part = json.loads(whole), json.loads(part)
+        assert whole == part, f
+    assert main([*train, str(tmp_path / "part"), "--blocks", "24", "--resume", "--seed",
+                 "2"]) == 2
+    err = capsys.readouterr().err
+    assert "was made with another net, configuration or seed" in err and err.count("\n") == 1

@@ -239,16 +239,18 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
                                 ("--out", args.out)):
                 if value is None:
                     raise ConfigError(f"{flag}=None: must be given with --net and --routes")
-            if args.resume:
-                raise ConfigError("--resume=True: on a user's net a training runs from the "
-                                  "start (leave it out; --overwrite replaces a run)")
             if args.agent is not None:
                 sc = scenario_from_dict({"training": {"agent": args.agent}}, base=sc)
+            if args.resume and sc.training.agent is not Agent.QLEARNING:
+                raise ConfigError("--resume=True: on a user's net only the tabular agent's "
+                                  "training resumes (leave it out; --overwrite replaces a "
+                                  "run)")
             if sc.training.agent is Agent.QLEARNING:
                 from avsignal.netlearning import train_net
 
                 s = train_net(_net_setup(args, sc), sc, args.seed, Path(args.out),
-                              blocks=args.blocks, overwrite=args.overwrite)
+                              blocks=args.blocks, overwrite=args.overwrite,
+                              resume=args.resume)
                 print(f"wrote {args.out}: {len(s['states_visited'])} signals, "
                       f"{s['training']['simulated_hours']:g} simulated hours "
                       f"({s['wall_seconds']:.0f} s)")

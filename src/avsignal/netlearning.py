@@ -41,7 +41,7 @@ from avsignal.controllers.qlearning import (
     bin_counts,
 )
 from avsignal.env import episode_seed
-from avsignal.files import Staging, atomic_write, check_out_dir, file_sha256, out_path, read_json
+from avsignal.files import atomic_write, check_out_dir, file_sha256, out_path, read_json
 from avsignal.netloop import (
     NetLoop,
     NetSetup,
@@ -78,13 +78,48 @@ def _net_sha256(setup: NetSetup) -> str:
     return file_sha256(setup.net, "net", "a readable SUMO net")
 
 
+LOG_COLUMNS = ["block", "signal", "action", "reward", "epsilon", "td_error"]
+
+
+def _log_text(rows: list[dict[str, Any]], header: bool) -> str:
+    """training.csv's text of ``rows`` (each value formatted alone: chunks concatenate to
+    the text of all of them)."""
+    return pd.DataFrame(rows, columns=LOG_COLUMNS).to_csv(index=False, header=header,
+                                                          float_format="%.9g")
+
+
+def _logged(out: Path, rows: int) -> str:
+    """training.csv's header and first ``rows`` rows, where a resume goes on from."""
+    path = out / "training.csv"
+    lines = path.read_text().splitlines(keepends=True) if path.exists() else []
+    if len(lines) < rows + 1:
+        raise ConfigError(f"--resume: {str(path)!r} has {max(len(lines) - 1, 0)} rows, not "
+                          f"the {rows} its last checkpoint counts")
+    return "".join(lines[:rows + 1])
+
+
+def _run_config(setup: NetSetup, sc: Scenario, seed: int, per_episode: int) -> dict:
+    """What a checkpoint must share with the run resuming it (JSON-ready)."""
+    return {"seed": seed, "net_sha256": _net_sha256(setup),
+            "routes_sha256": file_sha256(setup.routes, "routes", "a readable routes file"),
+            "setup": {k: v for k, v in plain(asdict(setup)).items() if k not in ("net", "routes")},
+            "qlearning": plain(asdict(sc.qlearning)), "reward": sc.reward.kind.value,
+            "episode_blocks": per_episode, "state": "per green phase"}
+
+
 def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int | None = None,
-              overwrite: bool = False) -> dict:
+              overwrite: bool = False, resume: bool = False) -> dict:
     """Train one learner per signal of ``setup``'s net for ``blocks`` (default
-    ``training.blocks``) blocks; write ``out``/policy.json and training.csv; the summary."""
+    ``training.blocks``) blocks; write ``out``/policy.json, training.csv and a checkpoint
+    after each episode (:mod:`avsignal.netcheckpoint`; ``resume`` goes on from the last,
+    exactly); the summary."""
+    from avsignal.netcheckpoint import Progress, load_checkpoint, save_checkpoint
+    from avsignal.training import prepare_run_dir
+
     check_seed(seed)
     out = out_path(out)
-    check_out_dir(out, overwrite)
+    # a file, mount point or unwritable place; what it holds is prepare_run_dir's
+    check_out_dir(out, overwrite=True)
     check_net_reward(sc.reward.kind)
     if sc.reward.weights != Reward().weights:
         raise ConfigError(f"reward.weights={list(sc.reward.weights)}: must be left at 1 on a "
@@ -100,49 +135,61 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
               for s, r in zip(signals, rngs)}
     served = {s.tl_id: served_lanes(s) for s in signals}
     edges = sc.qlearning.count_edges
-    rows: list[dict[str, Any]] = []
-    seeds: list[int] = []
+    config = _run_config(setup, sc, seed, per_episode)
+    prepare_run_dir(out, resume, overwrite)
+    if resume:
+        shapes = {s.tl_id: (len(served[s.tl_id]), len(s.greens)) for s in signals}
+        progress = load_checkpoint(out, config, agents, len(edges), shapes)
+        if progress.done > total:
+            raise ConfigError(f"training.blocks={total}: must be >= the {progress.done} "
+                              "blocks the run has done (--resume goes on, never back)")
+        log = _logged(out, progress.done * len(signals))
+    else:
+        progress, log = Progress(0, 0, []), _log_text([], header=True)
     wall0 = time.perf_counter()
-    done, episode = 0, 0
     with tempfile.TemporaryDirectory(prefix="avsignal-net-") as work:
-        while done < total:
-            n = min(per_episode, total - done)
-            ep_seed = episode_seed(seed, episode)
+        while progress.done < total:
+            n = min(per_episode, total - progress.done)
+            ep_seed = episode_seed(seed, progress.episode)
             if ep_seed in EVALUATION_SEEDS:
-                raise ConfigError(f"--seed={seed}: episode {episode} would run on evaluation "
-                                  f"seed {ep_seed}; must be held out (another seed)")
-            seeds.append(ep_seed)
+                raise ConfigError(f"--seed={seed}: episode {progress.episode} would run on "
+                                  f"evaluation seed {ep_seed}; must be held out (another "
+                                  "seed)")
             loop = NetLoop(setup, signals, ep_seed, n * setup.step * setup.block_steps,
-                           Path(work) / f"episode{episode}")
+                           Path(work) / f"episode{progress.episode}")
+            rows: list[dict[str, Any]] = []
             try:
                 obs = loop.reset()
                 states = {tl: net_state(o.counts, o.pending, edges, served[tl])
                           for tl, o in obs.items()}
-                for _ in range(n):
+                for k in range(n):
                     actions = {tl: agents[tl].act(states[tl]) for tl in agents}
                     nxt = loop.step_block(actions)
                     for tl, agent in agents.items():
                         r = net_reward(sc.reward.kind, obs[tl], nxt[tl])
                         s2 = net_state(nxt[tl].counts, nxt[tl].pending, edges, served[tl])
                         td = agent.learn(states[tl], actions[tl], r, s2)
-                        rows.append({"block": done, "signal": tl, "action": actions[tl],
-                                     "reward": r, "epsilon": agent.epsilon, "td_error": td})
+                        rows.append({"block": progress.done + k, "signal": tl,
+                                     "action": actions[tl], "reward": r,
+                                     "epsilon": agent.epsilon, "td_error": td})
                         states[tl] = s2
                     obs = nxt
-                    done += 1
             finally:
                 loop.close()
-            episode += 1
+            progress = Progress(progress.done + n, progress.episode + 1,
+                                [*progress.seeds, ep_seed])
+            log += _log_text(rows, header=False)
+            atomic_write(out / "training.csv", log)
+            save_checkpoint(out, config, progress, agents)
     training = {"seed": seed, "blocks": total, "episode_blocks": per_episode,
-                "episodes": episode, "episode_seeds": seeds,
+                "episodes": progress.episode, "episode_seeds": progress.seeds,
                 "simulated_hours": total * setup.step * setup.block_steps / 3600.0}
     policy = {
         "schema": NET_POLICY_SCHEMA, "schema_version": NET_POLICY_VERSION,
         "versions": {"avsignal": avsignal.__version__, "sumo": sumo_version()},
-        "net": {"file": Path(setup.net).name, "sha256": _net_sha256(setup)},
-        "routes": {"file": Path(setup.routes).name,
-                   "sha256": file_sha256(setup.routes, "routes", "a readable routes file")},
-        "setup": {k: v for k, v in plain(asdict(setup)).items() if k not in ("net", "routes")},
+        "net": {"file": Path(setup.net).name, "sha256": config["net_sha256"]},
+        "routes": {"file": Path(setup.routes).name, "sha256": config["routes_sha256"]},
+        "setup": config["setup"],
         "qlearning": {"state": "per green phase", "count_edges": list(edges),
                       "alpha": sc.qlearning.alpha,
                       "gamma": sc.qlearning.gamma},
@@ -151,16 +198,7 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
                      "greens": [g.state for g in s.greens], "q": agents[s.tl_id].table.to_json()}
                     for s in signals],
     }
-    log = pd.DataFrame(rows, columns=["block", "signal", "action", "reward", "epsilon",
-                                      "td_error"])
-    out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Staging(out)  # the run directory swapped in whole: never half a training
-    try:
-        atomic_write(staging.path / "policy.json", json.dumps(policy, indent=1) + "\n")
-        atomic_write(staging.path / "training.csv", log.to_csv(index=False, float_format="%.9g"))
-        staging.swap_into()
-    finally:
-        staging.release()
+    atomic_write(out / "policy.json", json.dumps(policy, indent=1) + "\n")
     return {"training": training, "wall_seconds": time.perf_counter() - wall0,
             "states_visited": {tl: len(a.table.values) for tl, a in agents.items()}}
 

@@ -40,6 +40,7 @@ from avsignal.controllers.qlearning import (
     MAX_Q,
     QLearningAgent,
     QTable,
+    generator_from_state,
     save_policy,
 )
 from avsignal.env import AVSignalEnv, episode_seed
@@ -132,12 +133,7 @@ def _load_checkpoint(run_dir: Path, sc: Scenario, seed: int):
                           "episode_start, episode_actions, cumulative_reward, agent.steps)")
     d, n_bins = sc.timing.delay_blocks, len(sc.qlearning.count_edges)
     table = QTable.from_json(agent.get("q"), where, n_bins, d)
-    rng = np.random.default_rng()
-    try:
-        rng.bit_generator.state = agent.get("rng")
-    except (TypeError, ValueError, KeyError, OverflowError):
-        raise ConfigError(f"{where}: agent.rng must be the state of numpy's "
-                          f"{type(rng.bit_generator).__name__} generator") from None
+    rng = generator_from_state(agent.get("rng"), f"{where}: agent.rng")
     st = TrainState(block, episode, start, float(reward))
     return st, rng, table, agent["steps"], list(actions)
 

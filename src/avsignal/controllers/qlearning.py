@@ -113,6 +113,18 @@ class QTable:
         return cls(values, n_actions)
 
 
+def generator_from_state(state: Any, field: str) -> np.random.Generator:
+    """numpy's default generator set to a stored ``bit_generator.state`` (a checkpoint's);
+    a one-line ConfigError naming ``field`` if it is not one."""
+    rng = np.random.default_rng()
+    try:
+        rng.bit_generator.state = state
+    except (TypeError, ValueError, KeyError, OverflowError):
+        raise ConfigError(f"{field} must be the state of numpy's "
+                          f"{type(rng.bit_generator).__name__} generator") from None
+    return rng
+
+
 class QLearningAgent:
     """The learner: epsilon-greedy behaviour, Watkins updates, its own seeded generator."""
 
