@@ -58,3 +58,26 @@ def test_replay_on_a_users_net_shows_its_lights(tmp_path):
     assert img.std() > 0.05  # not blank
     assert ((g > 0.7) & (r < 0.2) & (b < 0.2)).sum() > 5  # a green link light
     assert ((r > 0.8) & (g < 0.2) & (b < 0.2)).sum() > 5  # a red one
+
+
+def test_replay_on_a_users_net_takes_the_controller_of_its_policy(tmp_path):
+    from avsignal.cli import main
+    from nets import t_junction
+
+    built = t_junction(tmp_path / "net")
+    net = ["--net", str(built.net), "--routes", str(built.routes)]
+    assert main(["train", *net, "--blocks", "8", "--out", str(tmp_path / "q")]) == 0
+    res = subprocess.run(
+        ["xvfb-run", "-a", "-s", "-screen 0 1280x1024x24", sys.executable, "-m",
+         "avsignal.cli", "replay", *net, "--policy", str(tmp_path / "q" / "policy.json"),
+         "--duration", "30", "--delay", "0"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert "with qlearning: 1 signals" in res.stdout  # read from the policy, seed 1001
+    other = tmp_path / "other.json"
+    other.write_text('{"schema": "avsignal.policy"}')
+    res = subprocess.run(
+        ["xvfb-run", "-a", sys.executable, "-m", "avsignal.cli", "replay", *net, "--policy",
+         str(other), "--duration", "30"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2 and res.stderr.count("\n") == 1
+    assert "must be a policy.json of avsignal train --net (schema avsignal.net-policy or " \
+           "avsignal.net-deep-policy), not 'avsignal.policy'" in res.stderr

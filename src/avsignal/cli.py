@@ -179,7 +179,14 @@ def _replay_net(args, sc) -> int:
     # a policy is refused on its training seeds: the first held-out seed by default
     seed = args.seed if args.seed is not None else (
         EVALUATION_SEEDS[0] if args.policy is not None else 1)
-    name = args.controller or ("qlearning" if args.policy is not None else "fixed")
+    if args.controller is not None:
+        name = args.controller
+    elif args.policy is not None:  # the controller that reads the policy given
+        from avsignal.netcontrollers import net_policy_kind
+
+        name = net_policy_kind(args.policy)
+    else:
+        name = "fixed"
     s = replay_net(_net_setup(args, sc), name, seed, args.duration,
                    policy=args.policy, screenshot=args.screenshot, delay_ms=args.delay)
     print(f"replayed {s['duration']:g} s of {Path(args.net).name} with {name}: "

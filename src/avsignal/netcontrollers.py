@@ -99,6 +99,25 @@ def make_net_controllers(name: str, setup: NetSetup, signals: tuple[NetSignal, .
 
 
 
+def net_policy_kind(policy: Path) -> str:
+    """The controller that reads ``policy``: ``qlearning`` for ``train --net``'s tables,
+    ``dqn`` or ``ppo`` for its network (a one-line ConfigError for anything else)."""
+    from avsignal.controllers.qlearning import MAX_POLICY_BYTES
+    from avsignal.files import read_json
+    from avsignal.netdeep import NET_DEEP_SCHEMA
+    from avsignal.netlearning import NET_POLICY_SCHEMA
+
+    data = read_json(Path(policy), "--policy", MAX_POLICY_BYTES, "a complete JSON policy file")
+    schema = data.get("schema") if isinstance(data, dict) else None
+    if schema == NET_POLICY_SCHEMA:
+        return "qlearning"
+    if schema == NET_DEEP_SCHEMA and data.get("agent") in ("dqn", "ppo"):
+        return str(data["agent"])
+    raise ConfigError(f"--policy={str(policy)!r}: must be a policy.json of avsignal train "
+                      f"--net (schema {NET_POLICY_SCHEMA} or {NET_DEEP_SCHEMA}), not "
+                      f"{schema!r}")
+
+
 def net_program(name: str, signals: tuple[NetSignal, ...]) -> SumoProgram | None:
     """The program SUMO runs for controller ``name`` (None: the controllers decide)."""
     if name == "fixed":
