@@ -90,6 +90,20 @@ def test_an_av_joins_holds_its_speed_and_is_handed_back_past_the_line():
     assert s["av_approaches"] == 1 and s["av_planned"] == 1 and s["av_plans"] == 1
 
 
+def test_an_av_let_go_at_an_announcement_is_handed_back_to_sumo():
+    avs = _avs()
+    a = Approach("a", 1, 250.0, 11.0, INF)
+    assert avs.speeds("X", 0.1, {"a": a}, 0.1) == {"a": 11.0}  # holds its entry speed
+    # at the announcement it is a follower (within d_follow of its leader): FREE, so the
+    # speed SUMO was given is taken back once, then it is left alone
+    avs.announce("X", 15.0, committed=(0, 0, 0), before=0,
+                 approaching=[Approach("a", 1, 240.0, 11.0, 3.0)])
+    assert avs.fleets["X"].avs["a"].mode is Mode.FREE
+    follower = {"a": Approach("a", 1, 239.0, 11.0, 3.0)}
+    assert avs.speeds("X", 15.1, follower, 0.1) == {"a": -1.0}
+    assert avs.speeds("X", 15.2, follower, 0.1) == {}
+
+
 def test_a_transition_longer_than_the_block_is_refused():
     with pytest.raises(ConfigError, match="signal 'X': its longest transition between greens "
                                           r"\(5 s\) must be shorter than the block \(5 s\)"):
@@ -162,3 +176,8 @@ def test_the_cli_and_the_toml_name_the_av_types(t_net, tmp_path, capsys):
     assert main([*args, str(tmp_path / "bad"), "--config", str(toml)]) == 2
     err = capsys.readouterr().err
     assert "net.av_types='av': must be a list of vType ids" in err and err.count("\n") == 1
+    # the built-in net's AVs are the scenario's: --av-type there is refused, not ignored
+    assert main(["simulate", "--duration", "150", "--av-type", "av", "--out",
+                 str(tmp_path / "builtin")]) == 2
+    err = capsys.readouterr().err
+    assert "--av-type='av': is read only on a user's net" in err and err.count("\n") == 1

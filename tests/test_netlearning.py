@@ -108,11 +108,19 @@ def test_a_stopped_net_training_resumes_exactly(tmp_path, capsys):
     assert "pass --resume to continue it" in capsys.readouterr().err
     assert main([*train, str(tmp_path / "part"), "--blocks", "24", "--resume"]) == 0
     for f in ("policy.json", "training.csv"):
-        whole, part = ((tmp_path / d / f).read_text() for d in ("whole", "part"))
-        if f == "policy.json":  # the same but for the versions (none here) and budget
-            whole, part = json.loads(whole), json.loads(part)
-        assert whole == part, f
-    assert main([*train, str(tmp_path / "part"), "--blocks", "24", "--resume", "--seed",
-                 "2"]) == 2
-    err = capsys.readouterr().err
-    assert "was made with another net, configuration or seed" in err and err.count("\n") == 1
+        assert (tmp_path / "whole" / f).read_bytes() == (tmp_path / "part" / f).read_bytes(), f
+    for args, message in (
+            (["--blocks", "24", "--seed", "2"],
+             "was made with another net, configuration or seed"),
+            (["--blocks", "12"], "training.blocks=12: must be >= the 24 blocks the run has "
+                                 "done"),
+    ):
+        capsys.readouterr()
+        assert main([*train, str(tmp_path / "part"), "--resume", *args]) == 2
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1
+    # a budget that cut the last episode short: going on would not be the run never stopped
+    assert main([*train, str(tmp_path / "cut"), "--blocks", "12"]) == 0
+    capsys.readouterr()
+    assert main([*train, str(tmp_path / "cut"), "--blocks", "24", "--resume"]) == 2
+    assert "the run's last episode ran 4 of its 8 blocks" in capsys.readouterr().err

@@ -18,6 +18,21 @@ from avsignal.config import (
 from avsignal.files import out_path, path_error, reason
 
 
+def _net_arguments(parser: argparse.ArgumentParser, what: str) -> None:
+    """--net, --routes and --av-type of a command that runs on a user's net too."""
+    parser.add_argument("--net", type=Path,
+                        help=f"a SUMO .net.xml of your own (with --routes): {what}")
+    parser.add_argument("--routes", type=Path, help="the routes (.rou.xml) for --net")
+    parser.add_argument("--av-type", action="append", dest="av_types", metavar="VTYPE",
+                        help="with --net: the vehicles of this vType are AVs that hear the "
+                        "plan and plan their approach (repeatable)")
+
+
+PAPER_REWARD_WARNING = ("avsignal: warning: reward.kind = paper telescopes to minus the last "
+                        "count; a network trained on it starves lanes (README: Deep agents); "
+                        "reward.kind = count prices every vehicle's delay")
+
+
 def _parser() -> argparse.ArgumentParser:
     from avsignal.controllers import CONTROLLERS
 
@@ -40,14 +55,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="policy.json of a training, for --controller qlearning | dqn | ppo")
     sim.add_argument("--cyclic-best", type=Path,
                      help="best.json of search-cyclic: its pattern for --controller cyclic")
-    sim.add_argument("--net", type=Path, help="a SUMO .net.xml of your own (with --routes): "
-                     "every traffic light decided d_a blocks ahead; --controller fixed (the "
-                     "net's programs), actuated, maxpressure, or qlearning | dqn | ppo "
-                     "(--policy of train --net)")
-    sim.add_argument("--routes", type=Path, help="the routes (.rou.xml) for --net")
-    sim.add_argument("--av-type", action="append", dest="av_types", metavar="VTYPE",
-                    help="with --net: the vehicles of this vType are AVs that hear the "
-                    "plan and plan their approach (repeatable)")
+    _net_arguments(sim, "every traffic light decided d_a blocks ahead; --controller fixed "
+                   "(the net's programs), actuated, maxpressure, or qlearning | dqn | ppo "
+                   "(--policy of train --net)")
 
     tr = sub.add_parser("train", help="train the Q-learning agent or, with --agent, a "
                         "stable-baselines3 one (runs/<scenario>/seed<N>)")
@@ -63,13 +73,8 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
     tr.add_argument("--overwrite", action="store_true", help="discard an existing run")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
-    tr.add_argument("--net", type=Path, help="a SUMO .net.xml of your own (with --routes): "
-                    "one tabular learner per traffic light, or with --agent dqn | ppo one "
-                    "network shared by them")
-    tr.add_argument("--routes", type=Path, help="the routes (.rou.xml) for --net")
-    tr.add_argument("--av-type", action="append", dest="av_types", metavar="VTYPE",
-                    help="with --net: the vehicles of this vType are AVs that hear the "
-                    "plan and plan their approach (repeatable)")
+    _net_arguments(tr, "one tabular learner per traffic light, or with --agent dqn | ppo "
+                   "one network shared by them")
 
     rp = sub.add_parser("replay", help="watch a controller or a policy in sumo-gui")
     rsrc = rp.add_mutually_exclusive_group()
@@ -82,11 +87,7 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--duration", type=float, default=900.0, help="[s] simulated time")
     rp.add_argument("--screenshot", type=Path, help="save the final view as PNG")
     rp.add_argument("--delay", type=int, default=20, help="[ms] sumo-gui delay per step")
-    rp.add_argument("--net", type=Path, help="a SUMO .net.xml of your own (with --routes)")
-    rp.add_argument("--routes", type=Path, help="the routes (.rou.xml) for --net")
-    rp.add_argument("--av-type", action="append", dest="av_types", metavar="VTYPE",
-                    help="with --net: the vehicles of this vType are AVs that hear the "
-                    "plan and plan their approach (repeatable)")
+    _net_arguments(rp, "the same run as simulate --net, in sumo-gui")
 
     sc_ = sub.add_parser("search-cyclic", help="the best cyclic fixed-time pattern, searched "
                          "on training seeds (DIR/best.json, DIR/cyclic_search.csv)")
@@ -156,8 +157,14 @@ def _config(args) -> tuple:
 
 
 def _on_net(args, sc_files) -> bool:
-    """Whether this run is on a user's net (--net, --routes or a TOML's [net])."""
-    return args.net is not None or args.routes is not None or sc_files[1] is not None
+    """Whether this run is on a user's net (--net, --routes or a TOML's [net]); --av-type
+    is refused on the built-in one (its AVs are the scenario's ``avs``)."""
+    on = args.net is not None or args.routes is not None or sc_files[1] is not None
+    if not on and getattr(args, "av_types", None):
+        raise ConfigError(f"--av-type={args.av_types[0]!r}: is read only on a user's net "
+                          "(--net, or a --config with [net]); the built-in net's AVs are "
+                          "avs.* of the scenario")
+    return on
 
 
 def _net_setup(args, sc):
@@ -200,7 +207,8 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
     try:
         # simulate and train read --config once: its scenario and its [net] table
         sc_files = _config(args) if args.command in ("simulate", "train") else (None, None)
-        if args.command == "replay" and (args.config or args.net or args.routes):
+        if args.command == "replay" and (args.config or args.net or args.routes
+                                         or args.av_types):
             sc_files = _config(args)
             if _on_net(args, sc_files):
                 return _replay_net(args, sc_files[0])
@@ -266,10 +274,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
                 from avsignal.netdeep import train_net_deep
 
                 if sc.reward.kind is RewardKind.PAPER:
-                    print("avsignal: warning: reward.kind = paper telescopes to minus the "
-                          "last count; a network trained on it starves lanes (README: "
-                          "Deep agents); reward.kind = count prices every vehicle's delay",
-                          file=sys.stderr)
+                    print(PAPER_REWARD_WARNING, file=sys.stderr)
                 s = train_net_deep(_net_setup(args, sc), sc, args.seed, Path(args.out),
                                    blocks=args.blocks, overwrite=args.overwrite,
                                    progress=not args.no_progress)
@@ -294,10 +299,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
                 from avsignal.deep_training import train_deep as train
 
                 if sc.reward.kind is RewardKind.PAPER:
-                    print("avsignal: warning: reward.kind = paper telescopes to minus the "
-                          "last count; a network trained on it starves lanes (README: "
-                          "Deep agents); reward.kind = count prices every vehicle's delay",
-                          file=sys.stderr)
+                    print(PAPER_REWARD_WARNING, file=sys.stderr)
             summary = train(sc, args.seed, out, resume=args.resume, overwrite=args.overwrite,
                             progress=not args.no_progress)
             first, last = summary["first_10pct"], summary["last_10pct"]

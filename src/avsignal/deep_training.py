@@ -49,7 +49,7 @@ from avsignal.deep import (
 )
 from avsignal.deep import save_model as save_zip
 from avsignal.env import AVSignalEnv, episode_seed
-from avsignal.files import atomic_write, read_json
+from avsignal.files import atomic_write, prepare_run_dir, read_json
 from avsignal.metrics import write_json
 from avsignal.sumo import sumo_version
 from avsignal.training import (
@@ -61,7 +61,6 @@ from avsignal.training import (
     learning_figures,
     learning_summary,
     logged_before,
-    prepare_run_dir,
 )
 
 DEEP_CHECKPOINT_SCHEMA = "avsignal.deep-checkpoint"

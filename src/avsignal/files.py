@@ -338,3 +338,34 @@ def check_out_dir(out: Path, overwrite: bool) -> None:
                 raise ConfigError(f"{where}: must be in a writable directory ({str(p)!r} "
                                   "is not writable)")
             break
+
+
+def prepare_run_dir(out: Path, resume: bool, overwrite: bool) -> None:
+    """Checks ``out`` for a new training (empty or absent; with ``overwrite``, emptied) or
+    for ``resume`` (a training run's), then makes ``out/checkpoints``."""
+    where = f"--out={str(out)!r}"
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{where}: must be a directory, not a file")
+    if out.exists() and any(out.iterdir()):
+        if not (out / "training.csv").exists() and not (out / "checkpoints").is_dir():
+            raise ConfigError(f"{where}: must be a new, empty or training run directory")
+        if not (resume or overwrite):
+            raise ConfigError(f"{where}: holds a training run; pass --resume to continue it "
+                              "or --overwrite to start again")
+        # temp files of writes a kill interrupted (the run itself is never half-written)
+        remove_temp_files(out)
+        remove_temp_files(out / "checkpoints")
+    if not resume and overwrite and out.exists():
+        shutil.rmtree(out)
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+
+
+def csv_prefix(path: Path, rows: int, header: str, what: str) -> str:
+    """A CSV log's header and its first ``rows`` rows (``header`` if it does not exist
+    yet), where a resumed run goes on from; a ConfigError if it has fewer than ``what``
+    (its checkpoint) counts."""
+    lines = path.read_text().splitlines(keepends=True) if path.exists() else []
+    head, body = (lines[0] if lines else header), lines[1:rows + 1]
+    if len(body) != rows:
+        raise ConfigError(f"--resume: {path.name} has {len(body)} rows before {what}")
+    return head + "".join(body)

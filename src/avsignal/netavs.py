@@ -25,20 +25,42 @@ Choices where the paper has one approach per arm (README, "Bring your own net"):
   transition between two greens.
 - v_max of a signal's planners is the lowest speed limit of its incoming lanes.
 - SUMO's checks stay on (its default speed mode): a plan is a target that SUMO caps at a
-  safe speed behind a leader and at a red light. So there is no red guard of the fleet's
-  own, and the paper's world (commanded drivers) does not run on a user's net.
+  safe speed behind a leader and at a red light; the fleet's red guard reads the committed
+  light (red in a transition and beyond the horizon) and hands an AV back to SUMO while it
+  can still stop. The paper's world (commanded drivers) does not run on a user's net.
 """
 
 from __future__ import annotations
 
+import enum
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
-from avsignal.config import AVs, ConfigError, PlannerConfig
+from avsignal.config import AfterLine, AVMode, AVs, ConfigError, PlannerConfig, Planning
 from avsignal.fleet import AVReading, Fleet
 from avsignal.netspec import GREEN_CHARS, SignalSpec
 from avsignal.planner import Plan, Planner
+
+
+def check_net_avs(avs: AVs) -> None:
+    """A ConfigError unless the AVs' settings are ones a user's net runs: the paper's
+    leaders planning (or no planning, mode idm) over an ideal channel, SUMO's world past
+    the line."""
+    # field -> (its value here, the value a user's net runs, why)
+    rules = {
+        "mode": (avs.mode, (AVMode.PLANNER, AVMode.IDM), "planner or idm"),
+        "planning": (avs.planning, (Planning.LEADERS,), "leaders"),
+        "after_line": (avs.after_line, (AfterLine.WORLD,), "world"),
+        "v2i_loss": (avs.v2i_loss, (0.0,), "0"),
+        "v2i_latency": (avs.v2i_latency, (0.0,), "0"),
+        "price_regain": (avs.price_regain, (False,), "false"),
+    }
+    for field, (value, allowed, text) in rules.items():
+        if value not in allowed:
+            shown = value.value if isinstance(value, enum.Enum) else value
+            raise ConfigError(f"avs.{field}={shown!r}: must be {text} on a user's net "
+                              "(README, Bring your own net: limits)")
 
 
 @dataclass(frozen=True)
@@ -187,6 +209,7 @@ class NetAVs:
         program has no transition of its own."""
         self.control_zone = float(control_zone)
         self.fleets: dict[str, HorizonFleet] = {}
+        self._commanded: dict[str, set[str]] = {}  # per signal: AVs given a speed last step
         self.specs = {s.tl_id: s for s in specs}
         for tl, spec in self.specs.items():
             alert = longest_transition(spec, yellow)
@@ -211,11 +234,14 @@ class NetAVs:
         fleet = self.fleets[tl]
         fleet.set_horizon(t_k, link_windows(self.specs[tl], committed, before))
         fleet.broadcast(t_k, (), False, [self._reading(a) for a in approaching])
+
     def speeds(self, tl: str, t: float, approaching: Mapping[str, Approach],
                dt: float) -> dict[str, float]:
         """The speeds [m/s] for the step ending at ``t`` of the AVs signal ``tl`` drives;
         an AV new in ``approaching`` joins it (it holds its speed until the next
-        announcement), one it drove that is no longer there is past the line."""
+        announcement), one it drove that is no longer there is past the line, and one it
+        let go since the last step (at an announcement: a follower, or no plan) gets -1,
+        back to SUMO (a speed SUMO was given stays until it is taken back)."""
         fleet = self.fleets[tl]
         for vid, a in approaching.items():
             if vid not in fleet.avs:
@@ -224,7 +250,12 @@ class NetAVs:
         readings = {vid: (self._reading(a) if (a := approaching.get(vid)) is not None
                           else AVReading(vid, -1, past, math.inf, math.inf))
                     for vid in fleet.driven}
-        return fleet.speeds(t, readings, fleet.light, dt=dt)
+        out = fleet.speeds(t, readings, fleet.light, dt=dt)
+        commanded = self._commanded.get(tl, set())
+        for vid in sorted(commanded - out.keys()):
+            out[vid] = -1.0
+        self._commanded[tl] = {vid for vid, v in out.items() if v >= 0.0}
+        return out
 
     def summary(self) -> dict:
         """Per run: AVs that planned, plans, and AVs that fell back to SUMO for good."""

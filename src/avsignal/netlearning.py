@@ -41,7 +41,15 @@ from avsignal.controllers.qlearning import (
     bin_counts,
 )
 from avsignal.env import episode_seed
-from avsignal.files import atomic_write, check_out_dir, file_sha256, out_path, read_json
+from avsignal.files import (
+    atomic_write,
+    check_out_dir,
+    csv_prefix,
+    file_sha256,
+    out_path,
+    prepare_run_dir,
+    read_json,
+)
 from avsignal.netloop import (
     NetLoop,
     NetSetup,
@@ -88,23 +96,13 @@ def _log_text(rows: list[dict[str, Any]], header: bool) -> str:
                                                           float_format="%.9g")
 
 
-def _logged(out: Path, rows: int) -> str:
-    """training.csv's header and first ``rows`` rows, where a resume goes on from."""
-    path = out / "training.csv"
-    lines = path.read_text().splitlines(keepends=True) if path.exists() else []
-    if len(lines) < rows + 1:
-        raise ConfigError(f"--resume: {str(path)!r} has {max(len(lines) - 1, 0)} rows, not "
-                          f"the {rows} its last checkpoint counts")
-    return "".join(lines[:rows + 1])
-
-
-def _run_config(setup: NetSetup, sc: Scenario, seed: int, per_episode: int) -> dict:
+def _run_config(setup: NetSetup, sc: Scenario, seed: int) -> dict:
     """What a checkpoint must share with the run resuming it (JSON-ready)."""
     return {"seed": seed, "net_sha256": _net_sha256(setup),
             "routes_sha256": file_sha256(setup.routes, "routes", "a readable routes file"),
             "setup": {k: v for k, v in plain(asdict(setup)).items() if k not in ("net", "routes")},
             "qlearning": plain(asdict(sc.qlearning)), "reward": sc.reward.kind.value,
-            "episode_blocks": per_episode, "state": "per green phase"}
+            "episode_blocks": sc.training.episode_blocks, "state": "per green phase"}
 
 
 def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int | None = None,
@@ -114,7 +112,6 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
     after each episode (:mod:`avsignal.netcheckpoint`; ``resume`` goes on from the last,
     exactly); the summary."""
     from avsignal.netcheckpoint import Progress, load_checkpoint, save_checkpoint
-    from avsignal.training import prepare_run_dir
 
     check_seed(seed)
     out = out_path(out)
@@ -135,7 +132,16 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
               for s, r in zip(signals, rngs)}
     served = {s.tl_id: served_lanes(s) for s in signals}
     edges = sc.qlearning.count_edges
-    config = _run_config(setup, sc, seed, per_episode)
+    # every episode's seed checked before anything is written
+    episode_seeds = [episode_seed(seed, e) for e in range(-(-total // per_episode))]
+    held = [(e, s) for e, s in enumerate(episode_seeds) if s in EVALUATION_SEEDS]
+    if held:
+        raise ConfigError(f"--seed={seed}: episode {held[0][0]} would run on evaluation seed "
+                          f"{held[0][1]}; must be held out (another seed)")
+    config = _run_config(setup, sc, seed)
+    if resume and not sc.training.episode_blocks:
+        raise ConfigError("--resume=True: needs training.episode_blocks >= 1 on a user's net "
+                          "(a checkpoint is an episode's end; with 0 the run is one episode)")
     prepare_run_dir(out, resume, overwrite)
     if resume:
         shapes = {s.tl_id: (len(served[s.tl_id]), len(s.greens)) for s in signals}
@@ -143,18 +149,21 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
         if progress.done > total:
             raise ConfigError(f"training.blocks={total}: must be >= the {progress.done} "
                               "blocks the run has done (--resume goes on, never back)")
-        log = _logged(out, progress.done * len(signals))
+        if progress.done % per_episode:
+            raise ConfigError(f"--resume=True: the run's last episode ran "
+                              f"{progress.done % per_episode} of its {per_episode} blocks "
+                              "(its budget ended it), so going on would not be the run "
+                              "never stopped; train again with --overwrite")
+        log = csv_prefix(out / "training.csv", progress.done * len(signals),
+                         _log_text([], header=True), f"its last checkpoint ({progress.done} "
+                         "blocks)")
     else:
         progress, log = Progress(0, 0, []), _log_text([], header=True)
     wall0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="avsignal-net-") as work:
         while progress.done < total:
             n = min(per_episode, total - progress.done)
-            ep_seed = episode_seed(seed, progress.episode)
-            if ep_seed in EVALUATION_SEEDS:
-                raise ConfigError(f"--seed={seed}: episode {progress.episode} would run on "
-                                  f"evaluation seed {ep_seed}; must be held out (another "
-                                  "seed)")
+            ep_seed = episode_seeds[progress.episode]
             loop = NetLoop(setup, signals, ep_seed, n * setup.step * setup.block_steps,
                            Path(work) / f"episode{progress.episode}")
             rows: list[dict[str, Any]] = []

@@ -9,13 +9,13 @@ information state of the paper on its approaches: the vehicles on each incoming 
 within the control zone of its stop line, and the d_a decisions pending. With
 a ``program`` SUMO runs programs by itself and nothing is decided: the net's own
 (:data:`NET_PROGRAMS`, the fixed-time baseline) or ones loaded beside it (SUMO's actuated
-logic). The routes are the user's; vehicles of the AV vType drive as SUMO
-drives them (the planner's approach on any lane is not here yet).
+logic). The routes are the user's; the vehicles of the vTypes named in
+``NetSetup.av_types`` hear their signal's committed plan and plan their approach
+(:class:`NetAVDriver`, :mod:`avsignal.netavs`).
 """
 
 from __future__ import annotations
 
-import enum
 import math
 import time
 from collections.abc import Mapping
@@ -23,17 +23,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from avsignal.config import (
-    AfterLine,
     AVMode,
     AVs,
     ConfigError,
     PlannerConfig,
-    Planning,
     RewardKind,
     short,
 )
 from avsignal.files import atomic_write, check_sumo_dir
-from avsignal.netavs import Approach, NetAVs
+from avsignal.netavs import Approach, NetAVs, check_net_avs
 from avsignal.netspec import SignalSpec, control_zone_lengths
 from avsignal.phase_plan import PhaseBlock, PhaseSchedule
 from avsignal.protocol import SumoProgram
@@ -88,26 +86,6 @@ class NetSetup:
             raise ConfigError(f"avs={short(self.avs)}, planner={short(self.planner)}: must "
                               "be an AVs and a PlannerConfig")
         check_net_avs(self.avs)
-
-
-def check_net_avs(avs: AVs) -> None:
-    """A ConfigError unless the AVs' settings are ones a user's net runs: the paper's
-    leaders planning (or no planning, mode idm) over an ideal channel, SUMO's world past
-    the line."""
-    # field -> (its value here, the value a user's net runs, why)
-    rules = {
-        "mode": (avs.mode, (AVMode.PLANNER, AVMode.IDM), "planner or idm"),
-        "planning": (avs.planning, (Planning.LEADERS,), "leaders"),
-        "after_line": (avs.after_line, (AfterLine.WORLD,), "world"),
-        "v2i_loss": (avs.v2i_loss, (0.0,), "0"),
-        "v2i_latency": (avs.v2i_latency, (0.0,), "0"),
-        "price_regain": (avs.price_regain, (False,), "false"),
-    }
-    for field, (value, allowed, text) in rules.items():
-        if value not in allowed:
-            shown = value.value if isinstance(value, enum.Enum) else value
-            raise ConfigError(f"avs.{field}={shown!r}: must be {text} on a user's net "
-                              "(README, Bring your own net: limits)")
 
 
 @dataclass(frozen=True)
@@ -216,9 +194,12 @@ class NetAVDriver:
         command (measured on the T-junction, seed 1001: modes 7, 15 and 31 give the same
         delay to 0.1 s)."""
         t = round((self.sim.steps + 1) * self.step, 3)  # the step ending at t
+        running = self._is_av  # every vehicle seen on an approach that has not arrived
         for s in self.signals:
             speeds = self.fleets.speeds(s.spec.tl_id, t, self.approaching(s), self.step)
-            self.sim.set_speeds(speeds.keys(), speeds.values())
+            for vid, v in speeds.items():
+                if vid in running:
+                    self.sim.set_speed(vid, v)
 
     def forget(self, arrived) -> None:
         """Vehicles that left the net."""

@@ -41,7 +41,7 @@ from avsignal.sumo import sumo_version
 def run_net(loop: NetLoop, controllers: dict[str, NetController] | None,
             screenshot: Path | None = None) -> None:
     """Drive ``loop`` to its end; SUMO is closed whatever happens. ``screenshot``: sumo-gui
-    saves its view there at the last step."""
+    saves its view there at the start of the last block."""
     try:
         obs = loop.reset()
         for k in range(loop.n_blocks):
@@ -63,18 +63,21 @@ TRIP_FIELDS = ["id", "depart", "departDelay", "arrival", "routeLength", "waiting
 
 def vehicles_frame(tripinfo: Path) -> pd.DataFrame:
     """A row per inserted vehicle from tripinfo (unfinished ones: arrival NaN), with SUMO's
-    emissions device's fuel and CO2 over the trip so far [g]."""
+    emissions device's fuel and CO2 over the trip so far [g] (NaN for a vehicle whose
+    vType turned the device off)."""
+    # the device sums mg over the trip; read apart, so that a trip without it is kept
+    emitted = {t.id: (float(em.fuel_abs) * 1e-3, float(em.CO2_abs) * 1e-3)
+               for t, em in sumolib.xml.parse_fast_nested(
+                   str(tripinfo), "tripinfo", ["id"], "emissions", ["CO2_abs", "fuel_abs"])}
     rows = []
-    for t, em in sumolib.xml.parse_fast_nested(str(tripinfo), "tripinfo", TRIP_FIELDS,
-                                               "emissions", ["CO2_abs", "fuel_abs"]):
+    for t in sumolib.xml.parse_fast(str(tripinfo), "tripinfo", TRIP_FIELDS):
         arrival = float(t.arrival)
+        fuel, co2 = emitted.get(t.id, (math.nan, math.nan))
         rows.append({"vehicle": t.id, "vtype": t.vType, "depart": float(t.depart),
                      "depart_delay": float(t.departDelay),
                      "arrival": arrival if arrival >= 0 else math.nan,
                      "waiting_time": float(t.waitingTime), "time_loss": float(t.timeLoss),
-                     "route_length": float(t.routeLength),
-                     # the device sums mg over the trip
-                     "fuel": float(em.fuel_abs) * 1e-3, "co2": float(em.CO2_abs) * 1e-3})
+                     "route_length": float(t.routeLength), "fuel": fuel, "co2": co2})
     cols = ["vehicle", "vtype", "depart", "depart_delay", "arrival", "waiting_time",
             "time_loss", "route_length", "fuel", "co2"]
     return pd.DataFrame(rows, columns=cols)
@@ -199,9 +202,9 @@ def replay_net(setup: NetSetup, controller: str, seed: int, duration: float,
                tl_ids: list[str] | None = None, policy: Path | None = None,
                screenshot: Path | None = None, delay_ms: int = 20) -> dict:
     """The same run in sumo-gui, the whole net in view (SUMO draws each link's light at
-    its stop line); ``screenshot`` saves the view at the end. The display and every
-    argument are checked before sumo-gui starts; nothing is written but the screenshot.
-    Its summary."""
+    its stop line); ``screenshot`` saves the view at the start of the last block. The
+    display and every argument are checked before sumo-gui starts; nothing is written but
+    the screenshot. Its summary."""
     from avsignal.runs import check_display, check_gui_args, gui_options
 
     check_display()

@@ -17,7 +17,6 @@ import csv
 import io
 import json
 import math
-import shutil
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -47,10 +46,11 @@ from avsignal.env import AVSignalEnv, episode_seed
 from avsignal.files import (
     PathError,
     atomic_write,
+    csv_prefix,
     out_path,
+    prepare_run_dir,
     read_json,
     reason,
-    remove_temp_files,
 )
 from avsignal.loop import rng_streams
 from avsignal.metrics import write_json
@@ -186,35 +186,10 @@ def guarded(trainer, sc: Scenario, seed: int, out: Path, *args) -> dict:
                         f"({reason(exc)})") from None
 
 
-def prepare_run_dir(out: Path, resume: bool, overwrite: bool) -> None:
-    """Checks ``out`` for a new training (empty or absent; with ``overwrite``, emptied) or
-    for ``resume`` (a training run's), then makes ``out/checkpoints``."""
-    where = f"--out={str(out)!r}"
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"{where}: must be a directory, not a file")
-    if out.exists() and any(out.iterdir()):
-        if not (out / "training.csv").exists() and not (out / "checkpoints").is_dir():
-            raise ConfigError(f"{where}: must be a new, empty or training run directory")
-        if not (resume or overwrite):
-            raise ConfigError(f"{where}: holds a training run; pass --resume to continue it "
-                              "or --overwrite to start again")
-        # temp files of writes a kill interrupted (the run itself is never half-written)
-        remove_temp_files(out)
-        remove_temp_files(out / "checkpoints")
-    if not resume and overwrite and out.exists():
-        shutil.rmtree(out)
-    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
-
-
 def logged_before(out: Path, block: int) -> str:
     """training.csv's header and its first ``block`` rows, where a resume goes on from."""
-    csv_path = out / "training.csv"
-    lines = csv_path.read_text().splitlines(keepends=True) if csv_path.exists() else []
-    head, rows_text = (lines[0] if lines else ",".join(COLUMNS) + "\n"), lines[1:block + 1]
-    if len(rows_text) != block:
-        raise ConfigError(f"--resume: training.csv has {len(rows_text)} rows before the "
-                          f"checkpoint at block {block}")
-    return head + "".join(rows_text)
+    return csv_prefix(out / "training.csv", block, ",".join(COLUMNS) + "\n",
+                      f"the checkpoint at block {block}")
 
 
 def _train(sc: Scenario, seed: int, out: Path, resume: bool, overwrite: bool,
