@@ -44,18 +44,26 @@ def test_a_training_on_the_t_junction_beats_its_program_on_held_out_seeds(tmp_pa
     assert all(q < f for q, f in pairs), pairs
 
 
+@pytest.mark.slow
+def test_a_training_on_the_corridor_beats_its_programs(tmp_path):
+    # passes with the state per green phase (4 h, seeds 1001-1003; per lane, schema 1, it
+    # did not: 592 / 599 / 588 s against the programs' 608 / 707 / 528 s)
+    pairs = _beats_the_program(tmp_path, corridor(tmp_path / "net"), hours=4.0,
+                               seeds=EVALUATION_SEEDS[:3])
+    assert all(q < f for q, f in pairs), pairs
+
+
 # Not yet: measured (4 h, seeds 1001-1003, 30 min; the state per green phase): four-arm
 # 557 / 319 / 228 s against the program's 72 / 70 / 48 s (per lane, schema 1: 580 / 591 /
-# 576 s; corridor 592 / 599 / 588 s against 608 / 707 / 528 s). With reward.kind = count
-# the four-arm agent needs 40 h to beat the program on 2 of 3 seeds (52 / 62 / 143 s;
-# README, Bring your own net). Strict: a change that makes it pass must drop the mark.
+# 576 s). With reward.kind = count it needs 40 h to beat the program on 2 of 3 seeds
+# (52 / 62 / 143 s; README, Bring your own net). Strict: a change that makes it pass must
+# drop the mark.
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the tabular agent does not beat these programs in "
+@pytest.mark.xfail(strict=True, reason="the tabular agent does not beat this program in "
                    "4 h (numbers above)")
-@pytest.mark.parametrize("build", [four_arm_protected_left, corridor])
-def test_a_training_on_the_other_test_nets_beats_their_programs(tmp_path, build):
-    pairs = _beats_the_program(tmp_path, build(tmp_path / "net"), hours=4.0,
-                               seeds=EVALUATION_SEEDS[:3])
+def test_a_training_on_the_four_arm_net_beats_its_program(tmp_path):
+    pairs = _beats_the_program(tmp_path, four_arm_protected_left(tmp_path / "net"),
+                               hours=4.0, seeds=EVALUATION_SEEDS[:3])
     assert all(q < f for q, f in pairs), pairs
 
 

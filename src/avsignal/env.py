@@ -275,15 +275,12 @@ class _Screen:
     (the same in every episode), comes from a sumo-gui run of the net alone, once."""
 
     def __init__(self, scenario: Scenario, folder: Path) -> None:
-        from avsignal.runs import GUI_SETTINGS
+        from avsignal.runs import gui_options
 
         self.scenario, self.folder = scenario, folder
         g = scenario.geometry
         zoom = 100.0 * 2000.0 / (2 * g.control_zone + g.box)  # the box and ~250 m of CZ
-        settings = folder / "view.xml"
-        settings.write_text(GUI_SETTINGS.format(zoom=f"{zoom:.0f}", delay=0))
-        self.options = ("--gui-settings-file", str(settings), "--start", "true",
-                        "--quit-on-end", "true", "--window-size", RENDER_WINDOW)
+        self.options = gui_options(folder, zoom, (0.0, 0.0), 0, RENDER_WINDOW)
         self.path = folder / "frame.png"
         self._empty: np.ndarray | None = None
 

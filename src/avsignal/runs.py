@@ -286,14 +286,15 @@ def check_gui_args(delay_ms: int, screenshot: Path | None) -> None:
 
 
 def gui_options(folder: Path, zoom: float, centre: tuple[float, float],
-                delay_ms: int) -> tuple[str, ...]:
+                delay_ms: int, window: str = "1000,1000") -> tuple[str, ...]:
     """sumo-gui's options for a replay: the view (written into ``folder``) at ``zoom``
-    [%] around ``centre`` (x, y [m]), started at once, closed at the end."""
+    [%] around ``centre`` (x, y [m]), started at once, closed at the end, in a ``window``
+    of "width,height" pixels."""
     settings = folder / "view.xml"
     settings.write_text(GUI_SETTINGS.format(zoom=f"{zoom:.0f}", x=f"{centre[0]:.1f}",
                                             y=f"{centre[1]:.1f}", delay=delay_ms))
     return ("--gui-settings-file", str(settings), "--start", "true",
-            "--quit-on-end", "true", "--window-size", "1000,1000")
+            "--quit-on-end", "true", "--window-size", window)
 
 
 def replay(scenario: Scenario, controller_name: str, seed: int, duration: float,
