@@ -9,7 +9,7 @@ import pytest
 
 from avsignal.config import ConfigError, scenario
 from avsignal.executor import Task, check_address, check_jobs, one_line, run_tasks
-from avsignal.sweep import eval_task
+from avsignal.sweep import BUILTIN, eval_task
 
 
 def test_a_failed_task_is_one_line_and_stops_nothing(ray_local):
@@ -39,7 +39,8 @@ def test_fresh_gives_every_task_its_own_process(ray_local):
 
 def test_a_reused_worker_runs_one_simulation_after_another(ray_local, tmp_path):
     sc = scenario("50av")
-    tasks = [Task(f"run{i}", eval_task, (sc, "fixed", 1 + i, 30.0, tmp_path / f"r{i}", None))
+    tasks = [Task(f"run{i}", eval_task, (BUILTIN, sc, "fixed", 1 + i, 30.0, tmp_path / f"r{i}",
+                                         None))
              for i in range(3)]
     out = run_tasks(tasks, jobs=1, progress=False)  # one worker: the runs in turn
     assert all(o.ok and o.value is True for o in out), [o.error for o in out]

@@ -337,3 +337,62 @@ def test_a_sweep_runs_on_a_ray_cluster_by_address(tmp_path):
             os.killpg(head.pid, signal.SIGKILL)  # the group this test started, only
             head.wait()
         shutil.rmtree(temp, ignore_errors=True)
+
+
+# a sweep on a user's net (the T-junction of nets.py): 2 cells x (an 8-block tabular
+# training + qlearning + maxpressure + fixed) x 1 seed, 150 s runs, AVs planning
+NET = """
+controllers = ["qlearning", "maxpressure", "fixed"]
+eval_seeds = [1001]
+duration = 150.0
+[scenario]
+base = "50av"
+[scenario.training]
+blocks = 8
+episode_blocks = 4
+[grid]
+"timing.delay_blocks" = [1, 2]
+[net]
+file = "net/t_junction.net.xml"
+routes = "net/t_junction.rou.xml"
+av_types = ["av"]
+"""
+
+
+def test_a_sweep_runs_on_a_users_net_and_reuses_what_is_complete(ray_local, tmp_path):
+    from nets import t_junction
+
+    t_junction(tmp_path / "net")
+    sweep = load_sweep(_file(tmp_path, NET, "mynet"))
+    assert sweep.net is not None and sweep.net.av_types == ("av",)
+    out = tmp_path / "out"
+    r = run_sweep(sweep, out, progress=False, log=None)
+    assert (r["ran"], r["failed"], r["rows"]) == (8, 0, 6), r["failures"]
+    pq = pd.read_parquet(out / "results.parquet")
+    for col in ("waiting_s", "delay_s", "time_loss_s", "av_fuel_g", "hdv_fuel_g",
+                "avs_planned"):
+        assert col in pq.columns
+    row = pq[(pq["timing.delay_blocks"] == 1) & (pq["controller"] == "maxpressure")].iloc[0]
+    summ = json.loads((out / row["run"] / "summary.json").read_text())
+    assert row["delay_s"] == pytest.approx(summ["mean_total_delay"]) and row["avs_planned"] > 0
+    cfg = json.loads((out / row["run"] / "config.json").read_text())
+    assert cfg["schema"] == "avsignal.net-run" and cfg["setup"]["delay_blocks"] == 1
+    assert json.loads((out / "sweep.json").read_text())["net"]["av_types"] == ["av"]
+    stamps = _stamps(out)
+    r2 = run_sweep(load_sweep(_file(tmp_path, NET, "mynet")), out, progress=False, log=None)
+    assert (r2["ran"], r2["reused"], r2["rows"]) == (0, 8, 6) and _stamps(out) == stamps
+    report = _sweeps_report()  # the report reads a net sweep's table as any other
+    assert report.main(["--root", str(tmp_path)]) == 0
+    md = (tmp_path / "REPORT.md").read_text()
+    assert "## mynet" in md and "| maxpressure | 2 | 1 |" in md
+    # what a user's net does not run is refused when the file is read
+    bad = NET.replace('"maxpressure", "fixed"', '"maxpressure", "cyclic"')
+    from avsignal.config import ConfigError
+
+    with pytest.raises(ConfigError, match="controllers='cyclic': must be one of actuated, "
+                       "dqn, fixed, maxpressure, ppo, qlearning"):
+        load_sweep(_file(tmp_path, bad, "bad"))
+    paper = NET.replace("[grid]", '[scenario.driver]\nmodel = "paper"\n[grid]')
+    with pytest.raises(ConfigError, match="grid cell delay_blocks=1: driver.model='paper': "
+                       "must be sumo on a user's net"):
+        load_sweep(_file(tmp_path, paper, "paper"))

@@ -25,7 +25,7 @@ import sumolib
 import avsignal
 from avsignal import metrics
 from avsignal.config import ConfigError, Scenario, check_seed, plain
-from avsignal.files import Staging, check_out_dir, out_path
+from avsignal.files import Staging, check_out_dir, file_sha256, out_path
 from avsignal.netcontrollers import (
     NET_CONTROLLERS,
     NetController,
@@ -101,6 +101,7 @@ def summary(loop: NetLoop, vehicles: pd.DataFrame, controller: str) -> dict:
         return float((col.sum() + held) / n_all) if n_all else math.nan
 
     finished = vehicles["arrival"].notna()
+    done, avs = vehicles[finished], list(loop.setup.av_types)
     blocks = pd.DataFrame([asdict(b) for b in loop.blocks])
     return {
         "controller": controller, "seed": loop.seed, "duration": loop.duration,
@@ -115,6 +116,10 @@ def summary(loop: NetLoop, vehicles: pd.DataFrame, controller: str) -> dict:
         # [g] per vType, the mean over the vehicles that completed their trips
         "mean_fuel_by_vtype": {vt: float(g["fuel"].mean()) for vt, g in
                                vehicles[finished].groupby("vtype")},
+        # [g] the same over the vehicles of the AV vTypes and over the others
+        "mean_fuel": {k: float(part["fuel"].mean()) if len(part) else math.nan
+                      for k, part in (("av", done[done["vtype"].isin(avs)]),
+                                      ("other", done[~done["vtype"].isin(avs)]))},
         "collisions": len(loop.collisions),
         "av_types": list(loop.setup.av_types),
         **(loop.avs.summary() if loop.avs is not None else {}),
@@ -190,6 +195,8 @@ def simulate_net(setup: NetSetup, controller: str, seed: int, duration: float, o
             "schema": "avsignal.net-run", "schema_version": 1, "controller": controller,
             "seed": seed, "duration": duration,
             "policy": None if policy is None else str(Path(policy).resolve()),
+            "policy_sha256": None if policy is None else file_sha256(policy, "--policy",
+                                                                     "a policy"),
             "setup": plain(asdict(setup)),
             "versions": {"avsignal": avsignal.__version__, "sumo": sumo_version()}})
         staging.swap_into()

@@ -65,13 +65,14 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from avsignal.config import (
     EVALUATION_SEEDS,
     NAME_PATTERN,
     NAME_RULE,
     ConfigError,
+    NetFiles,
     Scenario,
     check_seed,
     read_toml,
@@ -80,6 +81,9 @@ from avsignal.config import (
     scenario_from_dict,
     short,
 )
+
+if TYPE_CHECKING:
+    from avsignal.netsweep import NetWorld
 
 LEARNED = ("qlearning", "dqn", "ppo")  # the controllers a sweep trains (the agents)
 # the sections an [agents.NAME] table may override: what the agent learns from, not the
@@ -96,7 +100,7 @@ MAX_TASKS = 100_000  # trainings + runs of one sweep
 # option as a list of files, so no run directory may hold one)
 SEP = "+"
 KEYS = ("name", "description", "scenario", "grid", "controllers", "train_seeds",
-        "eval_seeds", "duration", "x", "agents", "eval_only")
+        "eval_seeds", "duration", "x", "agents", "eval_only", "net")
 
 
 @dataclass(frozen=True)
@@ -139,6 +143,14 @@ class Sweep:
     # (learned controller, its (dotted key, value) overrides), in file order
     agents: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
     eval_only: tuple[str, ...] = ()  # grid keys the trainings leave at the base's value
+    net: NetFiles | None = None  # a user's net the cells run on (None: the built-in one)
+
+    @property
+    def world(self) -> BuiltinWorld | NetWorld:
+        """Where the cells train and run: the built-in net, or the user's."""
+        from avsignal.netsweep import NetWorld
+
+        return BUILTIN if self.net is None else NetWorld(self.net)
 
     @property
     def learned(self) -> tuple[str, ...]:
@@ -159,6 +171,9 @@ class Sweep:
             data["agents"] = {a: dict(over) for a, over in self.agents}
         if self.eval_only:
             data["eval_only"] = list(self.eval_only)
+        if self.net is not None:
+            data["net"] = {"file": str(self.net.net), "routes": str(self.net.routes),
+                           "av_types": list(self.net.av_types)}
         if self.agents or self.eval_only or set(self.learned) - {"qlearning"}:
             for c, d in zip(self.cells, data["cells"]):
                 d["trainings"] = {a: sc.to_dict() for a, sc in c.trainings}
@@ -227,9 +242,10 @@ def _cell_name(sweep: str, label: str) -> str:
 
 
 # C901: one flat pass of checks over the sweep TOML's keys, each a one-line error
-def sweep_from_dict(data: Any, name: str) -> Sweep:  # noqa: C901
+def sweep_from_dict(data: Any, name: str, base_dir: Path | None = None) -> Sweep:  # noqa: C901
     """A :class:`Sweep` from the parsed TOML (``name``: the file's stem, unless it sets
-    one); every cell's scenario is built and validated here."""
+    one; ``base_dir``: where a ``[net]`` table's paths are relative to, the file's folder);
+    every cell's scenario is built and validated here."""
     from avsignal.controllers import CONTROLLERS, POLICY_CONTROLLERS
 
     if not isinstance(data, dict):
@@ -281,8 +297,14 @@ def sweep_from_dict(data: Any, name: str) -> Sweep:  # noqa: C901
         _fail("grid", {k: len(v) for k, v in grid}, f"at most {MAX_CELLS} cells (here "
               f"{n_cells})")
 
+    net = _net_files(data.get("net"), base_dir)
     controllers = data.get("controllers", list(DEFAULT_CONTROLLERS))
-    allowed = [c for c in CONTROLLERS if c in LEARNED or c not in POLICY_CONTROLLERS]
+    if net is not None:
+        from avsignal.netcontrollers import NET_CONTROLLERS
+
+        allowed = list(NET_CONTROLLERS)
+    else:
+        allowed = [c for c in CONTROLLERS if c in LEARNED or c not in POLICY_CONTROLLERS]
     if not isinstance(controllers, list) or not controllers:
         _fail("controllers", controllers, f"a non-empty list of {', '.join(allowed)}")
     for c in controllers:
@@ -344,6 +366,14 @@ def sweep_from_dict(data: Any, name: str) -> Sweep:  # noqa: C901
               "(letters, digits, '.', '-', '_', '+')")
     if eval_only:
         _check_shared(cells)
+    if net is not None:
+        from avsignal.netsweep import NetWorld
+
+        for c in cells:
+            try:
+                NetWorld(net).check(c.scenario, tuple(controllers))
+            except ConfigError as exc:
+                raise ConfigError(f"grid cell {c.label}: {exc}" if grid else str(exc)) from None
     n_learned = sum(c in LEARNED for c in controllers)
     n_tasks = len(cells) * (len(train_seeds) * n_learned + len(eval_seeds) * (
         len(controllers) - n_learned + n_learned * len(train_seeds)))
@@ -351,7 +381,25 @@ def sweep_from_dict(data: Any, name: str) -> Sweep:  # noqa: C901
         _fail("grid", {k: len(v) for k, v in grid}, f"at most {MAX_TASKS} trainings and "
               f"runs (here {n_tasks})")
     return Sweep(name, description, base, tuple(grid), tuple(cells), tuple(controllers),
-                 train_seeds, eval_seeds, float(duration), x, agents, eval_only)
+                 train_seeds, eval_seeds, float(duration), x, agents, eval_only, net)
+
+
+def _net_files(table: Any, base_dir: Path | None) -> NetFiles | None:
+    """A sweep's ``[net]`` table (as a --config's: file, routes, av_types), its paths
+    relative to ``base_dir``."""
+    if table is None:
+        return None
+    if not isinstance(table, dict) or not {"file", "routes"} <= set(table) <= {
+            "file", "routes", "av_types"} or not all(
+            isinstance(table[k], str) and table[k] for k in ("file", "routes")):
+        _fail("net", table, "a table of file = \"NET.net.xml\" and routes = "
+              "\"ROUTES.rou.xml\" (relative to the sweep file), and optionally av_types")
+    av_types = table.get("av_types", [])
+    if not isinstance(av_types, list) or not all(isinstance(v, str) and v for v in av_types):
+        _fail("net.av_types", av_types, "a list of vType ids of the routes (strings)")
+    root = base_dir if base_dir is not None else Path()
+    return NetFiles((root / table["file"]).resolve(), (root / table["routes"]).resolve(),
+                    tuple(av_types))
 
 
 def _check_shared(cells: list[Cell]) -> None:
@@ -448,7 +496,7 @@ def _agents(data: Any, learned: list[str], grid_keys: list[str], base: Scenario
 def load_sweep(path: str | Path) -> Sweep:
     """A :class:`Sweep` from a TOML file (its name: the file's stem unless it sets one)."""
     path = Path(path)
-    return sweep_from_dict(read_toml(path, "sweep"), path.stem)
+    return sweep_from_dict(read_toml(path, "sweep"), path.stem, path.parent)
 
 
 # --- where things go ---------------------------------------------------------------------
@@ -539,10 +587,9 @@ def training_is_complete(out: Path, sc: Scenario, seed: int) -> bool:
             and (out / "training.csv").exists() and (out / "summary.json").exists())
 
 
-def train_task(sc: Scenario, seed: int, out: Path, eval_seeds: tuple[int, ...]) -> bool:
-    """Train ``sc.training.agent`` unless a complete training is there; True if it ran. A
-    policy whose episodes used an evaluation seed is an error (its evaluations are then
-    skipped)."""
+def _train_builtin(sc: Scenario, seed: int, out: Path) -> bool:
+    """Train ``sc.training.agent`` on the built-in net unless a complete training is
+    there; True if it ran."""
     from avsignal.config import Agent
 
     ran = not training_is_complete(out, sc, seed)
@@ -554,6 +601,15 @@ def train_task(sc: Scenario, seed: int, out: Path, eval_seeds: tuple[int, ...]) 
         from avsignal.deep_training import train_deep
 
         train_deep(sc, seed, out, overwrite=True, progress=False)
+    return ran
+
+
+def train_task(world: BuiltinWorld | NetWorld, sc: Scenario, seed: int, out: Path,
+               eval_seeds: tuple[int, ...]) -> bool:
+    """Train in ``world`` unless a complete training is there; True if it ran. A policy
+    whose episodes used an evaluation seed is an error (its evaluations are then
+    skipped)."""
+    ran = world.train(sc, seed, out)
     check_held_out(out / "policy.json", seed, eval_seeds)
     return ran
 
@@ -574,15 +630,21 @@ def check_held_out(policy: Path, seed: int, eval_seeds: tuple[int, ...]) -> None
                           "training seed)")
 
 
-def eval_task(sc: Scenario, controller: str, seed: int, duration: float, out: Path,
-              policy: Path | None) -> bool:
-    """Run unless a complete run is there; True if it ran."""
+def _run_builtin(sc: Scenario, controller: str, seed: int, duration: float, out: Path,
+                 policy: Path | None) -> bool:
+    """Run on the built-in net unless a complete run is there; True if it ran."""
     from avsignal.runs import run_is_complete, simulate
 
     if run_is_complete(out, sc, controller, seed, duration, policy):
         return False
     simulate(sc, controller, seed, duration, out, overwrite=True, policy=policy)
     return True
+
+
+def eval_task(world: BuiltinWorld | NetWorld, sc: Scenario, controller: str, seed: int,
+              duration: float, out: Path, policy: Path | None) -> bool:
+    """Run in ``world`` unless a complete run is there; True if it ran."""
+    return world.run(sc, controller, seed, duration, out, policy)
 
 
 # --- the tidy table ----------------------------------------------------------------------
@@ -645,21 +707,64 @@ def _number(x: Any) -> float:
         return math.nan
 
 
+def _row(summary: dict) -> dict[str, float]:
+    out = {}
+    for k, f in METRICS.items():
+        try:
+            out[k] = _number(f(summary))
+        except (KeyError, TypeError, ValueError, ZeroDivisionError):
+            out[k] = math.nan
+    return out
+
+
+def _run_complete_builtin(out: Path, sc: Scenario, controller: str, seed: int,
+                          duration: float, policy: Path | None) -> bool:
+    from avsignal.runs import run_is_complete
+
+    return run_is_complete(out, sc, controller, seed, duration, policy)
+
+
+@dataclass(frozen=True)
+class BuiltinWorld:
+    """The built-in net's tasks and table row (a sweep file without ``[net]``)."""
+
+    metrics: tuple[str, ...] = tuple(METRICS)
+
+    def training_is_complete(self, out: Path, sc: Scenario, seed: int) -> bool:
+        return training_is_complete(out, sc, seed)
+
+    def train(self, sc: Scenario, seed: int, out: Path) -> bool:
+        return _train_builtin(sc, seed, out)
+
+    def run_is_complete(self, out: Path, sc: Scenario, controller: str, seed: int,
+                        duration: float, policy: Path | None) -> bool:
+        return _run_complete_builtin(out, sc, controller, seed, duration, policy)
+
+    def run(self, sc: Scenario, controller: str, seed: int, duration: float, out: Path,
+            policy: Path | None) -> bool:
+        return _run_builtin(sc, controller, seed, duration, out, policy)
+
+    def row(self, summary: dict) -> dict[str, float]:
+        return _row(summary)
+
+
+BUILTIN = BuiltinWorld()
+
+
 def table(sweep: Sweep, out: Path):
     """The tidy table of every complete run: sweep, cell, each grid key, controller,
     train_seed (learned controllers), seed, run (folder relative to ``out``), METRICS."""
     import pandas as pd
 
-    from avsignal.runs import run_is_complete
-
+    world = sweep.world
     rows = []
     for r in runs_of(sweep, out):
         policy = None if r.train_seed is None else (
             train_dir(out, r.cell, r.train_seed, r.controller) / "policy.json")
         if policy is not None and not policy.exists():
             continue
-        if not run_is_complete(r.out, r.cell.scenario, r.controller, r.seed, sweep.duration,
-                               policy):
+        if not world.run_is_complete(r.out, r.cell.scenario, r.controller, r.seed,
+                                     sweep.duration, policy):
             continue
         summ = json.loads((r.out / "summary.json").read_text())
         row: dict[str, Any] = {"sweep": sweep.name, "cell": r.cell.label}
@@ -668,14 +773,10 @@ def table(sweep: Sweep, out: Path):
         row.update(controller=r.controller,
                    train_seed=pd.NA if r.train_seed is None else r.train_seed,
                    seed=r.seed, run=str(r.out.relative_to(out)))
-        for k, f in METRICS.items():
-            try:
-                row[k] = _number(f(summ))
-            except (KeyError, TypeError, ValueError, ZeroDivisionError):
-                row[k] = math.nan
+        row.update(world.row(summ))
         rows.append(row)
     cols = (["sweep", "cell"] + [k for k, _ in sweep.grid]
-            + ["controller", "train_seed", "seed", "run"] + list(METRICS))
+            + ["controller", "train_seed", "seed", "run"] + list(world.metrics))
     frame = pd.DataFrame(rows, columns=cols)
     frame["train_seed"] = frame["train_seed"].astype("Int64")
     return frame
@@ -721,7 +822,6 @@ def run_sweep(sweep: Sweep, out: Path, jobs: int | None = None, address: str | N
     wall_seconds, task_seconds as (task, seconds), and the failures as (task, error)."""
     from avsignal.executor import Task, check_address, check_jobs, run_tasks
     from avsignal.files import atomic_write, out_path
-    from avsignal.runs import run_is_complete
 
     check_jobs(jobs)
     check_address(address)
@@ -736,6 +836,7 @@ def run_sweep(sweep: Sweep, out: Path, jobs: int | None = None, address: str | N
 
         raise path_error("--out", out, "a writable directory", exc) from None
 
+    world = sweep.world
     tasks, reused = [], 0
     trained_ok: set[str] = set()
     queued: set[str] = set()
@@ -747,12 +848,12 @@ def run_sweep(sweep: Sweep, out: Path, jobs: int | None = None, address: str | N
                 if key in queued:  # another cell's, shared (eval_only)
                     continue
                 queued.add(key)
-                if training_is_complete(d, sc, ts):
+                if world.training_is_complete(d, sc, ts):
                     check_held_out(d / "policy.json", ts, sweep.eval_seeds)
                     reused += 1
                     trained_ok.add(key)
                 else:
-                    tasks.append(Task(key, train_task, (sc, ts, d, sweep.eval_seeds)))
+                    tasks.append(Task(key, train_task, (world, sc, ts, d, sweep.eval_seeds)))
     for r in runs_of(sweep, out):
         key = f"eval {r.cell.label} {r.controller}"
         key += f" train{r.train_seed} seed{r.seed}" if r.train_seed is not None else \
@@ -764,11 +865,11 @@ def run_sweep(sweep: Sweep, out: Path, jobs: int | None = None, address: str | N
             tkey = train_key(r.cell, r.train_seed, r.controller)
             if tkey not in trained_ok:
                 after = (tkey,)
-        if not after and run_is_complete(r.out, r.cell.scenario, r.controller, r.seed,
-                                         sweep.duration, policy):
+        if not after and world.run_is_complete(r.out, r.cell.scenario, r.controller, r.seed,
+                                               sweep.duration, policy):
             reused += 1
             continue
-        tasks.append(Task(key, eval_task, (r.cell.scenario, r.controller, r.seed,
+        tasks.append(Task(key, eval_task, (world, r.cell.scenario, r.controller, r.seed,
                                            sweep.duration, r.out, policy), after=after))
 
     def done(o) -> None:
