@@ -62,6 +62,7 @@ from avsignal.env import episode_seed
 from avsignal.files import Staging, atomic_write, check_out_dir, file_sha256, out_path, read_json
 from avsignal.netenv import NetParallelEnv
 from avsignal.netloop import NetSetup, SignalObservation, check_net_reward
+from avsignal.netpolicy import check_trained_for, stored_signals
 from avsignal.netspec import SignalSpec
 from avsignal.sumo import sumo_version
 
@@ -70,9 +71,6 @@ NET_DEEP_VERSION = 1
 MODEL_FILE = "model.zip"
 MAX_JSON_BYTES = 4 << 20  # [bytes] a few hundred bytes a signal; ample for any net
 # the setup fields a network's inputs depend on: (NetSetup field, its configuration name)
-SETUP_FIELDS = (("delay_blocks", "timing.delay_blocks"), ("step", "timing.step"),
-                ("block_steps", "timing.block / timing.step"),
-                ("control_zone", "geometry.control_zone"))
 TRAINING_COLUMNS = ["block", "signal", "action", "reward", "epsilon"]
 
 
@@ -467,31 +465,13 @@ def load_net_deep_policy(path: Path, setup: NetSetup, specs: tuple[SignalSpec, .
     if agent is not None and kind != agent:
         raise ConfigError(f"{where}: holds a {kind} agent, not {agent} (use --controller "
                           f"{kind})")
-    if (data.get("net") or {}).get("sha256") != file_sha256(setup.net, "net",
-                                                             "a readable SUMO net"):
-        raise ConfigError(f"{where}: trained on another net than --net={str(setup.net)!r} "
-                          "(its sha256 differs)")
-    stored_setup = data.get("setup") or {}
-    for field, name in SETUP_FIELDS:
-        if stored_setup.get(field) != getattr(setup, field):
-            raise ConfigError(f"{where}: trained for {name}={short(stored_setup.get(field))}, "
-                              f"not {getattr(setup, field)!r}")
-    episodes = (data.get("training") or {}).get("episode_seeds") or []
-    if seed is not None and seed in episodes:
-        raise ConfigError(f"--seed={seed}: a training episode of {where} ran on it; must be "
-                          "held out (another seed)")
+    check_trained_for(data, where, setup, seed)
     sc = stored_scenario(data.get("scenario"), where)
     if sc.training.agent.value != kind:
         raise ConfigError(f"{where}: agent={kind!r}: must be its scenario's training.agent "
                           f"({sc.training.agent.value!r})")
     layout = _stored_layout(data, where, setup.delay_blocks)
-    stored = {s["tl_id"]: s for s in data["signals"]}
-    for spec in specs:
-        s = stored.get(spec.tl_id)
-        if s is None or s.get("incoming") != list(spec.incoming) or \
-                s.get("greens") != [g.state for g in spec.greens]:
-            raise ConfigError(f"{where}: signal {spec.tl_id!r}: must be in the policy with "
-                              "the net's incoming lanes and green phases")
+    stored_signals(data, specs, where)
     network = _load_network(path, data, sc, layout, where)
     return {spec.tl_id: NetDeepController(network, layout, spec.tl_id, name=kind)
             for spec in specs}

@@ -57,6 +57,7 @@ from avsignal.netloop import (
     check_net_reward,
     net_reward,
 )
+from avsignal.netpolicy import check_trained_for, stored_signals
 from avsignal.netspec import SignalSpec, read_signals
 from avsignal.sumo import sumo_version
 
@@ -239,31 +240,14 @@ def load_net_policy(path: Path, setup: NetSetup, signals: tuple[SignalSpec, ...]
     if version not in NET_POLICY_VERSIONS:
         raise ConfigError(f"{where}: schema_version={version!r}: must be one of "
                           f"{', '.join(map(str, NET_POLICY_VERSIONS))}")
-    if (data.get("net") or {}).get("sha256") != _net_sha256(setup):
-        raise ConfigError(f"{where}: trained on another net than --net={str(setup.net)!r} "
-                          "(its sha256 differs)")
-    stored_setup = data.get("setup") or {}
-    for field, name in (("delay_blocks", "timing.delay_blocks"), ("step", "timing.step"),
-                        ("block_steps", "timing.block / timing.step"),
-                        ("control_zone", "geometry.control_zone")):
-        if stored_setup.get(field) != getattr(setup, field):
-            raise ConfigError(f"{where}: trained for {name}={stored_setup.get(field)!r}, not "
-                              f"{getattr(setup, field)!r}")
-    episodes = (data.get("training") or {}).get("episode_seeds") or []
-    if seed is not None and seed in episodes:
-        raise ConfigError(f"--seed={seed}: a training episode of {where} ran on it; must be "
-                          "held out (another seed)")
+    check_trained_for(data, where, setup, seed)
     edges = tuple((data.get("qlearning") or {}).get("count_edges") or ())
     if not edges or any(type(e) is not int for e in edges):
         raise ConfigError(f"{where}: qlearning.count_edges={list(edges)}: must be integers")
-    stored = {s.get("tl_id"): s for s in data.get("signals") or [] if isinstance(s, dict)}
+    stored = stored_signals(data, signals, where)
     out = {}
     for spec in signals:
-        s = stored.get(spec.tl_id)
-        if s is None or s.get("incoming") != list(spec.incoming) or \
-                s.get("greens") != [g.state for g in spec.greens]:
-            raise ConfigError(f"{where}: signal {spec.tl_id!r}: must be in the policy with "
-                              "the net's incoming lanes and green phases")
+        s = stored[spec.tl_id]
         served = served_lanes(spec) if version >= 2 else None
         table = QTable.from_json(s.get("q"), f"{where}: signal {spec.tl_id!r}", len(edges),
                                  setup.delay_blocks,
