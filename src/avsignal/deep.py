@@ -165,8 +165,10 @@ def read_weights(path: Path, where: str, members=(POLICY_MEMBER,)) -> list[dict]
                           f"{', '.join(members)} ({why})") from None
 
 
-def policy_network(sc: Scenario):
-    """An untrained SB3 policy network of ``sc`` (to load weights into)."""
+def policy_network(sc: Scenario, observation_space: gym.Space | None = None,
+                   action_space: gym.spaces.Discrete | None = None):
+    """An untrained SB3 policy network of ``sc`` (to load weights into); its spaces the
+    built-in net's unless given (a user's net's, :mod:`avsignal.netdeep`)."""
     import torch
 
     torch.set_num_threads(sc.deep.threads)
@@ -175,8 +177,9 @@ def policy_network(sc: Scenario):
     else:
         from stable_baselines3.common.policies import ActorCriticPolicy as cls
     lr = sc.deep.learning_rate
-    return cls(agent_space(sc), gym.spaces.Discrete(2), lambda _: lr,
-               net_arch=list(sc.deep.net_arch))
+    return cls(observation_space if observation_space is not None else agent_space(sc),
+               action_space if action_space is not None else gym.spaces.Discrete(2),
+               lambda _: lr, net_arch=list(sc.deep.net_arch))
 
 
 def load_network(sc: Scenario, path: Path, where: str, digest: str | None = None):

@@ -402,16 +402,10 @@ def _stored_layout(data: dict, where: str, delay_blocks: int) -> NetDeepLayout:
 
 def _network(sc: Scenario, layout: NetDeepLayout):
     """An untrained SB3 policy network of the layout's sizes (to load weights into)."""
-    import torch
+    from avsignal.deep import policy_network
 
-    torch.set_num_threads(sc.deep.threads)
-    from stable_baselines3.common.policies import ActorCriticPolicy
-    from stable_baselines3.dqn.policies import DQNPolicy
-
-    cls = DQNPolicy if sc.training.agent is Agent.DQN else ActorCriticPolicy
-    lr = sc.deep.learning_rate
-    return cls(spaces.Box(0.0, 1.0, shape=(layout.size,), dtype=np.float32),
-               spaces.Discrete(layout.actions), lambda _: lr, net_arch=list(sc.deep.net_arch))
+    return policy_network(sc, spaces.Box(0.0, 1.0, shape=(layout.size,), dtype=np.float32),
+                          spaces.Discrete(layout.actions))
 
 
 def _load_network(path: Path, data: dict, sc: Scenario, layout: NetDeepLayout, where: str):
