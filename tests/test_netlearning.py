@@ -55,9 +55,9 @@ def test_a_training_on_the_corridor_beats_its_programs(tmp_path):
 
 # Not yet: measured (4 h, seeds 1001-1003, 30 min; the state per green phase): four-arm
 # 557 / 319 / 228 s against the program's 72 / 70 / 48 s (per lane, schema 1: 580 / 591 /
-# 576 s). With reward.kind = count it needs 40 h to beat the program on 2 of 3 seeds
-# (52 / 62 / 143 s; README, Bring your own net). Strict: a change that makes it pass must
-# drop the mark.
+# 576 s). With reward.kind = count it beats the program on 2 of 3 seeds after 40 h (52 /
+# 62 / 143 s) and after 80 h (56 / 66 / 80 s); the shared DQN does worse (README, Bring
+# your own net). Strict: a change that makes it pass must drop the mark.
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="the tabular agent does not beat this program in "
                    "4 h (numbers above)")
