@@ -137,14 +137,18 @@ def test_a_tiny_dqn_trains_reproducibly_and_its_policy_drives_the_net(nets, tmp_
     assert policy["training"]["episode_seeds"] == [episode_seed(1, e) for e in range(3)]
     assert policy["training"]["blocks"] == 30 and policy["training"]["episodes"] == 3
     assert (tmp_path / "a" / "model.zip").is_file()
-    t = nets["t"]
-    run = tmp_path / "run"
-    assert main(["simulate", "--config", str(nets["config"]), "--net", str(t.net),
-                 "--routes", str(t.routes), "--controller", "dqn", "--policy",
-                 str(tmp_path / "a" / "policy.json"), "--seed", "1001", "--duration", "300",
-                 "--out", str(run)]) == 0
-    summary = json.loads((run / "summary.json").read_text())
+    summary = _simulate(nets, "t", tmp_path / "a" / "policy.json", 300, tmp_path / "run")
     assert summary["controller"] == "dqn" and summary["signals"] == ["C"]
+
+
+def _simulate(nets, name: str, policy, duration: int, out) -> dict:
+    """``simulate --net`` of test net ``name`` with the dqn ``policy``; its summary."""
+    built = nets[name]
+    assert main(["simulate", "--config", str(nets["config"]), "--net", str(built.net),
+                 "--routes", str(built.routes), "--controller", "dqn", "--policy",
+                 str(policy), "--seed", "1001", "--duration", str(duration),
+                 "--out", str(out)]) == 0
+    return json.loads((out / "summary.json").read_text())
 
 
 def test_one_network_drives_the_corridors_three_signals(nets, tmp_path):
@@ -153,13 +157,9 @@ def test_one_network_drives_the_corridors_three_signals(nets, tmp_path):
     assert policy["observation"]["indicator"] == ["J0", "J1", "J2"]
     assert [len(s["nvec"]) for s in policy["signals"]] == [6, 6, 6]
     assert policy["observation"]["size"] == 9 and policy["actions"]["padded_size"] == 2
-    c = nets["corridor"]
-    run = tmp_path / "run"
-    assert main(["simulate", "--config", str(nets["config"]), "--net", str(c.net),
-                 "--routes", str(c.routes), "--controller", "dqn", "--policy",
-                 str(tmp_path / "c" / "policy.json"), "--seed", "1001", "--duration", "150",
-                 "--out", str(run)]) == 0
-    assert json.loads((run / "summary.json").read_text())["signals"] == ["J0", "J1", "J2"]
+    summary = _simulate(nets, "corridor", tmp_path / "c" / "policy.json", 150,
+                        tmp_path / "run")
+    assert summary["signals"] == ["J0", "J1", "J2"]
 
 
 def test_a_tiny_ppo_on_signals_of_different_sizes(nets, tmp_path):

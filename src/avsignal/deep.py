@@ -182,14 +182,17 @@ def policy_network(sc: Scenario, observation_space: gym.Space | None = None,
                lambda _: lr, net_arch=list(sc.deep.net_arch))
 
 
-def load_network(sc: Scenario, path: Path, where: str, digest: str | None = None):
-    """The policy network of ``sc`` with the weights of the model zip ``path`` (whose
-    :func:`weights_digest` must be ``digest`` unless None)."""
+def load_network(sc: Scenario, path: Path, where: str, digest: str | None = None,
+                 observation_space: gym.Space | None = None,
+                 action_space: gym.spaces.Discrete | None = None):
+    """The policy network of ``sc`` (spaces as :func:`policy_network`) with the weights
+    of the model zip ``path`` (whose :func:`weights_digest` must be ``digest`` unless
+    None)."""
     (state,) = read_weights(path, where)
     if digest is not None and weights_digest(state) != digest:
         raise ConfigError(f"{where}: must hold the weights its policy.json was saved with "
                           "(their sha256 differs)")
-    net = policy_network(sc)
+    net = policy_network(sc, observation_space, action_space)
     try:
         net.load_state_dict(state)
     except (RuntimeError, KeyError, TypeError) as exc:

@@ -400,18 +400,10 @@ def _stored_layout(data: dict, where: str, delay_blocks: int) -> NetDeepLayout:
     return layout
 
 
-def _network(sc: Scenario, layout: NetDeepLayout):
-    """An untrained SB3 policy network of the layout's sizes (to load weights into)."""
-    from avsignal.deep import policy_network
-
-    return policy_network(sc, spaces.Box(0.0, 1.0, shape=(layout.size,), dtype=np.float32),
-                          spaces.Discrete(layout.actions))
-
-
 def _load_network(path: Path, data: dict, sc: Scenario, layout: NetDeepLayout, where: str):
     """The shared network of the model zip policy.json ``data`` names (beside ``path``),
     read weights only, its weights' sha256 the one policy.json holds."""
-    from avsignal.deep import read_weights, weights_digest
+    from avsignal.deep import load_network
 
     model = data.get("model")
     if not isinstance(model, str) or Path(model).name != model:
@@ -421,19 +413,10 @@ def _load_network(path: Path, data: dict, sc: Scenario, layout: NetDeepLayout, w
         raise ConfigError(f"{where}: weights_sha256={short(digest)}: must be the weights' "
                           "sha256 (hex)")
     require_supersuit(sc.training.agent)
-    zip_where = f"--policy model {str(path.parent / model)!r}"
-    (state,) = read_weights(path.parent / model, zip_where)
-    if weights_digest(state) != digest:
-        raise ConfigError(f"{zip_where}: must hold the weights its policy.json was saved "
-                          "with (their sha256 differs)")
-    network = _network(sc, layout)
-    try:
-        network.load_state_dict(state)
-    except (RuntimeError, KeyError, TypeError) as exc:
-        raise ConfigError(f"{zip_where}: its weights do not fit the network of its policy "
-                          f"({str(exc).splitlines()[0][:120]})") from None
-    network.set_training_mode(False)
-    return network
+    return load_network(sc, path.parent / model,
+                        f"--policy model {str(path.parent / model)!r}", digest,
+                        spaces.Box(0.0, 1.0, shape=(layout.size,), dtype=np.float32),
+                        spaces.Discrete(layout.actions))
 
 
 def load_net_deep_policy(path: Path, setup: NetSetup, specs: tuple[SignalSpec, ...],
