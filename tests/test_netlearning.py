@@ -3,30 +3,68 @@ against the net's own program on held-out seeds."""
 
 from __future__ import annotations
 
+import itertools
 import json
+import tomllib
 
+import pandas as pd
 import pytest
 
 from avsignal.cli import main
 from avsignal.config import ConfigError, scenario, scenario_from_dict
-from avsignal.netlearning import EVALUATION_SEEDS, net_state
+from avsignal.netlearning import (
+    ADVANCE,
+    EVALUATION_SEEDS,
+    HELD_CAP,
+    HOLD,
+    green_of_move,
+    move_state,
+    net_state,
+)
+from avsignal.netloop import SignalObservation
 from avsignal.netrun import setup_of, simulate_net
 from nets import corridor, four_arm_protected_left, t_junction
 
 
-def test_the_information_state_bins_each_lane_and_keeps_the_pending_greens():
+def _obs(counts, pending, last, held, previous=None):
+    return SignalObservation("C", 3, 45.0, counts, (), pending, previous, last, held)
+
+
+def test_the_schema_2_state_bins_each_lane_and_keeps_the_pending_greens():
     assert net_state((0, 3, 9, 41), (2, 0), (0, 3, 8, 15, 25, 40)) == (0, 1, 2, 5, 2, 0)
 
 
+def test_the_state_bins_each_greens_lanes_and_tells_the_latest_green_and_its_run():
+    served = ((0, 2), (1,), (3,))  # three greens over four lanes
+    edges = (0, 3, 10)
+    o = _obs((2, 3, 9, 41), (0, 2), last=2, held=7)
+    assert move_state(o, edges, served) == (2, 1, 2, 2, HELD_CAP)  # 11 -> bin 2; run capped
+    assert move_state(_obs((0, 0, 0, 0), (1, 1), 1, 2), edges, served) == (0, 0, 0, 1, 2)
+    # a move starts from the latest green, in the program's order, wrapping around
+    assert [green_of_move(o, m, 3) for m in (ADVANCE, HOLD)] == [0, 2]
+    o1 = _obs((0,) * 4, (0,), last=0, held=1)
+    assert [green_of_move(o1, m, 3) for m in (ADVANCE, HOLD)] == [1, 0]
+    # d_a = 0 at block 0: nothing decided yet, so advancing starts the first green
+    o0 = _obs((0,) * 4, (), last=None, held=0)
+    assert move_state(o0, edges, served) == (0, 0, 0, 2, 0)
+    assert green_of_move(o0, ADVANCE, 3) == 0
+
+
 def _beats_the_program(tmp_path, built, hours: float, seeds=EVALUATION_SEEDS[:2],
-                       duration: float = 1800.0) -> list[tuple[float, float]]:
-    """Train ``hours`` with the paper's reward, then (learned, program) total delays."""
-    sc = scenario("50av")
+                       duration: float = 1800.0, config: str = ""
+                       ) -> list[tuple[float, float]]:
+    """Train ``hours`` with the paper's reward (``config``: a TOML's text), then (learned,
+    program) total delays."""
+    sc = scenario_from_dict(tomllib.loads(config), base=scenario("50av"))
     setup = setup_of(sc, built.net, built.routes)
     out = tmp_path / "train"
     blocks = round(hours * 240)
+    options = []
+    if config:
+        (tmp_path / "config.toml").write_text(config)
+        options = ["--config", str(tmp_path / "config.toml")]
     assert main(["train", "--net", str(built.net), "--routes", str(built.routes), "--blocks",
-                 str(blocks), "--out", str(out)]) == 0
+                 str(blocks), "--out", str(out), *options]) == 0
     pairs = []
     for s in seeds:
         q = simulate_net(setup, "qlearning", s, duration, tmp_path / f"q{s}",
@@ -53,17 +91,13 @@ def test_a_training_on_the_corridor_beats_its_programs(tmp_path):
     assert all(q < f for q, f in pairs), pairs
 
 
-# Not yet: measured (4 h, seeds 1001-1003, 30 min; the state per green phase): four-arm
-# 557 / 319 / 228 s against the program's 72 / 70 / 48 s (per lane, schema 1: 580 / 591 /
-# 576 s). With reward.kind = count it beats the program on 2 of 3 seeds after 40 h (52 /
-# 62 / 143 s) and after 80 h (56 / 66 / 80 s); the shared DQN does worse (README, Bring
-# your own net). Strict: a change that makes it pass must drop the mark.
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the tabular agent does not beat this program in "
-                   "4 h (numbers above)")
 def test_a_training_on_the_four_arm_net_beats_its_program(tmp_path):
+    # four greens: coarser bins keep the table small (3^4 x 4 x 5 states). Measured (20 h,
+    # seeds 1001-1003): 41.3 / 44.9 / 46.9 s against the program's 72.1 / 69.8 / 48.5 s
     pairs = _beats_the_program(tmp_path, four_arm_protected_left(tmp_path / "net"),
-                               hours=4.0, seeds=EVALUATION_SEEDS[:3])
+                               hours=20.0, seeds=EVALUATION_SEEDS[:3],
+                               config="[qlearning]\ncount_edges = [0, 3, 10]\n")
     assert all(q < f for q, f in pairs), pairs
 
 
@@ -132,3 +166,40 @@ def test_a_stopped_net_training_resumes_exactly(tmp_path, capsys):
     capsys.readouterr()
     assert main([*train, str(tmp_path / "cut"), "--blocks", "24", "--resume"]) == 2
     assert "the run's last episode ran 4 of its 8 blocks" in capsys.readouterr().err
+
+
+def test_a_policys_table_is_followed_in_its_schema_and_schema_2_still_loads(tmp_path):
+    t = t_junction(tmp_path / "t")
+    out = tmp_path / "a"
+    assert main(["train", "--net", str(t.net), "--routes", str(t.routes), "--blocks", "40",
+                 "--out", str(out)]) == 0
+    policy = json.loads((out / "policy.json").read_text())
+    assert policy["schema_version"] == 3 and policy["qlearning"]["held_cap"] == HELD_CAP
+    bins, greens = range(6), range(2)  # the default count_edges, the T-junction's greens
+    setup = setup_of(scenario("50av"), t.net, t.routes)
+
+    def decided(q_rows, version):
+        path = tmp_path / f"v{version}.json"
+        path.write_text(json.dumps({**policy, "schema_version": version,
+                                    "signals": [{**policy["signals"][0], "q": q_rows}]}))
+        run = tmp_path / f"r{version}"
+        simulate_net(setup, "qlearning", 1001, 300.0, run, overwrite=True, policy=path)
+        return set(pd.read_csv(run / "blocks.csv")["decided"])
+
+    # schema 3: hold in every state; the initial pending (0, 1) ends on green 1 (ties
+    # would advance: 0, 1, 0, ...)
+    hold = [[[*b, g, h], -1.0, 0.0] for b in itertools.product(bins, bins) for g in greens
+            for h in range(HELD_CAP + 1)]
+    assert decided(hold, 3) == {1}
+    # schema 2: a green per action, the pending greens in the state; green 1 everywhere
+    green1 = [[[*b, *p], -1.0, 0.0] for b in itertools.product(bins, bins)
+              for p in itertools.product(greens, greens)]
+    assert decided(green1, 2) == {1}
+    # a run of 2 blocks and more is no pending green
+    with pytest.raises(ConfigError, match=r"q\[2\]=.*: must be \[state, 2 Q-values\] with a "
+                       r"state of 2 bins in \[0, 5\] and one in \[0, 1\], one in \[0, 1\]"):
+        decided(hold, 2)
+    hold[0][0][-1] = HELD_CAP + 1
+    with pytest.raises(ConfigError, match=r"q\[0\]=.*: must be \[state, 2 Q-values\] with a "
+                       r"state of 2 bins in \[0, 5\] and one in \[0, 1\], one in \[0, 4\]"):
+        decided(hold, 3)

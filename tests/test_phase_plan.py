@@ -63,3 +63,16 @@ def test_bad_decisions_and_transitions_longer_than_a_block_are_config_errors(tmp
     with pytest.raises(ConfigError, match=r"a transition phase of 3 s .* whole positive "
                        r"number of steps of 0.7 s"):
         PhaseSchedule(BUILTIN, 0.7, 30, 2)
+
+
+@pytest.mark.parametrize("d_a", [0, 1, 2])
+def test_the_latest_green_and_its_run_follow_the_decisions(d_a):
+    plan = PhaseSchedule(BUILTIN, 0.1, 150, d_a)
+    # the initial pending alternate (0, 1, ...): a run of one; with d_a = 0 nothing yet
+    assert (plan.last, plan.held) == ((None, 0) if d_a == 0 else ((d_a - 1) % 2, 1))
+    runs = []
+    for g in (1, 1, 1, 0, 1, 1):
+        plan.commit(g)
+        runs.append((plan.last, plan.held))
+    first = 1 + (d_a > 0 and (d_a - 1) % 2 == 1)  # the pending 1 continues the run
+    assert runs == [(1, first), (1, first + 1), (1, first + 2), (0, 1), (1, 1), (1, 2)]

@@ -51,10 +51,12 @@ def save_checkpoint(out: Path, config: dict, progress: Progress,
 
 
 def load_checkpoint(out: Path, config: dict, agents: dict[str, QLearningAgent],
-                    n_bins: int, shapes: dict[str, tuple[int, int]]) -> Progress:
+                    n_bins: int, shapes: dict[str, tuple[int, int, tuple[int, ...]]]
+                    ) -> Progress:
     """The last checkpoint of ``out`` restored into ``agents`` (their tables, steps and
     generators), after checking it: made with ``config`` (the budget aside), one entry per
-    signal (``shapes``: its state's count entries and its greens), every count consistent.
+    signal (``shapes``: its state's count entries, its actions and the bounds of the
+    state's integers after them), every count consistent.
     A one-line ConfigError otherwise."""
     files = sorted((out / "checkpoints").glob("block*.json"))
     if not files:
@@ -83,9 +85,9 @@ def load_checkpoint(out: Path, config: dict, agents: dict[str, QLearningAgent],
         tl, agent = s["tl_id"], agents[s["tl_id"]]
         if type(s.get("steps")) is not int or s["steps"] != done:
             raise ConfigError(f"{where}: signal {tl!r}: steps must be {done}, the blocks done")
-        lanes, greens = shapes[tl]
+        lanes, n_actions, tail = shapes[tl]
         agent.table = QTable.from_json(s.get("q"), f"{where}: signal {tl!r}", n_bins,
-                                       agent.delay_blocks, lanes, greens)
+                                       agent.delay_blocks, lanes, n_actions, tail)
         agent.steps = done
         agent.rng = generator_from_state(s.get("rng"), f"{where}: signal {tl!r}: rng")
     return Progress(done, episode, list(seeds))

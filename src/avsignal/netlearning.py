@@ -1,18 +1,27 @@
 """The paper's tabular agent on a user's net: one independent learner per signal.
 
-Each signal learns delayed-action Q-learning (Section III) on its own information state,
-with one action per green phase of its program. The paper's state is the binned count of
-each lane's control zone and the d_a pending decisions (four lanes, two actions). On a
-user's junction that table grows as bins^lanes (6^8 = 1.7 M states for the four-arm test
-net, mostly unvisited after hours of training, and an unvisited state's greedy tie holds
-the first green). So the state here is per green phase (choice, policy schema 2): the
-binned count (``qlearning.count_edges``) of the vehicles in the control zones of the
-lanes that green serves (a lane with a link green in it), then the pending greens; the
-paper's pairs are the case of one green per pair. Schema-1 policies (per lane) still load.
+Each signal learns delayed-action Q-learning (Section III) on its own information state.
+The paper's state is the binned count of each lane's control zone and the d_a pending
+decisions (four lanes, two actions). On a user's junction that table grows as bins^lanes x
+greens^d_a (6^8 x 4^2 states for the four-arm test net, mostly unvisited after hours, and
+an unvisited state's greedy tie held one green until the lanes jammed). Choices here
+(policy schema 3), each measured on the four-arm net (README, Bring your own net):
 
-The learners share the simulation and nothing else (independent learners, as sumo-rl's
-and RESCO's IQL): each gets its own reward from its own lanes, ``reward.kind`` of the
-scenario: ``paper``, the drop of its CZ count over the block (Eq. 12 on its lanes), or
+- The action is a move through the program's greens: ``advance`` (0) to the green after
+  the latest one decided (block k + d_a - 1's, in the program's order) or ``hold`` (1) it
+  for block k + d_a. With two greens that is the paper's choice of a pair; with more no
+  green can starve, and an unvisited state's tie (the first action) advances, so an
+  untrained table runs the greens in turn, one block each.
+- The state is, per green phase, the binned count (``qlearning.count_edges``) of the
+  vehicles in the control zones of the lanes it serves (a lane with a link green in it),
+  then the latest green decided and how many blocks in a row it runs, capped at
+  :data:`HELD_CAP`: the pending decisions as far as a move needs them, and how long the
+  green has run, which the pending alone do not tell past d_a blocks.
+
+Schema-2 (per green phase, a green as the action) and schema-1 (per lane) policies still
+load. The learners share the simulation and nothing else (independent learners, as
+sumo-rl's and RESCO's IQL): each gets its own reward from its own lanes, ``reward.kind`` of
+the scenario: ``paper``, the drop of its CZ count over the block (Eq. 12 on its lanes), or
 ``count``, minus its CZ count at the block's end. Episodes of ``training.episode_blocks``
 run on seeds drawn from the training seed (``avsignal.env.episode_seed``). The policy is
 JSON (schema ``avsignal.net-policy``): per signal its table, with the net's and routes'
@@ -32,7 +41,15 @@ import numpy as np
 import pandas as pd
 
 import avsignal
-from avsignal.config import EVALUATION_SEEDS, ConfigError, Reward, Scenario, check_seed, plain
+from avsignal.config import (
+    EVALUATION_SEEDS,
+    ConfigError,
+    Reward,
+    Scenario,
+    check_seed,
+    plain,
+    short,
+)
 from avsignal.controllers.qlearning import (
     MAX_POLICY_BYTES,
     QLearningAgent,
@@ -62,8 +79,14 @@ from avsignal.netspec import SignalSpec, read_signals
 from avsignal.sumo import sumo_version
 
 NET_POLICY_SCHEMA = "avsignal.net-policy"
-NET_POLICY_VERSION = 2
-NET_POLICY_VERSIONS = (1, 2)  # 1: the state per incoming lane; 2: per green phase
+NET_POLICY_VERSION = 3
+# 1: the state per incoming lane; 2: per green phase; 3: per green phase, moves as actions
+NET_POLICY_VERSIONS = (1, 2, 3)
+ADVANCE, HOLD = 0, 1  # the learner's actions (schema 3), in its table's order
+# [blocks] the run of the latest green is told apart up to 4 blocks (60 s at 15 s blocks:
+# past netconvert's 42 s default green, and 4 bins more per state)
+HELD_CAP = 4
+STATE_KIND = "per green phase, latest green and its run; actions advance / hold"
 
 
 def served_lanes(spec: SignalSpec) -> tuple[tuple[int, ...], ...]:
@@ -83,11 +106,36 @@ def net_state(counts, pending, edges: tuple[int, ...],
     return bin_counts(counts, edges) + tuple(int(p) for p in pending)
 
 
+def _latest(obs: SignalObservation, n_greens: int) -> int:
+    """The green a move starts from: the latest decided (none yet: the last in program
+    order, so that advancing starts the program's first)."""
+    return n_greens - 1 if obs.last is None else obs.last
+
+
+def move_state(obs: SignalObservation, edges: tuple[int, ...],
+               served: tuple[tuple[int, ...], ...]) -> State:
+    """I_k of one signal (schema 3): per green phase the binned count of the lanes it
+    serves, then the latest green decided and its run in blocks (capped at HELD_CAP)."""
+    counts = [sum(obs.counts[i] for i in lanes) for lanes in served]
+    return bin_counts(counts, edges) + (_latest(obs, len(served)), min(obs.held, HELD_CAP))
+
+
+def green_of_move(obs: SignalObservation, move: int, n_greens: int) -> int:
+    """The green for block k + d_a that ``move`` (ADVANCE or HOLD) gives."""
+    latest = _latest(obs, n_greens)
+    return latest if move == HOLD else (latest + 1) % n_greens
+
+
+def move_tail(n_greens: int) -> tuple[int, ...]:
+    """The bounds of a schema-3 state's integers after its bins (QTable.from_json)."""
+    return (n_greens, HELD_CAP + 1)
+
+
 def _net_sha256(setup: NetSetup) -> str:
     return file_sha256(setup.net, "net", "a readable SUMO net")
 
 
-LOG_COLUMNS = ["block", "signal", "action", "reward", "epsilon", "td_error"]
+LOG_COLUMNS = ["block", "signal", "action", "green", "reward", "epsilon", "td_error"]
 
 
 def _log_text(rows: list[dict[str, Any]], header: bool) -> str:
@@ -103,7 +151,7 @@ def _run_config(setup: NetSetup, sc: Scenario, seed: int) -> dict:
             "routes_sha256": file_sha256(setup.routes, "routes", "a readable routes file"),
             "setup": {k: v for k, v in plain(asdict(setup)).items() if k not in ("net", "routes")},
             "qlearning": plain(asdict(sc.qlearning)), "reward": sc.reward.kind.value,
-            "episode_blocks": sc.training.episode_blocks, "state": "per green phase"}
+            "episode_blocks": sc.training.episode_blocks, "state": STATE_KIND}
 
 
 def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int | None = None,
@@ -129,8 +177,9 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
     signals = read_signals(setup.net)
     rngs = np.random.SeedSequence(seed).spawn(len(signals))
     agents = {s.tl_id: QLearningAgent(sc.qlearning, setup.delay_blocks,
-                                      np.random.default_rng(r), n_actions=len(s.greens))
+                                      np.random.default_rng(r), n_actions=2)
               for s, r in zip(signals, rngs)}
+    n_greens = {s.tl_id: len(s.greens) for s in signals}
     served = {s.tl_id: served_lanes(s) for s in signals}
     edges = sc.qlearning.count_edges
     # every episode's seed checked before anything is written
@@ -145,7 +194,8 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
                           "(a checkpoint is an episode's end; with 0 the run is one episode)")
     prepare_run_dir(out, resume, overwrite)
     if resume:
-        shapes = {s.tl_id: (len(served[s.tl_id]), len(s.greens)) for s in signals}
+        shapes = {s.tl_id: (len(served[s.tl_id]), 2, move_tail(len(s.greens)))
+                  for s in signals}
         progress = load_checkpoint(out, config, agents, len(edges), shapes)
         if progress.done > total:
             raise ConfigError(f"training.blocks={total}: must be >= the {progress.done} "
@@ -170,17 +220,18 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
             rows: list[dict[str, Any]] = []
             try:
                 obs = loop.reset()
-                states = {tl: net_state(o.counts, o.pending, edges, served[tl])
-                          for tl, o in obs.items()}
+                states = {tl: move_state(o, edges, served[tl]) for tl, o in obs.items()}
                 for k in range(n):
-                    actions = {tl: agents[tl].act(states[tl]) for tl in agents}
-                    nxt = loop.step_block(actions)
+                    moves = {tl: agents[tl].act(states[tl]) for tl in agents}
+                    greens = {tl: green_of_move(obs[tl], m, n_greens[tl])
+                              for tl, m in moves.items()}
+                    nxt = loop.step_block(greens)
                     for tl, agent in agents.items():
                         r = net_reward(sc.reward.kind, obs[tl], nxt[tl])
-                        s2 = net_state(nxt[tl].counts, nxt[tl].pending, edges, served[tl])
-                        td = agent.learn(states[tl], actions[tl], r, s2)
+                        s2 = move_state(nxt[tl], edges, served[tl])
+                        td = agent.learn(states[tl], moves[tl], r, s2)
                         rows.append({"block": progress.done + k, "signal": tl,
-                                     "action": actions[tl], "reward": r,
+                                     "action": moves[tl], "green": greens[tl], "reward": r,
                                      "epsilon": agent.epsilon, "td_error": td})
                         states[tl] = s2
                     obs = nxt
@@ -200,7 +251,8 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
         "net": {"file": Path(setup.net).name, "sha256": config["net_sha256"]},
         "routes": {"file": Path(setup.routes).name, "sha256": config["routes_sha256"]},
         "setup": config["setup"],
-        "qlearning": {"state": "per green phase", "count_edges": list(edges),
+        "qlearning": {"state": STATE_KIND, "actions": ["advance", "hold"],
+                      "held_cap": HELD_CAP, "count_edges": list(edges),
                       "alpha": sc.qlearning.alpha,
                       "gamma": sc.qlearning.gamma},
         "reward": sc.reward.kind.value, "training": training,
@@ -215,7 +267,23 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
 
 @dataclass
 class NetQLearning:
-    """A trained signal's greedy policy (ties: the first green)."""
+    """A trained signal's greedy policy (schema 3): the move of the highest Q-value (ties:
+    advance), as the green it gives."""
+
+    table: QTable
+    edges: tuple[int, ...]
+    served: tuple[tuple[int, ...], ...]  # per green its lanes
+    name: str = "qlearning"
+
+    def decide(self, obs: SignalObservation) -> int:
+        move = self.table.greedy(move_state(obs, self.edges, self.served))
+        return green_of_move(obs, move, len(self.served))
+
+
+@dataclass
+class NetQLearningGreens:
+    """A schema-1 or 2 policy: a green per action, the highest Q-value's (ties: the
+    first green)."""
 
     table: QTable
     edges: tuple[int, ...]
@@ -227,7 +295,8 @@ class NetQLearning:
 
 
 def load_net_policy(path: Path, setup: NetSetup, signals: tuple[SignalSpec, ...],
-                    seed: int | None = None) -> dict[str, NetQLearning]:
+                    seed: int | None = None
+                    ) -> dict[str, NetQLearning | NetQLearningGreens]:
     """Each signal's controller from a net policy trained on this very net (same file,
     lanes and greens) with the same timing and control zone; ``seed``, the run's, must
     not be one its training episodes ran on. Else a one-line ConfigError."""
@@ -244,14 +313,24 @@ def load_net_policy(path: Path, setup: NetSetup, signals: tuple[SignalSpec, ...]
     edges = tuple((data.get("qlearning") or {}).get("count_edges") or ())
     if not edges or any(type(e) is not int for e in edges):
         raise ConfigError(f"{where}: qlearning.count_edges={list(edges)}: must be integers")
+    cap = (data.get("qlearning") or {}).get("held_cap")
+    if version >= 3 and cap != HELD_CAP:
+        raise ConfigError(f"{where}: qlearning.held_cap={short(cap)}: must be {HELD_CAP}, "
+                          "this version's cap on a green's run")
     stored = stored_signals(data, signals, where)
-    out = {}
+    out: dict[str, NetQLearning | NetQLearningGreens] = {}
     for spec in signals:
         s = stored[spec.tl_id]
-        served = served_lanes(spec) if version >= 2 else None
-        table = QTable.from_json(s.get("q"), f"{where}: signal {spec.tl_id!r}", len(edges),
-                                 setup.delay_blocks,
-                                 len(spec.incoming) if served is None else len(served),
-                                 len(spec.greens))
-        out[spec.tl_id] = NetQLearning(table, edges, served)
+        at, n = f"{where}: signal {spec.tl_id!r}", len(spec.greens)
+        if version >= 3:
+            served = served_lanes(spec)
+            table = QTable.from_json(s.get("q"), at, len(edges), setup.delay_blocks,
+                                     len(served), 2, tail=move_tail(n))
+            out[spec.tl_id] = NetQLearning(table, edges, served)
+            continue
+        old = served_lanes(spec) if version == 2 else None
+        table = QTable.from_json(s.get("q"), at, len(edges), setup.delay_blocks,
+                                 len(spec.incoming) if old is None else len(old), n,
+                                 tail=(n,) * setup.delay_blocks)
+        out[spec.tl_id] = NetQLearningGreens(table, edges, old)
     return out

@@ -99,6 +99,8 @@ class SignalObservation:
     outgoing: tuple[int, ...]  # [veh] per outgoing lane of its links (NetSignal.outgoing)
     pending: tuple[int, ...]  # greens decided for blocks k .. k + d_a - 1
     previous: int | None  # the green of the block before (None at block 0)
+    last: int | None  # the green of block k + d_a - 1, the latest decided (None: none yet)
+    held: int  # [blocks] how many in a row, up to k + d_a - 1, run ``last``
 
 
 def check_net_reward(kind: RewardKind) -> None:
@@ -290,7 +292,8 @@ class NetLoop:
             outgoing, _ = sim.lane_counts(s.outgoing)
             sched = self.schedules[spec.tl_id]
             out[spec.tl_id] = SignalObservation(spec.tl_id, block, now, counts,
-                                                tuple(outgoing), sched.pending, sched.previous)
+                                                tuple(outgoing), sched.pending, sched.previous,
+                                                sched.last, sched.held)
         return out
 
     def step_block(self, decisions: Mapping[str, int] | None) -> dict[str, SignalObservation]:

@@ -61,6 +61,11 @@ class PhaseSchedule:
                               f"{spec.tl_id!r}, each 0..{n - 1}")
         self._queue: deque[int] = deque(initial_pending)
         self._prev: int | None = None
+        # the last green decided (or initially pending) and its run of blocks in a row
+        self._last: int | None = None
+        self._held = 0
+        for g in initial_pending:
+            self._note(g)
         self._next_index = 0
         self._transitions: dict[tuple[int, int], tuple[Phase, ...]] = {}
         for a in range(n):
@@ -94,6 +99,21 @@ class PhaseSchedule:
         """The green applied in the last committed block (None before block 0)."""
         return self._prev
 
+    def _note(self, green: int) -> None:
+        self._held = self._held + 1 if green == self._last else 1
+        self._last = green
+
+    @property
+    def last(self) -> int | None:
+        """The green of the latest block decided, k + d_a - 1 (with d_a = 0 the previous
+        block's; None before any)."""
+        return self._last
+
+    @property
+    def held(self) -> int:
+        """How many blocks in a row, up to block k + d_a - 1, run ``last`` (0 before any)."""
+        return self._held
+
     def commit(self, decision: int) -> PhaseBlock:
         """Record the decision for block k + d_a taken at block k; return block k."""
         n = len(self.spec.greens)
@@ -101,6 +121,7 @@ class PhaseSchedule:
             raise ConfigError(f"decision={short(decision)}: must be a green phase index of "
                               f"signal {self.spec.tl_id!r}, 0..{n - 1}")
         prev = self._prev
+        self._note(decision)
         self._queue.append(decision)
         applied = self._queue.popleft()
         block = PhaseBlock(self._next_index, decision, applied,

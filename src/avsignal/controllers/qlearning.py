@@ -78,29 +78,35 @@ class QTable:
 
     @classmethod
     def from_json(cls, rows: Any, where: str, n_bins: int, delay_blocks: int,
-                  n_lanes: int = N_ARMS, n_actions: int = len(ACTIONS)) -> QTable:
+                  n_lanes: int = N_ARMS, n_actions: int = len(ACTIONS),
+                  tail: tuple[int, ...] | None = None) -> QTable:
         """A table from its JSON rows [state, q(13), q(24)] (a user's signal: a Q-value
-        per green phase), checked strictly: a state is ``n_lanes`` bin indices in
-        [0, n_bins) and ``delay_blocks`` actions in [0, n_actions), all integers (no float
-        is truncated); a Q-value is a finite number with |q| <= MAX_Q; no state twice."""
-        head = "[state, q(13), q(24)]" if n_actions == len(ACTIONS) else \
+        per action), checked strictly: a state is ``n_lanes`` bin indices in [0, n_bins)
+        and then ``delay_blocks`` actions in [0, n_actions) (``tail``: one integer in
+        [0, b) per bound b), all integers (no float is truncated); a Q-value is a finite
+        number with |q| <= MAX_Q; no state twice."""
+        head = "[state, q(13), q(24)]" if n_actions == len(ACTIONS) and tail is None else \
             f"[state, {n_actions} Q-values]"
         if not isinstance(rows, list):
             raise ConfigError(f"{where}: q={short(rows)}: must be a list of {head} rows")
         values: dict[State, np.ndarray] = {}
-        width = n_lanes + delay_blocks
+        if tail is None:
+            tail = (n_actions,) * delay_blocks
+            acts = "0 / 1" if n_actions == 2 else f"in [0, {n_actions - 1}]"
+            rest = f"{delay_blocks} actions {acts}"
+        else:
+            rest = ", ".join(f"one in [0, {b - 1}]" for b in tail)
+        width = n_lanes + len(tail)
         for i, row in enumerate(rows):
             ok = (isinstance(row, list) and len(row) == 1 + n_actions
                   and isinstance(row[0], list) and len(row[0]) == width
                   and all(type(x) is int for x in row[0])
                   and all(0 <= b < n_bins for b in row[0][:n_lanes])
-                  and all(0 <= a < n_actions for a in row[0][n_lanes:]))
+                  and all(0 <= a < b for a, b in zip(row[0][n_lanes:], tail)))
             if not ok:
-                acts = "0 / 1" if n_actions == 2 else f"in [0, {n_actions - 1}]"
                 raise ConfigError(
                     f"{where}: q[{i}]={short(row)}: must be {head} with a state "
-                    f"of {n_lanes} bins in [0, {n_bins - 1}] and {delay_blocks} actions {acts} "
-                    "(integers)")
+                    f"of {n_lanes} bins in [0, {n_bins - 1}] and {rest} (integers)")
             q = row[1:]
             if not all(type(x) in (int, float) and math.isfinite(x) and abs(x) <= MAX_Q
                        for x in q):
