@@ -75,9 +75,10 @@ def _beats_the_program(tmp_path, built, hours: float, seeds=EVALUATION_SEEDS[:2]
 
 
 def test_a_training_on_the_t_junction_beats_its_program_on_held_out_seeds(tmp_path):
-    # measured (4 h, 30 min runs, seeds 1001-1003; the state per green phase): 65.7 /
-    # 70.6 / 58.2 s against 125.7 / 125.8 / 117.7 s for the net's 42 s greens (the state
-    # per lane, policy schema 1: 63.3 / 36.9 / 61.9 s; 2 h was too short for it)
+    # measured (4 h, 30 min runs, seeds 1001-1003; policy schema 3): 45.2 / 49.1 / 54.1 s
+    # against 125.7 / 125.8 / 117.7 s for the net's 42 s greens; the untrained table (its
+    # ties advance: greens of one block in turn) 73.3 / 51.3 / 53.0 s; schema 2 (a green as
+    # the action) 65.7 / 70.6 / 58.2 s
     pairs = _beats_the_program(tmp_path, t_junction(tmp_path / "net"), hours=4.0)
     assert all(q < f for q, f in pairs), pairs
 
@@ -94,7 +95,9 @@ def test_a_training_on_the_corridor_beats_its_programs(tmp_path):
 @pytest.mark.slow
 def test_a_training_on_the_four_arm_net_beats_its_program(tmp_path):
     # four greens: coarser bins keep the table small (3^4 x 4 x 5 states). Measured (20 h,
-    # seeds 1001-1003): 41.3 / 44.9 / 46.9 s against the program's 72.1 / 69.8 / 48.5 s
+    # seeds 1001-1003): 41.3 / 44.9 / 46.9 s against the program's 72.1 / 69.8 / 48.5 s.
+    # Thin on 1003, and not the untrained table's 30.9 / 29.9 / 29.0 s (README); training
+    # seed 2 loses 1003 (61.3 s), seed 3 wins it by 0.2 s
     pairs = _beats_the_program(tmp_path, four_arm_protected_left(tmp_path / "net"),
                                hours=20.0, seeds=EVALUATION_SEEDS[:3],
                                config="[qlearning]\ncount_edges = [0, 3, 10]\n")
