@@ -224,9 +224,10 @@ def test_training_refuses_the_tabular_agent_and_unfit_settings(nets, tmp_path):
     setup = setup_of(sc, t.net, t.routes)
     with pytest.raises(ConfigError, match="training.agent='qlearning': must be dqn or ppo"):
         train_net_deep(setup, sc, 1, tmp_path / "x", blocks=4)
-    dqn = scenario_from_dict({"training": {"agent": "dqn"}, "reward": {"kind": "waiting"}},
+    dqn = scenario_from_dict({"training": {"agent": "dqn"}, "reward": {"kind": "queue"}},
                              base=sc)
-    with pytest.raises(ConfigError, match="reward.kind='waiting': must be paper or count"):
+    with pytest.raises(ConfigError, match="reward.kind='queue': must be one of paper, count, "
+                       "waiting"):
         train_net_deep(setup, dqn, 1, tmp_path / "x", blocks=4)
     held = scenario_from_dict({"training": {"agent": "dqn"}}, base=sc)
     with pytest.raises(ConfigError, match="would run on evaluation seed 1001"):

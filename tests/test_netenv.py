@@ -51,8 +51,9 @@ def test_one_agent_per_signal_and_episodes_are_reproducible(net):
 
 
 def test_a_bad_action_or_reward_is_a_config_error(net):
-    with pytest.raises(ConfigError, match="reward.kind='waiting': must be paper or count"):
-        _env(net, reward=RewardKind.WAITING)
+    with pytest.raises(ConfigError, match="reward.kind='pressure': must be one of paper, "
+                       "count, waiting on a user's net"):
+        _env(net, reward=RewardKind.PRESSURE)
     env = _env(net, episode_blocks=2)
     try:
         env.reset(seed=3)

@@ -27,7 +27,8 @@ from nets import corridor, four_arm_protected_left, t_junction
 
 
 def _obs(counts, pending, last, held, previous=None):
-    return SignalObservation("C", 3, 45.0, counts, (), pending, previous, last, held)
+    return SignalObservation("C", 3, 45.0, counts, (), pending, previous, last, held, 0,
+                             None)
 
 
 def test_the_schema_2_state_bins_each_lane_and_keeps_the_pending_greens():

@@ -5,7 +5,8 @@ The multi-agent counterpart of :class:`avsignal.env.AVSignalEnv`, stepping the v
 information state as a ``MultiDiscrete``: the vehicles in each incoming lane's control
 zone (0 .. the most that fit in it, 5 m a vehicle), then its d_a pending greens; its
 action is ``Discrete(number of its green phases)``, the green of block k + d_a; its reward
-is its own lanes' (``reward.kind`` paper or count, :func:`avsignal.netlearning.net_reward`).
+is its own lanes' (``reward.kind`` paper, count or waiting,
+:func:`avsignal.netloop.net_reward`).
 An episode lasts ``episode_blocks`` blocks from an empty net and is truncated there for
 every agent at once; episode e of a run seeded s runs SUMO on ``episode_seed(s, e)``.
 """
@@ -87,7 +88,8 @@ class NetParallelEnv(ParallelEnv):
         run_seed = episode_seed(self.base_seed, self._episode)
         block = self.setup.step * self.setup.block_steps
         self.loop = NetLoop(self.setup, self.specs, run_seed, self.episode_blocks * block,
-                            self._work / f"episode{self._episode}")
+                            self._work / f"episode{self._episode}",
+                            waiting=self.reward_kind is RewardKind.WAITING)
         self._obs = self.loop.reset()
         self.agents = list(self.possible_agents)
         return self._encode(self._obs), {tl: {"seed": run_seed} for tl in self.agents}

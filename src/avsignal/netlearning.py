@@ -21,8 +21,9 @@ an unvisited state's greedy tie held one green until the lanes jammed). Choices 
 Schema-2 (per green phase, a green as the action) and schema-1 (per lane) policies still
 load. The learners share the simulation and nothing else (independent learners, as
 sumo-rl's and RESCO's IQL): each gets its own reward from its own lanes, ``reward.kind`` of
-the scenario: ``paper``, the drop of its CZ count over the block (Eq. 12 on its lanes), or
-``count``, minus its CZ count at the block's end. Episodes of ``training.episode_blocks``
+the scenario (:func:`avsignal.netloop.net_reward`): ``paper``, the drop of its CZ count
+over the block (Eq. 12 on its lanes); ``count``, minus its CZ count and insertion backlog
+at the block's end; ``waiting``, the drop of its CZ vehicles' accumulated waiting. Episodes of ``training.episode_blocks``
 run on seeds drawn from the training seed (``avsignal.env.episode_seed``). The policy is
 JSON (schema ``avsignal.net-policy``): per signal its table, with the net's and routes'
 sha256.
@@ -45,6 +46,7 @@ from avsignal.config import (
     EVALUATION_SEEDS,
     ConfigError,
     Reward,
+    RewardKind,
     Scenario,
     check_seed,
     plain,
@@ -216,7 +218,8 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
             n = min(per_episode, total - progress.done)
             ep_seed = episode_seeds[progress.episode]
             loop = NetLoop(setup, signals, ep_seed, n * setup.step * setup.block_steps,
-                           Path(work) / f"episode{progress.episode}")
+                           Path(work) / f"episode{progress.episode}",
+                           waiting=sc.reward.kind is RewardKind.WAITING)
             rows: list[dict[str, Any]] = []
             try:
                 obs = loop.reset()

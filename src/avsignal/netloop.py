@@ -101,24 +101,39 @@ class SignalObservation:
     previous: int | None  # the green of the block before (None at block 0)
     last: int | None  # the green of block k + d_a - 1, the latest decided (None: none yet)
     held: int  # [blocks] how many in a row, up to k + d_a - 1, run ``last``
+    backlog: int  # [veh] due to depart on its incoming edges, not inserted yet
+    # [s] SUMO's accumulated waiting of the vehicles in its CZs (None: not measured, the
+    # loop's ``waiting`` off)
+    cz_waiting: float | None
+
+
+NET_REWARDS = (RewardKind.PAPER, RewardKind.COUNT, RewardKind.WAITING)
 
 
 def check_net_reward(kind: RewardKind) -> None:
-    """A ConfigError unless ``kind`` is a reward a user's net can give (paper, count)."""
-    if kind not in (RewardKind.PAPER, RewardKind.COUNT):
-        raise ConfigError(f"reward.kind={kind.value!r}: must be paper or count on a user's "
-                          "net")
+    """A ConfigError unless ``kind`` is a reward a user's net can give (NET_REWARDS)."""
+    if kind not in NET_REWARDS:
+        raise ConfigError(f"reward.kind={kind.value!r}: must be one of "
+                          f"{', '.join(k.value for k in NET_REWARDS)} on a user's net")
 
 
 def net_reward(kind: RewardKind, before: SignalObservation, after: SignalObservation) -> float:
     """One signal's reward of the block just run, from its own lanes: ``paper``, the drop
-    of its CZ count (Eq. 12 on its lanes); ``count``, minus its CZ count at the block's end
-    (without the insertion backlog the built-in net's ``count`` adds)."""
+    of its CZ count (Eq. 12 on its lanes); ``count``, minus its CZ count and the insertion
+    backlog of its incoming edges at the block's end (as the built-in net's ``count``: the
+    CZ count alone saturates at the lanes' jam while the queue grows behind); ``waiting``,
+    sumo-rl's diff-waiting-time, the drop of its CZ vehicles' accumulated waiting [s] (a
+    vehicle that crosses takes its waiting with it, so serving the long-waiting pays)."""
     if kind is RewardKind.PAPER:
         return float(sum(before.counts) - sum(after.counts))
     if kind is RewardKind.COUNT:
-        return -float(sum(after.counts))
-    raise ConfigError(f"reward.kind={kind.value!r}: must be paper or count on a user's net")
+        return -float(sum(after.counts) + after.backlog)
+    if kind is RewardKind.WAITING:
+        assert before.cz_waiting is not None and after.cz_waiting is not None, \
+            "the loop measures the CZ waiting (NetLoop waiting=True)"
+        return before.cz_waiting - after.cz_waiting
+    check_net_reward(kind)
+    raise AssertionError(kind)
 
 
 @dataclass(frozen=True)
@@ -128,11 +143,14 @@ class NetSignal:
     spec: SignalSpec
     zones: tuple[float, ...]  # [m] per incoming lane: counted within this of the line
     outgoing: tuple[str, ...]  # its links' outgoing lanes, first appearance
+    edges: tuple[str, ...]  # the edges of its incoming lanes, first appearance
 
     @classmethod
     def of(cls, spec: SignalSpec, control_zone: float) -> NetSignal:
+        # SUMO names a lane <edge id>_<index>
         return cls(spec, control_zone_lengths(spec, control_zone),
-                   tuple(dict.fromkeys(link.to_lane for link in spec.links)))
+                   tuple(dict.fromkeys(link.to_lane for link in spec.links)),
+                   tuple(dict.fromkeys(lane.rsplit("_", 1)[0] for lane in spec.incoming)))
 
 
 @dataclass(frozen=True)
@@ -217,11 +235,14 @@ class NetLoop:
 
     def __init__(self, setup: NetSetup, signals: tuple[SignalSpec, ...], seed: int,
                  duration: float, work_dir: Path, program: SumoProgram | None = None,
-                 gui: bool = False, sumo_extra: tuple[str, ...] = ()) -> None:
+                 gui: bool = False, sumo_extra: tuple[str, ...] = (),
+                 waiting: bool = False) -> None:
         """``program``: SUMO runs it on every signal and no decision is committed (its
         ``xml``, one ``<tlLogic>`` per signal, is loaded as an additional file; empty,
         :data:`NET_PROGRAMS`: the net's own). ``gui``: sumo-gui, with ``sumo_extra``
-        options (the replay's view)."""
+        options (the replay's view). ``waiting``: each observation has its CZs'
+        accumulated waiting (SUMO's memory of it set to the run's duration), for
+        ``reward.kind = waiting``."""
         self.setup = setup
         self.signals = tuple(NetSignal.of(s, setup.control_zone) for s in signals)
         self.seed = seed
@@ -230,7 +251,7 @@ class NetLoop:
         self.work_dir = Path(work_dir)
         check_sumo_dir(self.work_dir.resolve(), "work_dir")
         self.program = program
-        self.gui, self.sumo_extra = gui, tuple(sumo_extra)
+        self.gui, self.sumo_extra, self.waiting = gui, tuple(sumo_extra), waiting
         self.sim: Sumo | None = None
 
     def reset(self) -> dict[str, SignalObservation]:
@@ -249,6 +270,8 @@ class NetLoop:
             n_max=su.n_max, tripinfo=self.tripinfo_path.resolve(),
             additional=tuple(p.resolve() for p in own), gui=self.gui,
             extra=("--statistic-output", str(self.statistics_path.resolve()),
+                   *(("--waiting-time-memory", repr(float(self.duration)))
+                     if self.waiting else ()),
                    *self.sumo_extra))
         self.schedules = {s.spec.tl_id: PhaseSchedule(s.spec, su.step, su.block_steps,
                                                       su.delay_blocks, yellow=su.yellow)
@@ -293,8 +316,17 @@ class NetLoop:
             sched = self.schedules[spec.tl_id]
             out[spec.tl_id] = SignalObservation(spec.tl_id, block, now, counts,
                                                 tuple(outgoing), sched.pending, sched.previous,
-                                                sched.last, sched.held)
+                                                sched.last, sched.held,
+                                                sum(sim.pending_on(s.edges)),
+                                                self._cz_waiting(s))
         return out
+
+    def _cz_waiting(self, s: NetSignal) -> float | None:
+        if not self.waiting:
+            return None
+        assert self.sim is not None, "reset() first"
+        starts = [length - zone for length, zone in zip(s.spec.lane_lengths, s.zones)]
+        return float(sum(self.sim.waiting_within(s.spec.incoming, starts)))
 
     def step_block(self, decisions: Mapping[str, int] | None) -> dict[str, SignalObservation]:
         """Commit each signal's decision for block k + d_a, run block k, observe k + 1

@@ -358,6 +358,21 @@ class Sumo:
         return ([lane.getLastStepVehicleNumber(ln) for ln in lanes],
                 [lane.getLastStepHaltingNumber(ln) for ln in lanes])
 
+    def pending_on(self, edges: Sequence[str]) -> list[int]:
+        """Per edge, the vehicles due to depart on it that SUMO has not inserted yet (the
+        insertion backlog: the edge's start is full)."""
+        pending = self._api.edge.getPendingVehicles
+        return [len(pending(e)) for e in edges]
+
+    def waiting_within(self, lanes: Sequence[str], starts: Sequence[float]) -> list[float]:
+        """[s] per lane, the sum of SUMO's accumulated waiting time (see
+        :meth:`accumulated_waiting`) over the vehicles on it at or past ``starts`` [m]
+        along it. Two getters per vehicle: for block boundaries, not every step."""
+        veh, ids = self._api.vehicle, self._lane_ids
+        wait, pos = veh.getAccumulatedWaitingTime, self._pos
+        return [float(sum(wait(v) for v in ids(ln) if pos(v) >= x0))
+                for ln, x0 in zip(lanes, starts)]
+
     def lane_positions(self, lanes: Sequence[str]) -> list[list[float]]:
         """[m] per lane, the positions along it of the vehicles on it after the last step
         (back to front). One getter per vehicle: for block boundaries, not every step."""
