@@ -54,8 +54,8 @@ def test_the_state_bins_each_greens_lanes_and_tells_the_latest_green_and_its_run
 def _beats_the_program(tmp_path, built, hours: float, seeds=EVALUATION_SEEDS[:2],
                        duration: float = 1800.0, config: str = ""
                        ) -> list[tuple[float, float]]:
-    """Train ``hours`` with the paper's reward (``config``: a TOML's text), then (learned,
-    program) total delays."""
+    """Train ``hours`` (``config``: a TOML's text; default: the paper's reward), then
+    (learned, program) total delays."""
     sc = scenario_from_dict(tomllib.loads(config), base=scenario("50av"))
     setup = setup_of(sc, built.net, built.routes)
     out = tmp_path / "train"
@@ -86,8 +86,9 @@ def test_a_training_on_the_t_junction_beats_its_program_on_held_out_seeds(tmp_pa
 
 @pytest.mark.slow
 def test_a_training_on_the_corridor_beats_its_programs(tmp_path):
-    # passes with the state per green phase (4 h, seeds 1001-1003; per lane, schema 1, it
-    # did not: 592 / 599 / 588 s against the programs' 608 / 707 / 528 s)
+    # measured (4 h, seeds 1001-1003; schema 3): 459.7 / 447.5 / 412.1 s against the
+    # programs' 608.5 / 707.2 / 528.1 s; the untrained tables 702.8 / 552.7 / 545.6 s (per
+    # lane, schema 1, it did not beat them: 592 / 599 / 588 s)
     pairs = _beats_the_program(tmp_path, corridor(tmp_path / "net"), hours=4.0,
                                seeds=EVALUATION_SEEDS[:3])
     assert all(q < f for q, f in pairs), pairs
@@ -95,13 +96,16 @@ def test_a_training_on_the_corridor_beats_its_programs(tmp_path):
 
 @pytest.mark.slow
 def test_a_training_on_the_four_arm_net_beats_its_program(tmp_path):
-    # four greens: coarser bins keep the table small (3^4 x 4 x 5 states). Measured (20 h,
-    # seeds 1001-1003): 41.3 / 44.9 / 46.9 s against the program's 72.1 / 69.8 / 48.5 s.
-    # Thin on 1003, and not the untrained table's 30.9 / 29.9 / 29.0 s (README); training
-    # seed 2 loses 1003 (61.3 s), seed 3 wins it by 0.2 s
+    # four greens: coarser bins keep the table small (3^4 x 4 x 5 states), and sumo-rl's
+    # diff-waiting-time prices the starved left turns. Measured (20 h, seeds 1001-1003):
+    # 35.0 / 36.1 / 33.4 s against the program's 72.1 / 69.8 / 48.5 s (training seeds 2,
+    # 3: 39.9 / 43.4 / 39.8, 39.1 / 34.3 / 36.2 s); the paper's reward 41.3 / 44.9 / 46.9
+    # s, and training seed 2 lost 1003 (61.3 s). None beats the untrained table's rotation,
+    # 30.9 / 29.9 / 29.0 s (README, Bring your own net)
     pairs = _beats_the_program(tmp_path, four_arm_protected_left(tmp_path / "net"),
                                hours=20.0, seeds=EVALUATION_SEEDS[:3],
-                               config="[qlearning]\ncount_edges = [0, 3, 10]\n")
+                               config="[qlearning]\ncount_edges = [0, 3, 10]\n"
+                               "[reward]\nkind = \"waiting\"\n")
     assert all(q < f for q, f in pairs), pairs
 
 
