@@ -381,6 +381,13 @@ def test_a_sweep_runs_on_a_users_net_and_reuses_what_is_complete(ray_local, tmp_
     stamps = _stamps(out)
     r2 = run_sweep(load_sweep(_file(tmp_path, NET, "mynet")), out, progress=False, log=None)
     assert (r2["ran"], r2["reused"], r2["rows"]) == (0, 8, 6) and _stamps(out) == stamps
+    # a policy of an older learner (schema 2) still loads, but is not this sweep's training
+    policy = sorted(out.rglob("policy.json"))[0]
+    older = json.loads(policy.read_text())
+    policy.write_text(json.dumps({**older, "schema_version": 2}))
+    r3 = run_sweep(load_sweep(_file(tmp_path, NET, "mynet")), out, progress=False, log=None)
+    assert r3["ran"] >= 1 and r3["failed"] == 0, r3
+    assert json.loads(policy.read_text())["schema_version"] == 3
     report = _sweeps_report()  # the report reads a net sweep's table as any other
     assert report.main(["--root", str(tmp_path)]) == 0
     md = (tmp_path / "REPORT.md").read_text()

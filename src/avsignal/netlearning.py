@@ -23,10 +23,10 @@ load. The learners share the simulation and nothing else (independent learners, 
 sumo-rl's and RESCO's IQL): each gets its own reward from its own lanes, ``reward.kind`` of
 the scenario (:func:`avsignal.netloop.net_reward`): ``paper``, the drop of its CZ count
 over the block (Eq. 12 on its lanes); ``count``, minus its CZ count and insertion backlog
-at the block's end; ``waiting``, the drop of its CZ vehicles' accumulated waiting. Episodes of ``training.episode_blocks``
-run on seeds drawn from the training seed (``avsignal.env.episode_seed``). The policy is
-JSON (schema ``avsignal.net-policy``): per signal its table, with the net's and routes'
-sha256.
+at the block's end; ``waiting``, the drop of its CZ vehicles' accumulated waiting.
+Episodes of ``training.episode_blocks`` run on seeds drawn from the training seed
+(``avsignal.env.episode_seed``). The policy is JSON (schema ``avsignal.net-policy``): per
+signal its table, with the net's and routes' sha256.
 """
 
 from __future__ import annotations
@@ -153,7 +153,8 @@ def _run_config(setup: NetSetup, sc: Scenario, seed: int) -> dict:
             "routes_sha256": file_sha256(setup.routes, "routes", "a readable routes file"),
             "setup": {k: v for k, v in plain(asdict(setup)).items() if k not in ("net", "routes")},
             "qlearning": plain(asdict(sc.qlearning)), "reward": sc.reward.kind.value,
-            "episode_blocks": sc.training.episode_blocks, "state": STATE_KIND}
+            "episode_blocks": sc.training.episode_blocks, "state": STATE_KIND,
+            "held_cap": HELD_CAP}
 
 
 def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int | None = None,

@@ -79,9 +79,29 @@ class NetWorld:
         return (data.get("setup") == self._setup_dict(sc)
                 and data.get("reward") == sc.reward.kind.value
                 and (data.get("agent") == sc.training.agent.value if deep
-                     else data.get("schema") == "avsignal.net-policy")
+                     else self._same_tabular(data, sc))
                 and training.get("seed") == seed
                 and training.get("blocks") == sc.training.blocks)
+
+    @staticmethod
+    def _same_tabular(data: dict, sc: Scenario) -> bool:
+        """A tabular net policy of this version's learner (schema, state and its cap) and
+        of ``sc``'s bins, alpha and gamma: an older one still loads, but is not this
+        sweep's training."""
+        from avsignal.netlearning import (
+            HELD_CAP,
+            NET_POLICY_SCHEMA,
+            NET_POLICY_VERSION,
+            STATE_KIND,
+        )
+
+        q, mine = data.get("qlearning"), sc.qlearning
+        return (data.get("schema") == NET_POLICY_SCHEMA
+                and data.get("schema_version") == NET_POLICY_VERSION
+                and isinstance(q, dict) and q.get("state") == STATE_KIND
+                and q.get("held_cap") == HELD_CAP
+                and q.get("count_edges") == list(mine.count_edges)
+                and q.get("alpha") == mine.alpha and q.get("gamma") == mine.gamma)
 
     def train(self, sc: Scenario, seed: int, out: Path) -> bool:
         """Train unless a complete training is there; True if it ran."""
