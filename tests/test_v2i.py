@@ -265,7 +265,7 @@ def test_an_ideal_channel_in_the_loop_changes_nothing(tmp_path, planning):
     res = run(ControlLoop(sc, 1001, 300.0, tmp_path / "default"), ctrl)
     loop = ControlLoop(sc, 1001, 300.0, tmp_path / "channel")
     loop.reset()
-    loop.v2i = loop.fleet.v2i = Channel(0.0, 0)
+    loop.avs.use_channel(Channel(0.0, 0))
     drive_to_end(loop, make_controller("fixed", sc))
     ideal = loop.result("fixed")
     a, b = metrics.vehicles_frame(res), metrics.vehicles_frame(ideal)

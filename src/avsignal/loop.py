@@ -6,7 +6,6 @@ gymnasium environment drive the very same code. Time is an integer step count.
 
 from __future__ import annotations
 
-import math
 import shutil
 import time
 from collections.abc import Callable, Sequence
@@ -17,7 +16,8 @@ import numpy as np
 
 from avsignal import demand as demand_mod
 from avsignal import frame as frame_mod
-from avsignal import network, predict
+from avsignal import network
+from avsignal.avdriver import AVDriver
 from avsignal.config import (
     AVMode,
     Integration,
@@ -29,17 +29,12 @@ from avsignal.config import (
     run_blocks,
 )
 from avsignal.files import atomic_write, check_sumo_dir
-from avsignal.fleet import AVReading, Fleet
-from avsignal.follow import FollowPlanner
-from avsignal.paper_driver import AmberRule, PaperIDM, crossing_in_box
-from avsignal.planner import Planner
-from avsignal.predict import Discharge
+from avsignal.fleet import Fleet
+from avsignal.paper_driver import PaperWorld
 from avsignal.protocol import ARMS, AnyController, Observation, SumoProgram
-from avsignal.queue_fleet import QueueFleet
 from avsignal.recorder import Recorder
 from avsignal.records import BlockRecord, RunResult
 from avsignal.signal import (
-    Block,
     Phase,
     SignalSchedule,
     block_states,
@@ -47,13 +42,10 @@ from avsignal.signal import (
 )
 from avsignal.sumo import (
     COMMANDED_SPEED_MODE,
-    DEFAULT_SPEED_MODE,
-    PLANNED_SPEED_MODE,
     Snapshot,
     Sumo,
     SumoRun,
 )
-from avsignal.v2i import Channel
 
 
 def rng_streams(seed: int) -> dict[str, np.random.Generator]:
@@ -175,15 +167,11 @@ class ControlLoop:
         self.recorder = Recorder(self.arrivals, t.step, d, sc.demand.n_max,
                                  sc.geometry.free_flow_to_box_exit, t.amber_steps)
         self.vehicles = self.recorder.vehicles
-        self._paper = PaperIDM.from_driver(d, sc.geometry.v_max) if d.paper else None
-        self._amber = AmberRule(d.d_follow)
-        self.box_yields = 0  # vehicle-steps held at the line by a crossing vehicle in the box
-        self.fleet = self._make_fleet()
-        self.v2i = None  # lossy or late V2I (avsignal.v2i); None: ideal, as before it existed
-        if self.fleet is not None and (sc.avs.v2i_loss > 0 or sc.avs.v2i_latency > 0):
-            self.v2i = self.fleet.v2i = Channel(
-                sc.avs.v2i_loss, round(sc.avs.v2i_latency / t.step), rngs["v2i"])
-        self._av_speed = {a.vehicle: a.speed for a in self.arrivals if a.vtype == "av"}
+        self.paper = (PaperWorld(d, sc.geometry.v_max, t.step,
+                                 protect_planned=sc.avs.planning is Planning.ALL)
+                      if d.paper else None)
+        # the planning AVs; their V2I is lossy or late (avsignal.v2i) with a channel only
+        self.avs = AVDriver.of(sc, self.arrivals, self.program is not None, rngs["v2i"])
         self.schedule = SignalSchedule(t)
         self.blocks: list[BlockRecord] = []
         self._wall0 = time.perf_counter()
@@ -197,141 +185,19 @@ class ControlLoop:
         self._lanes = frame_mod.LaneMap.from_net(self.net)
         self._frames = frame_mod.Frames(self._lanes, sc.driver.length)
         self._frame = self._frames.build(Snapshot.empty())
-        self._plan_moded: set[str] = set()  # AVs in PLANNED_SPEED_MODE
-        self._running_avs: set[str] = set()
         self._obs = self._observe(0)
         return self._obs
 
-    def _make_fleet(self) -> Fleet | None:
-        sc = self.scenario
-        if (sc.avs.mode is not AVMode.PLANNER or self.program is not None
-                or not any(a.vtype == "av" for a in self.arrivals)):
-            return None
-        planner = Planner.from_scenario(sc)
-        common: dict[str, Any] = dict(d_follow=sc.avs.d_follow, v_max=sc.geometry.v_max,
-                      control_zone=sc.geometry.control_zone,
-                      late_tolerance=sc.avs.late_tolerance, guard_decel=sc.driver.decel,
-                      # the paper: v = v_max at once past the line
-                      regain_accel=math.inf if sc.jump_after_line else sc.avs.regain_accel)
-        if sc.avs.planning is Planning.LEADERS:
-            return Fleet(planner, **common)
-        return QueueFleet(
-            planner, **common,
-            follow=FollowPlanner(planner, sc.avs.follow_time_gap, sc.avs.follow_standstill,
-                                 sc.avs.follow_stop_offset),
-            discharge=Discharge.from_driver(sc.driver, sc.geometry.v_max),
-            length=sc.driver.length, replan_band=sc.avs.replan_band)
+    @property
+    def fleet(self) -> Fleet | None:
+        """The planning AVs' fleet (None: nothing plans)."""
+        return None if self.avs is None else self.avs.fleet
 
-    def _av_readings(self, vids: list[str]) -> list[AVReading]:
-        """Plain readings of AVs for the fleet (position from the CZ entry), from the frame
-        of the last step."""
-        f = self._frame
-        if not vids:
-            return []
-        row = f.index
-        arm, x, speed, gap = f.arm.tolist(), f.x.tolist(), f.speed.tolist(), f.gap.tolist()
-        make = AVReading._make
-        return [make((vid, arm[i], x[i], speed[i], gap[i]))
-                for vid in vids if (i := row.get(vid)) is not None]
-
-    def _broadcast(self, block: Block, t_k: float) -> None:
-        """Block k's decision for block k + d_a, heard by the AVs that may plan."""
-        fleet, sim = self.fleet, self.sim
-        assert fleet is not None and sim is not None, "called with a fleet, after reset()"
-        readings = self._av_readings(fleet.listening)
-        start, phases = self._light_plan
-        lights = predict.lights(start, [(ph.steps, ph.state) for ph in phases],
-                                self.scenario.timing.step, ARMS)
-        if self.v2i is None:
-            fleet.broadcast(t_k, block.decided.lanes, block.decided_amber, readings,
-                            lights=lights)
-            return
-        self.v2i.send(sim.steps, t_k, block.decided.lanes, block.decided_amber, lights)
-        self._deliver()
-
-    def _deliver(self) -> None:
-        """Lossy or late V2I: the broadcasts arriving now, each heard by the AVs on the
-        network that the channel's draws pick (every one with v2i_loss = 0)."""
-        v2i, sim, fleet = self.v2i, self.sim, self.fleet
-        assert v2i is not None and sim is not None, "called with V2I on, after reset()"
-        assert fleet is not None, "reset() turns V2I on with a fleet only"
-        now = sim.steps
-        for msg in v2i.arrivals(now):
-            heard = v2i.deliver(self._running_avs)
-            fleet.broadcast(
-                msg.t_sent, msg.green_lanes, msg.amber,
-                self._av_readings(fleet.listening), lights=msg.lights,
-                t_now=self.time if msg.sent_step != now else None,
-                heard=heard if v2i.loss > 0 else None)
-
-    def _light_at(self, lane: int, t: float) -> str:
-        """The committed plan's state for ``lane`` at time ``t`` [s]; red past its end."""
-        start, phases = self._light_plan
-        dt = self.scenario.timing.step
-        for ph in phases:
-            start += ph.steps * dt
-            if t < start:
-                return ph.state[lane - 1]
-        return "r"
-
-    def _fleet_commands(self, t_next: float) -> dict[str, float]:
-        """The fleet's speeds for the coming step (-1: an AV it hands back)."""
-        fleet = self.fleet
-        assert fleet is not None, "called with a fleet only"
-        readings = {r.vehicle: r for r in self._av_readings(fleet.driven)}
-        return fleet.speeds(t_next, readings, self._light_at, self.scenario.timing.step)
-
-    def _apply_fleet(self, commands: dict[str, float]) -> None:
-        """SUMO's world: a driven AV runs in PLANNED_SPEED_MODE; one the fleet lets go
-        (here or at the broadcast) is handed back to its IDM with SUMO's default mode."""
-        sim, fleet, moded = self.sim, self.fleet, self._plan_moded
-        assert sim is not None and fleet is not None, "called with a fleet, after reset()"
-        now_driven = set(fleet.driven)
-        for vid in sorted(now_driven - moded):
-            sim.set_speed_mode(vid, PLANNED_SPEED_MODE)
-        set_speed = sim.set_speed
-        for vid, v in commands.items():
-            if v >= 0.0:  # a hand-back (-1) is done below, with the speed mode
-                set_speed(vid, v)
-        for vid in sorted(moded - now_driven):
-            if vid in self._running_avs:
-                sim.set_speed(vid, -1.0)
-                sim.set_speed_mode(vid, DEFAULT_SPEED_MODE)
-        self._plan_moded = now_driven
-
-    def _command_paper(self, commands: dict[str, float], state: str) -> None:
-        """The paper's world: every vehicle's speed for the coming step, from the paper's
-        IDM (Section II-B) unless the fleet drives it (an AV on its plan)."""
-        f = self._frame
-        if not len(f):
-            return
-        light = {j: state[j - 1] for j in ARMS}
-        stop = self._amber.stop_mask(light, f.ids, f.arm, f.to_line)
-        yielding = None
-        if self.scenario.driver.box_yield and (f.zone == frame_mod.BOX).any():
-            # a crossing vehicle still in the box is a standing obstacle at the line
-            yielding = (crossing_in_box(f.arm, f.zone == frame_mod.BOX)
-                        & (f.to_line <= self.scenario.driver.d_follow) & ~stop)
-            if yielding.any():
-                stop = stop | yielding
-            else:
-                yielding = None
-        assert self._paper is not None and self.sim is not None, "paper's world, after reset()"
-        v = self._paper.speeds(f.speed, f.gap, f.v_leader, f.to_line, stop,
-                               self.scenario.timing.step)
-        if yielding is not None:
-            self.box_yields += int(yielding.sum())
-        if commands:
-            protect = self.scenario.avs.planning is Planning.ALL
-            row = f.index
-            for vid, cmd in commands.items():
-                if cmd >= 0.0 and vid in row:
-                    i = row[vid]
-                    # a planned AV yields to a crossing vehicle in the box as well; with
-                    # every AV planning the paper's IDM is its safe speed (SUMO's is off)
-                    v[i] = (min(cmd, v[i]) if protect or (yielding is not None
-                                                          and yielding[i]) else cmd)
-        self.sim.set_speeds(f.ids, v.tolist())
+    @property
+    def box_yields(self) -> int:
+        """The paper's world: vehicle-steps held at the line by a crossing vehicle in the
+        box (0 in SUMO's)."""
+        return 0 if self.paper is None else self.paper.box_yields
 
     @property
     def block(self) -> int:
@@ -385,9 +251,8 @@ class ControlLoop:
             # red there (never reached, it is reinstalled each block), so that SUMO's GLOSA,
             # which reads the program cyclically, never counts on a green not decided.
             sim.install_program(self.net.tl_id, (*phases, Phase(t.block_steps, state_string())))
-            self._light_plan = (obs.time, phases)
-            if self.fleet is not None:
-                self._broadcast(block, obs.time)
+            if self.avs is not None:
+                self.avs.broadcast(sim, block, obs.time, phases, self._frame)
             expected: Sequence[str | None] = block_states(block, prev, t)
             decided, applied = int(block.decided), int(block.applied)
         else:
@@ -412,6 +277,24 @@ class ControlLoop:
         self._obs = nxt
         return self._obs
 
+    def _command(self, state: str | None) -> None:
+        """The speeds of the coming step: the fleet's (a late broadcast arriving now heard
+        first) and, in the paper's world (``state``: the light now), every vehicle's."""
+        avs, paper, sim = self.avs, self.paper, self.sim
+        assert sim is not None, "step_block() checked it"
+        commands: dict[str, float] = {}
+        if avs is not None:
+            if avs.v2i is not None:
+                avs.deliver(sim, self._frame)
+            commands = avs.commands((sim.steps + 1) * self.scenario.timing.step, self._frame)
+        if paper is not None:
+            assert state is not None, "the paper's world reads the light"
+            v = paper.speeds(self._frame, state, commands)
+            if v is not None:
+                sim.set_speeds(self._frame.ids, v.tolist())
+        elif avs is not None:
+            avs.apply(sim, commands)
+
     def _run_steps(self, expected: Sequence[str | None]) -> tuple:
         """Run the block's steps: drive the AVs, step SUMO, hand each step's readings to
         the recorder; the block's sums (:meth:`Recorder.end_block`)."""
@@ -419,21 +302,14 @@ class ControlLoop:
         assert sim is not None, "step_block() checked it"
         tl = self.net.tl_id
         vehicles, rec = self.vehicles, self.recorder
-        fleet, paper = self.fleet, self._paper is not None
+        avs, paper = self.avs, self.paper
         lane_ids = self._lanes.lanes
         frames = self._frames
         emissions = self.outputs  # fuel and CO2 past the line (training needs none)
         state = None  # the light as the last step left it (the block's program is new)
-        v2i = self.v2i
         rec.begin_block()
         for i in range(len(expected)):
-            if v2i is not None:
-                self._deliver()  # a late broadcast arriving at this step
-            commands = self._fleet_commands((sim.steps + 1) * dt) if fleet is not None else {}
-            if paper:
-                self._command_paper(commands, state if state is not None else sim.tls_state(tl))
-            elif fleet is not None:
-                self._apply_fleet(commands)
+            self._command(state if state is not None or paper is None else sim.tls_state(tl))
             sim.step()
             step = sim.steps
             # SUMO labels a step's events with its time before the clock advances
@@ -443,35 +319,17 @@ class ControlLoop:
             if self.on_step is not None:
                 self.on_step(sim, state)
             departed = sim.departed()
-            if paper:
+            if paper is not None:
                 for vid in departed:
                     sim.set_speed_mode(vid, COMMANDED_SPEED_MODE)
             arrived = sim.arrived()
-            if fleet is not None:
-                for vid in departed:
-                    if vid in self._av_speed:
-                        self._enter(vid, vehicles[vid].lane)
-                for vid in arrived:
-                    fleet.leave(vid)
-                    self._running_avs.discard(vid)
             f = self._frame = frames.build(sim.snapshot(lane_ids))
-            if fleet is not None:
-                fleet.see(f)
+            if avs is not None:
+                avs.stepped(departed, arrived, vehicles, f)
             rec.step(step, now, state, expected[i], departed, arrived, f, sim.collisions())
             if emissions:
                 rec.tally.add_emissions(*sim.emission_rates(rec.tally.past_line))
         return rec.end_block()
-
-    def _enter(self, vid: str, lane: int) -> None:
-        """An AV inserted this step joins the fleet (at speed, far from any leader)."""
-        self._running_avs.add(vid)
-        reading = AVReading(vid, lane, 0.0, self._av_speed[vid], math.inf)
-        v2i, fleet = self.v2i, self.fleet
-        assert fleet is not None, "called with a fleet only"
-        if v2i is not None and v2i.loss > 0 and fleet.HEARS_ON_ENTRY:
-            fleet.enter(reading, heard=v2i.hears_last(vid))
-        else:
-            fleet.enter(reading)
 
     # --- end ------------------------------------------------------------------------------
     def close(self) -> None:

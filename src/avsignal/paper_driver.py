@@ -1,8 +1,9 @@
 """The paper's human driver (Section II-B), vectorised over the vehicles of one step.
 
 Pure numpy, no SUMO: the loop reads every vehicle's speed, its bumper gap to the vehicle
-ahead and its distance to the stop line, calls :meth:`PaperIDM.speeds`, and commands the
-result in SUMO (speed mode 0, so SUMO's own car-following never intervenes).
+ahead and its distance to the stop line, calls :meth:`PaperWorld.speeds` (the IDM of
+:class:`PaperIDM`, the amber and box rules, the fleet's commands), and commands the result
+in SUMO (speed mode 0, so SUMO's own car-following never intervenes).
 
 The model (Eqs. 1, 3 and 4 of the paper):
 
@@ -38,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from avsignal.config import DeltaV, Driver
+from avsignal.frame import BOX, Frame
 
 
 @dataclass(frozen=True)
@@ -156,3 +158,50 @@ class AmberRule:
                 stop[[i for i in mine.tolist() if vehicles[i] not in go]] = True
         self._last = (vehicles, given, stop.copy())
         return stop
+
+
+class PaperWorld:
+    """The paper's world for one run: every vehicle's speed for the coming step from the
+    paper's IDM (Section II-B), unless the fleet drives it (an AV on its plan). Fed the
+    loop's frame of the last step; it counts the vehicle-steps the box rule held."""
+
+    def __init__(self, driver: Driver, v_max: float, step: float,
+                 protect_planned: bool) -> None:
+        """``protect_planned``: a planned AV's speed is capped by the paper's IDM (every
+        AV planning, where SUMO's safe speed is off); else only a box yield caps it."""
+        self.driver, self.step, self.protect_planned = driver, step, protect_planned
+        self._idm = PaperIDM.from_driver(driver, v_max)
+        self._amber = AmberRule(driver.d_follow)
+        self.box_yields = 0  # vehicle-steps held at the line by a crossing vehicle in the box
+
+    def speeds(self, frame: Frame, state: str, commands: dict[str, float]
+               ) -> np.ndarray | None:
+        """Per vehicle of ``frame`` its speed [m/s] for the coming step under the light
+        ``state`` (a character per arm, arm j at j - 1); None for an empty frame."""
+        f = frame
+        if not len(f):
+            return None
+        light = {j: state[j - 1] for j in range(1, len(state) + 1)}
+        stop = self._amber.stop_mask(light, f.ids, f.arm, f.to_line)
+        yielding = None
+        if self.driver.box_yield and (f.zone == BOX).any():
+            # a crossing vehicle still in the box is a standing obstacle at the line
+            yielding = (crossing_in_box(f.arm, f.zone == BOX)
+                        & (f.to_line <= self.driver.d_follow) & ~stop)
+            if yielding.any():
+                stop = stop | yielding
+            else:
+                yielding = None
+        v = self._idm.speeds(f.speed, f.gap, f.v_leader, f.to_line, stop, self.step)
+        if yielding is not None:
+            self.box_yields += int(yielding.sum())
+        if commands:
+            row = f.index
+            for vid, cmd in commands.items():
+                if cmd >= 0.0 and vid in row:
+                    i = row[vid]
+                    # a planned AV yields to a crossing vehicle in the box as well; with
+                    # every AV planning the paper's IDM is its safe speed (SUMO's is off)
+                    v[i] = (min(cmd, v[i]) if self.protect_planned or (
+                        yielding is not None and yielding[i]) else cmd)
+        return v
