@@ -6,21 +6,16 @@ gymnasium environment drive the very same code. Time is an integer step count.
 
 from __future__ import annotations
 
-import shutil
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from avsignal import demand as demand_mod
 from avsignal import frame as frame_mod
-from avsignal import network
 from avsignal.avdriver import AVDriver
 from avsignal.config import (
-    AVMode,
-    Integration,
     Pair,
     Planning,
     RewardKind,
@@ -28,8 +23,9 @@ from avsignal.config import (
     check_seed,
     run_blocks,
 )
-from avsignal.files import atomic_write, check_sumo_dir
+from avsignal.files import check_sumo_dir
 from avsignal.fleet import Fleet
+from avsignal.inputs import stage_inputs
 from avsignal.paper_driver import PaperWorld
 from avsignal.protocol import ARMS, AnyController, Observation, SumoProgram
 from avsignal.recorder import Recorder
@@ -44,7 +40,6 @@ from avsignal.sumo import (
     COMMANDED_SPEED_MODE,
     Snapshot,
     Sumo,
-    SumoRun,
 )
 
 
@@ -113,56 +108,14 @@ class ControlLoop:
         """Build the inputs, start SUMO on an empty intersection, observe block 0."""
         self.close()
         sc, t = self.scenario, self.scenario.timing
-        self.work_dir.mkdir(parents=True, exist_ok=True)
-        net_path = network.net_for(sc.geometry, self.work_dir)
-        if self.outputs and net_path.parent.resolve() != self.work_dir.resolve():
-            # the committed net: a copy makes the run directory self-contained
-            shutil.copyfile(net_path, self.work_dir / net_path.name)
-            net_path = self.work_dir / net_path.name
-        self.net = network.read_net(net_path)
         rngs = rng_streams(self.seed)
-        self.arrivals = (self._scripted_arrivals if self._scripted_arrivals is not None
-                         else demand_mod.generate(sc.demand, t, self.duration, rngs["demand"]))
-        self.routes_path = self.work_dir / "routes.rou.xml"
-        demand_mod.write_routes(
-            self.routes_path, self.arrivals, sc.driver, sc.geometry,
-            demand_mod.glosa_params(sc.avs) if sc.avs.mode is AVMode.GLOSA else None)
-        self.tls_path = self.work_dir / "tls_states.xml"
-        additional = self.work_dir / "tls_output.add.xml"
-        atomic_write(
-            additional,
-            "<additional>\n"
-            f'    <timedEvent type="SaveTLSSwitchStates" source="{self.net.tl_id}" '
-            # relative: SUMO resolves it from the additional file's folder
-            f'dest="{self.tls_path.name}"/>\n'
-            "</additional>\n")
-        self.tripinfo_path: Path | None = self.work_dir / "tripinfo.xml"
-        own: tuple[Path, ...] = ()
-        if self.program is not None:
-            own = (self.work_dir / "program.add.xml",)
-            atomic_write(own[0], f"<additional>\n{self.program.xml}</additional>\n")
-        statistics = self.work_dir / "statistics.xml"
-        outputs: dict[str, Any] = dict(tripinfo=self.tripinfo_path.resolve(),
-                       additional=(additional.resolve(), *(p.resolve() for p in own)),
-                       extra=("--statistic-output", str(statistics.resolve())))
-        if not self.outputs:
-            outputs = dict(tripinfo=None, additional=tuple(p.resolve() for p in own), extra=())
-            self.tripinfo_path = None
-        paper = sc.driver.paper
-        # the waiting reward reads SUMO's accumulated waiting time, whose memory (default
-        # 100 s) then spans the whole run (it changes no vehicle's motion: measured)
+        inputs = stage_inputs(sc, self.seed, self.duration, self.work_dir, rngs["demand"],
+                              arrivals=self._scripted_arrivals, program=self.program,
+                              outputs=self.outputs, gui=self.gui, sumo_extra=self.sumo_extra)
+        self.net, self.arrivals, self.sumo_run = inputs.net, inputs.arrivals, inputs.sumo_run
+        self.routes_path, self.tls_path = inputs.routes, inputs.tls_states
+        self.tripinfo_path = inputs.tripinfo
         self._waiting = sc.reward.kind is RewardKind.WAITING
-        memory = ("--waiting-time-memory", repr(float(self.duration))) if self._waiting else ()
-        self.sumo_run = SumoRun(
-            net=net_path.resolve(), routes=self.routes_path.resolve(), step=t.step,
-            seed=self.seed, n_max=sc.demand.n_max, tripinfo=outputs["tripinfo"],
-            insertion_checks=sc.driver.insertion_checks,
-            ballistic=sc.driver.integration is Integration.BALLISTIC,
-            # the paper's drivers queue closer than s0 (the eps term rests at
-            # sqrt(s0^2 - eps^2) = 1.2 m): only a physical overlap is a collision there
-            collision_mingap_factor=0.0 if paper else None,
-            additional=outputs["additional"], gui=self.gui,
-            extra=(*outputs["extra"], *memory, *self.sumo_extra))
         d = sc.driver
         self.recorder = Recorder(self.arrivals, t.step, d, sc.demand.n_max,
                                  sc.geometry.free_flow_to_box_exit, t.amber_steps)
