@@ -115,11 +115,11 @@ def test_the_controllers_vector_is_the_vec_envs_and_a_missing_green_is_the_first
             int(dehomogenize_actions(Discrete(greens), a)) for a in range(4)]
 
 
-def _train(nets, which: str, out: Path, *extra: str) -> int:
+def _train(nets, which: str, out: Path, *extra: str, config: Path | None = None) -> int:
     built = nets[which]
     net, routes = (built.net, built.routes) if hasattr(built, "net") else built
-    return main(["train", "--config", str(nets["config"]), "--net", str(net), "--routes",
-                 str(routes), "--no-progress", "--out", str(out), *extra])
+    return main(["train", "--config", str(config or nets["config"]), "--net", str(net),
+                 "--routes", str(routes), "--no-progress", "--out", str(out), *extra])
 
 
 def test_a_tiny_dqn_trains_reproducibly_and_its_policy_drives_the_net(nets, tmp_path):
@@ -207,7 +207,7 @@ def test_what_a_policy_cannot_drive_is_a_one_line_error(nets, tmp_path, capsys):
              "--controller dqn"),
             (["train", "--config", str(nets["config"]), "--net", str(t.net), "--routes",
               str(t.routes), "--agent", "dqn", "--resume", "--out", str(tmp_path / "bad")],
-             "--resume=True: on a user's net only the tabular agent's training resumes"),
+             "has no checkpoints to resume from"),
     ):
         assert main(args) == 2, args
         err = capsys.readouterr().err
@@ -233,3 +233,99 @@ def test_training_refuses_the_tabular_agent_and_unfit_settings(nets, tmp_path):
     with pytest.raises(ConfigError, match="would run on evaluation seed 1001"):
         train_net_deep(setup, held, 1001, tmp_path / "x", blocks=4)
     assert not (tmp_path / "x").exists()
+
+
+def _digest(run: Path) -> str:
+    """The sha256 of the weights in ``run``/model.zip, checked against its policy.json's."""
+    from avsignal.deep import read_weights, weights_digest
+
+    (state,) = read_weights(run / "model.zip", "test")
+    digest = weights_digest(state)
+    assert json.loads((run / "policy.json").read_text())["weights_sha256"] == digest
+    return digest
+
+
+def _same_run(a: Path, b: Path) -> None:
+    for name in ("policy.json", "training.csv"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    assert _digest(a) == _digest(b)
+
+
+@pytest.mark.parametrize("agent", ["dqn", "ppo"])
+def test_a_stopped_deep_net_training_resumes_exactly(nets, tmp_path, agent):
+    """Two episodes, then --resume to three, or a run killed after its second episode's
+    checkpoint and resumed, give the three at once's policy.json, training.csv and
+    weights: DQN with its replay buffer and exploration, PPO between two rollouts."""
+    config = tmp_path / "every.toml"
+    every, per = (12, 12) if agent == "dqn" else (8, 8)  # PPO: a multiple of ppo_n_steps
+    config.write_text(nets["config"].read_text().replace(
+        "episode_blocks = 12", f"episode_blocks = {per}\ncheckpoint_every = {every}"))
+    args = ("--agent", agent, "--config", str(config))
+
+    def train(out: str, blocks: int, *extra: str) -> int:
+        return main(["train", "--net", str(nets["mixed"][0]), "--routes",
+                     str(nets["mixed"][1]), "--no-progress", "--out", str(tmp_path / out),
+                     "--blocks", str(blocks), *args, *extra])
+
+    assert train("whole", 3 * per) == 0
+    assert sorted(p.name for p in (tmp_path / "whole" / "checkpoints").glob("*.json")) == [
+        f"block{b:07d}.json" for b in (per, 2 * per, 3 * per)]
+    assert train("part", 2 * per) == 0
+    assert train("part", 3 * per, "--resume") == 0
+    _same_run(tmp_path / "whole", tmp_path / "part")
+    # killed after the second episode's checkpoint: its last files never written
+    killed = tmp_path / "killed"
+    shutil.copytree(tmp_path / "whole", killed)
+    for p in [*(killed / "checkpoints").glob(f"block{3 * per:07d}.*"),
+              killed / "policy.json", killed / "model.zip"]:
+        p.unlink()
+    assert train("killed", 3 * per, "--resume") == 0
+    _same_run(tmp_path / "whole", killed)
+
+
+def test_a_deep_net_resume_refuses_what_would_not_be_the_run_never_stopped(
+        nets, tmp_path, capsys):
+    t, c = nets["t"], nets["corridor"]
+    run = tmp_path / "run"
+    assert _train(nets, "t", run, "--agent", "dqn", "--blocks", "24") == 0
+    gamma = tmp_path / "gamma" / nets["config"].name  # (the file's name is the scenario's)
+    gamma.parent.mkdir()
+    gamma.write_text(nets["config"].read_text().replace("[deep]\n", "[deep]\ngamma = 0.5\n"))
+    before = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
+    resume = ("--agent", "dqn", "--resume")
+    on_c = ["train", "--config", str(nets["config"]), "--net", str(c.net), "--routes",
+            str(c.routes), "--no-progress", "--out", str(run), *resume, "--blocks", "36"]
+    for args, message in (
+            ((*resume, "--blocks", "36", "--seed", "2"),
+             "was made with another net, configuration or seed (seed 1, not 2)"),
+            ((*resume, "--blocks", "36", "--config", str(gamma)),
+             "was made with another net, configuration or seed (deep.gamma differs)"),
+            ((*resume, "--blocks", "48", "--agent", "ppo"), "(training.agent differs)"),
+            ((*resume, "--blocks", "12"),
+             "training.blocks=12: must be >= the 24 blocks the run has done"),
+            (("--agent", "dqn", "--blocks", "36"), "holds a training run; pass --resume"),
+    ):
+        config = [] if "--config" in args else ["--config", str(nets["config"])]
+        assert main(["train", *config, "--net", str(t.net), "--routes", str(t.routes),
+                     "--no-progress", "--out", str(run), *args]) == 2, args
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, (args, err)
+    assert main(on_c) == 2
+    assert "(the net file differs)" in capsys.readouterr().err
+    assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()} == before
+    # no checkpoint to resume: refused, nothing made
+    assert _train(nets, "t", tmp_path / "none", *resume, "--blocks", "24") == 2
+    assert "has no checkpoints to resume from" in capsys.readouterr().err
+    assert not (tmp_path / "none").exists()
+    # the budget cut the last episode short (30 of 12-block episodes: the third ran 6)
+    assert _train(nets, "t", tmp_path / "cut", "--agent", "dqn", "--blocks", "30") == 0
+    capsys.readouterr()
+    assert _train(nets, "t", tmp_path / "cut", *resume, "--blocks", "36") == 2
+    assert "the run's last episode ran 6 of its 12 blocks" in capsys.readouterr().err
+    # DQN explored over its 12 blocks (< deep.dqn_exploration_blocks = 20): a run never
+    # stopped at 24 would explore over 20
+    assert _train(nets, "t", tmp_path / "short", "--agent", "dqn", "--blocks", "12") == 0
+    capsys.readouterr()
+    assert _train(nets, "t", tmp_path / "short", *resume, "--blocks", "24") == 2
+    assert "training.blocks=24: must be the run's 12 on --resume unless both are >= " \
+        "deep.dqn_exploration_blocks (20)" in capsys.readouterr().err

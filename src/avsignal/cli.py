@@ -256,10 +256,6 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
                     raise ConfigError(f"{flag}=None: must be given with --net and --routes")
             if args.agent is not None:
                 sc = scenario_from_dict({"training": {"agent": args.agent}}, base=sc)
-            if args.resume and sc.training.agent is not Agent.QLEARNING:
-                raise ConfigError("--resume=True: on a user's net only the tabular agent's "
-                                  "training resumes (leave it out; --overwrite replaces a "
-                                  "run)")
             if sc.training.agent is Agent.QLEARNING:
                 from avsignal.netlearning import train_net
 
@@ -277,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
                     print(PAPER_REWARD_WARNING, file=sys.stderr)
                 s = train_net_deep(_net_setup(args, sc), sc, args.seed, Path(args.out),
                                    blocks=args.blocks, overwrite=args.overwrite,
-                                   progress=not args.no_progress)
+                                   progress=not args.no_progress, resume=args.resume)
                 print(f"wrote {args.out}: one {s['agent']} network for "
                       f"{len(s['signals'])} signals, "
                       f"{s['training']['simulated_hours']:g} simulated hours "

@@ -49,7 +49,7 @@ from avsignal.deep import (
 )
 from avsignal.deep import save_model as save_zip
 from avsignal.env import AVSignalEnv, episode_seed
-from avsignal.files import atomic_write, prepare_run_dir, read_json
+from avsignal.files import atomic_write, newest_checkpoint, prepare_run_dir
 from avsignal.metrics import write_json
 from avsignal.sumo import sumo_version
 from avsignal.training import (
@@ -126,12 +126,21 @@ def _flush(run: _Run) -> None:
 
 
 def _checkpoint(run: _Run, model) -> None:
-    """training.csv so far, then the checkpoint's zip, NPZ and (last: it marks the
-    checkpoint complete) JSON."""
+    """training.csv so far, then the checkpoint (:func:`save_state`)."""
+    _flush(run)
+    save_state(model, run.out / "checkpoints" / f"block{run.st.block:07d}", {
+        "schema": DEEP_CHECKPOINT_SCHEMA, "schema_version": DEEP_VERSION,
+        "scenario": run.sc.to_dict(), "seed": run.seed, "block": run.st.block,
+        "episode": run.st.episode, "cumulative_reward": run.st.cumulative_reward})
+
+
+def save_state(model, stem: Path, header: dict) -> None:
+    """Checkpoint ``stem``: the model's zip, its NPZ and (last: it marks the checkpoint
+    complete) its JSON, ``header`` then SB3's counters and the generators' states; the
+    NPZ of all but the :data:`KEEP_NPZ` newest checkpoints beside it removed. (Also the
+    net's, :mod:`avsignal.netdeep_checkpoint`.)"""
     import torch
 
-    _flush(run)
-    stem = run.out / "checkpoints" / f"block{run.st.block:07d}"
     save_zip(model, stem.with_suffix(".zip"))
     arrays = {"torch_rng": torch.get_rng_state().numpy()}
     buf = getattr(model, "replay_buffer", None)
@@ -142,9 +151,7 @@ def _checkpoint(run: _Run, model) -> None:
     legacy = np.random.get_state()
     py = random.getstate()
     data = {
-        "schema": DEEP_CHECKPOINT_SCHEMA, "schema_version": DEEP_VERSION,
-        "scenario": run.sc.to_dict(), "seed": run.seed, "block": run.st.block,
-        "episode": run.st.episode, "cumulative_reward": run.st.cumulative_reward,
+        **header,
         "sb3": {"num_timesteps": int(model.num_timesteps), "n_updates": int(model._n_updates),
                 "n_calls": int(getattr(model, "_n_calls", 0)),
                 "episode_num": int(model._episode_num),
@@ -159,7 +166,7 @@ def _checkpoint(run: _Run, model) -> None:
         old.unlink()
 
 
-def _first_difference(a, b, prefix: str = "") -> str:
+def first_difference(a, b, prefix: str = "") -> str:
     """The dotted name of the first configuration field where ``a`` and ``b`` differ."""
     import dataclasses
 
@@ -167,7 +174,7 @@ def _first_difference(a, b, prefix: str = "") -> str:
         x, y = getattr(a, f.name), getattr(b, f.name)
         if x != y:
             if dataclasses.is_dataclass(x):
-                return _first_difference(x, y, f"{prefix}{f.name}.")
+                return first_difference(x, y, f"{prefix}{f.name}.")
             return f"{prefix}{f.name}"
     return prefix.rstrip(".") or "the configuration"
 
@@ -184,8 +191,9 @@ def _save_npz(path: Path, arrays: dict) -> None:
     atomic_write(path, buf.getvalue())
 
 
-def _restore(run: _Run, model, stem: Path, data: dict) -> None:
-    """The model, its optimiser, its counters and every generator as at the checkpoint."""
+def restore_state(model, stem: Path, data: dict) -> None:
+    """The model, its optimiser, its counters and every generator as at checkpoint
+    ``stem`` (:func:`save_state`; ``data``, its JSON)."""
     import torch
 
     where = f"--resume={str(stem.with_suffix('.zip'))!r}"
@@ -213,11 +221,7 @@ def _restore(run: _Run, model, stem: Path, data: dict) -> None:
 
 
 def _load_checkpoint(out: Path, sc: Scenario, seed: int) -> tuple[Path, dict]:
-    files = sorted((out / "checkpoints").glob("block*.json"))
-    if not files:
-        raise ConfigError(f"--resume: {str(out)!r} has no checkpoints to resume from")
-    where = f"--resume={str(files[-1])!r}"
-    data = read_json(files[-1], "--resume", MAX_JSON_BYTES, "a complete checkpoint")
+    newest, where, data = newest_checkpoint(out, MAX_JSON_BYTES)
     if not isinstance(data, dict) or data.get("schema") != DEEP_CHECKPOINT_SCHEMA or \
             data.get("schema_version") != DEEP_VERSION:
         raise ConfigError(f"{where}: must be an avsignal deep-agent checkpoint, version "
@@ -229,14 +233,14 @@ def _load_checkpoint(out: Path, sc: Scenario, seed: int) -> tuple[Path, dict]:
     if data.get("seed") != seed:
         why = f"seed {short(data.get('seed'))}, not {seed}"
     elif grown != sc:
-        why = f"{_first_difference(made, sc)} differs"
+        why = f"{first_difference(made, sc)} differs"
     elif type(block) is not int or not 0 < block <= sc.training.blocks:
         why = f"at block {short(block)}, beyond training.blocks={sc.training.blocks}"
     else:
         why = ""
     if why:
         raise ConfigError(f"{where}: was made with another configuration or seed ({why})")
-    return files[-1].with_suffix(""), data
+    return newest.with_suffix(""), data
 
 
 def train_deep(sc: Scenario, seed: int, out: Path, resume: bool = False,
@@ -264,7 +268,7 @@ def _train_deep(sc: Scenario, seed: int, out: Path, resume: bool, overwrite: boo
             run = _Run(sc, seed, out, st, logged_before(out, st.block), [])
             env.unwrapped.episode = st.episode - 1  # learn() resets into episode st.episode
             model = make_model(sc, env, seed=None)
-            _restore(run, model, stem, data)
+            restore_state(model, stem, data)
             run.resumed_at = st.block
         else:
             run = _Run(sc, seed, out, TrainState(), ",".join(COLUMNS) + "\n", [])

@@ -296,6 +296,17 @@ class Staging(LockedFolder):
             shutil.rmtree(backup)
 
 
+def newest_checkpoint(out: Path, max_bytes: int) -> tuple[Path, str, Any]:
+    """The newest ``checkpoints/block*.json`` of the run ``out`` (the names sort by block):
+    its path, its ``--resume=...`` label for errors and its JSON, read strictly; a
+    one-line ConfigError if there is none."""
+    files = sorted((out / "checkpoints").glob("block*.json"))
+    if not files:
+        raise ConfigError(f"--resume: {str(out)!r} has no checkpoints to resume from")
+    return (files[-1], f"--resume={str(files[-1])!r}",
+            read_json(files[-1], "--resume", max_bytes, "a complete checkpoint"))
+
+
 def _take(lock: Path) -> int | None:
     """An open descriptor holding ``lock`` if no live process holds it, else None (also
     when it cannot be opened, or without fcntl: then every lock counts as held)."""

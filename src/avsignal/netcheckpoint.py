@@ -22,7 +22,7 @@ from avsignal.controllers.qlearning import (
     QTable,
     generator_from_state,
 )
-from avsignal.files import atomic_write, read_json
+from avsignal.files import atomic_write, newest_checkpoint
 
 CHECKPOINT_SCHEMA = "avsignal.net-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -58,11 +58,7 @@ def load_checkpoint(out: Path, config: dict, agents: dict[str, QLearningAgent],
     signal (``shapes``: its state's count entries, its actions and the bounds of the
     state's integers after them), every count consistent.
     A one-line ConfigError otherwise."""
-    files = sorted((out / "checkpoints").glob("block*.json"))
-    if not files:
-        raise ConfigError(f"--resume: {str(out)!r} has no checkpoints to resume from")
-    where = f"--resume={str(files[-1])!r}"
-    data: Any = read_json(files[-1], "--resume", MAX_POLICY_BYTES, "a complete checkpoint")
+    _, where, data = newest_checkpoint(out, MAX_POLICY_BYTES)
     if not isinstance(data, dict) or data.get("schema") != CHECKPOINT_SCHEMA or \
             data.get("schema_version") != CHECKPOINT_VERSION:
         raise ConfigError(f"{where}: must be a net training checkpoint, version "

@@ -47,9 +47,9 @@ from avsignal.files import (
     PathError,
     atomic_write,
     csv_prefix,
+    newest_checkpoint,
     out_path,
     prepare_run_dir,
-    read_json,
     reason,
 )
 from avsignal.loop import rng_streams
@@ -99,11 +99,7 @@ def _int_in(value, lo: int, hi: int) -> bool:
 def _load_checkpoint(run_dir: Path, sc: Scenario, seed: int):
     """The last checkpoint, checked before anything is built from it (size, strict JSON,
     schema, configuration and seed, every count, action, Q-value and the generator)."""
-    files = sorted((run_dir / "checkpoints").glob("block*.json"))
-    if not files:
-        raise ConfigError(f"--resume: {str(run_dir)!r} has no checkpoints to resume from")
-    where = f"--resume={str(files[-1])!r}"
-    data = read_json(files[-1], "--resume", MAX_POLICY_BYTES, "a complete checkpoint")
+    _, where, data = newest_checkpoint(run_dir, MAX_POLICY_BYTES)
     if not isinstance(data, dict) or data.get("schema") != CHECKPOINT_SCHEMA or \
             type(data.get("schema_version")) is not int or \
             data["schema_version"] != CHECKPOINT_VERSION:
