@@ -105,6 +105,15 @@ def test_resume_refuses_another_seed_or_configuration(trained):
         train_deep(other, 3, out, resume=True, progress=False)
     with pytest.raises(ConfigError, match="holds a training run; pass --resume"):
         train_deep(tiny(agent), 3, out, progress=False)
+    # another budget and another field: the field is named, not the budget
+    both = replace(other, training=replace(other.training, blocks=16))
+    with pytest.raises(ConfigError, match=r"configuration or seed \(deep.gamma differs\)"):
+        train_deep(both, 3, out, resume=True, progress=False)
+    longer = replace(tiny(agent), training=replace(tiny(agent).training, blocks=16))
+    if agent == "dqn":  # its exploration spans the budget (12 blocks < the default's)
+        with pytest.raises(ConfigError, match=r"training.blocks=16: must be the run's 12 on "
+                           r"--resume unless both are >= deep.dqn_exploration_blocks"):
+            train_deep(longer, 3, out, resume=True, progress=False)
 
 
 def test_simulate_runs_the_network_and_refuses_the_other_kind(trained, tmp_path, capsys):

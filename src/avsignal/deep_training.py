@@ -233,13 +233,20 @@ def _load_checkpoint(out: Path, sc: Scenario, seed: int) -> tuple[Path, dict]:
     if data.get("seed") != seed:
         why = f"seed {short(data.get('seed'))}, not {seed}"
     elif grown != sc:
-        why = f"{first_difference(made, sc)} differs"
+        why = f"{first_difference(grown, sc)} differs"
     elif type(block) is not int or not 0 < block <= sc.training.blocks:
         why = f"at block {short(block)}, beyond training.blocks={sc.training.blocks}"
     else:
         why = ""
     if why:
         raise ConfigError(f"{where}: was made with another configuration or seed ({why})")
+    total, explore = sc.training.blocks, sc.deep.dqn_exploration_blocks
+    was = made.training.blocks
+    if sc.training.agent is Agent.DQN and was != total and min(was, total) < explore:
+        raise ConfigError(f"training.blocks={total}: must be the run's {was} on --resume "
+                          f"unless both are >= deep.dqn_exploration_blocks ({explore}): DQN "
+                          "explores over the smaller of the two, so another budget would "
+                          "not be the run never stopped")
     return newest.with_suffix(""), data
 
 
