@@ -240,14 +240,20 @@ def _load_checkpoint(out: Path, sc: Scenario, seed: int) -> tuple[Path, dict]:
         why = ""
     if why:
         raise ConfigError(f"{where}: was made with another configuration or seed ({why})")
+    check_resumed_budget(sc, made.training.blocks)
+    return newest.with_suffix(""), data
+
+
+def check_resumed_budget(sc: Scenario, was: int) -> None:
+    """A ConfigError if resuming a run of ``was`` blocks with ``sc``'s budget would not be
+    the run never stopped: DQN explores over min(deep.dqn_exploration_blocks,
+    training.blocks), so its budget may change only where both are past that."""
     total, explore = sc.training.blocks, sc.deep.dqn_exploration_blocks
-    was = made.training.blocks
     if sc.training.agent is Agent.DQN and was != total and min(was, total) < explore:
         raise ConfigError(f"training.blocks={total}: must be the run's {was} on --resume "
                           f"unless both are >= deep.dqn_exploration_blocks ({explore}): DQN "
                           "explores over the smaller of the two, so another budget would "
                           "not be the run never stopped")
-    return newest.with_suffix(""), data
 
 
 def train_deep(sc: Scenario, seed: int, out: Path, resume: bool = False,

@@ -20,8 +20,13 @@ from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
-from avsignal.config import Agent, ConfigError, Scenario, plain, short, stored_scenario
-from avsignal.deep_training import first_difference, restore_state, save_state
+from avsignal.config import ConfigError, Scenario, plain, short, stored_scenario
+from avsignal.deep_training import (
+    check_resumed_budget,
+    first_difference,
+    restore_state,
+    save_state,
+)
 from avsignal.files import file_sha256, newest_checkpoint
 from avsignal.netloop import NetSetup
 
@@ -100,13 +105,7 @@ def load_net_checkpoint(out: Path, sc: Scenario, seed: int, run: dict, signals: 
         raise ConfigError(f"--resume=True: the run's last episode ran {block % per} of its "
                           f"{per} blocks (its budget ended it), so going on would not be the "
                           "run never stopped; train again with --overwrite")
-    made = stored_scenario(data["scenario"], where).training.blocks
-    explore = sc.deep.dqn_exploration_blocks
-    if sc.training.agent is Agent.DQN and made != total and min(made, total) < explore:
-        raise ConfigError(f"training.blocks={total}: must be the run's {made} on --resume "
-                          f"unless both are >= deep.dqn_exploration_blocks ({explore}): DQN "
-                          "explores over the smaller of the two, so another budget would "
-                          "not be the run never stopped")
+    check_resumed_budget(sc, stored_scenario(data["scenario"], where).training.blocks)
     return newest.with_suffix(""), data
 
 
