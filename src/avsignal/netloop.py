@@ -144,13 +144,15 @@ class NetSignal:
     zones: tuple[float, ...]  # [m] per incoming lane: counted within this of the line
     outgoing: tuple[str, ...]  # its links' outgoing lanes, first appearance
     edges: tuple[str, ...]  # the edges of its incoming lanes, first appearance
+    starts: tuple[float, ...]  # [m] per incoming lane: where along it its CZ starts
 
     @classmethod
     def of(cls, spec: SignalSpec, control_zone: float) -> NetSignal:
+        zones = control_zone_lengths(spec, control_zone)
         # SUMO names a lane <edge id>_<index>
-        return cls(spec, control_zone_lengths(spec, control_zone),
-                   tuple(dict.fromkeys(link.to_lane for link in spec.links)),
-                   tuple(dict.fromkeys(lane.rsplit("_", 1)[0] for lane in spec.incoming)))
+        return cls(spec, zones, tuple(dict.fromkeys(link.to_lane for link in spec.links)),
+                   tuple(dict.fromkeys(lane.rsplit("_", 1)[0] for lane in spec.incoming)),
+                   tuple(length - zone for length, zone in zip(spec.lane_lengths, zones)))
 
 
 @dataclass(frozen=True)
@@ -308,10 +310,8 @@ class NetLoop:
         out = {}
         for s in self.signals:
             spec = s.spec
-            counts = tuple(
-                sum(1 for x in pos if x >= length - zone)  # within the CZ of the line
-                for pos, length, zone in zip(sim.lane_positions(spec.incoming),
-                                             spec.lane_lengths, s.zones))
+            counts = tuple(sum(1 for x in pos if x >= x0)  # within the CZ of the line
+                           for pos, x0 in zip(sim.lane_positions(spec.incoming), s.starts))
             outgoing, _ = sim.lane_counts(s.outgoing)
             sched = self.schedules[spec.tl_id]
             out[spec.tl_id] = SignalObservation(spec.tl_id, block, now, counts,
@@ -325,8 +325,7 @@ class NetLoop:
         if not self.waiting:
             return None
         assert self.sim is not None, "reset() first"
-        starts = [length - zone for length, zone in zip(s.spec.lane_lengths, s.zones)]
-        return float(sum(self.sim.waiting_within(s.spec.incoming, starts)))
+        return float(sum(self.sim.waiting_within(s.spec.incoming, s.starts)))
 
     def step_block(self, decisions: Mapping[str, int] | None) -> dict[str, SignalObservation]:
         """Commit each signal's decision for block k + d_a, run block k, observe k + 1
