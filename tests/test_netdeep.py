@@ -217,7 +217,7 @@ def test_what_a_policy_cannot_drive_is_a_one_line_error(nets, tmp_path, capsys):
 
 def test_training_refuses_the_tabular_agent_and_unfit_settings(nets, tmp_path):
     from avsignal.config import ConfigError
-    from avsignal.netdeep import train_net_deep
+    from avsignal.netdeep_training import train_net_deep
 
     sc = _tiny(nets["config"])
     t = nets["t"]

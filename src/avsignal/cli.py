@@ -267,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
                       f"({s['wall_seconds']:.0f} s)")
             else:
                 from avsignal.config import RewardKind
-                from avsignal.netdeep import train_net_deep
+                from avsignal.netdeep_training import train_net_deep
 
                 if sc.reward.kind is RewardKind.PAPER:
                     print(PAPER_REWARD_WARNING, file=sys.stderr)

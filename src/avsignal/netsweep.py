@@ -112,7 +112,7 @@ class NetWorld:
 
             train_net(self.setup(sc), sc, seed, out, overwrite=True)
         else:
-            from avsignal.netdeep import train_net_deep
+            from avsignal.netdeep_training import train_net_deep
 
             train_net_deep(self.setup(sc), sc, seed, out, overwrite=True, progress=False)
         return True
