@@ -325,7 +325,7 @@ class NetLoop:
         if not self.waiting:
             return None
         assert self.sim is not None, "reset() first"
-        return float(sum(self.sim.waiting_within(s.spec.incoming, s.starts)))
+        return float(sum(self.sim.accumulated_waiting(s.spec.incoming, s.starts)))
 
     def step_block(self, decisions: Mapping[str, int] | None) -> dict[str, SignalObservation]:
         """Commit each signal's decision for block k + d_a, run block k, observe k + 1

@@ -364,28 +364,25 @@ class Sumo:
         pending = self._api.edge.getPendingVehicles
         return [len(pending(e)) for e in edges]
 
-    def waiting_within(self, lanes: Sequence[str], starts: Sequence[float]) -> list[float]:
-        """[s] per lane, the sum of SUMO's accumulated waiting time (see
-        :meth:`accumulated_waiting`) over the vehicles on it at or past ``starts`` [m]
-        along it. Two getters per vehicle: for block boundaries, not every step."""
-        veh, ids = self._api.vehicle, self._lane_ids
-        wait, pos = veh.getAccumulatedWaitingTime, self._pos
-        return [float(sum(wait(v) for v in ids(ln) if pos(v) >= x0))
-                for ln, x0 in zip(lanes, starts)]
-
     def lane_positions(self, lanes: Sequence[str]) -> list[list[float]]:
         """[m] per lane, the positions along it of the vehicles on it after the last step
         (back to front). One getter per vehicle: for block boundaries, not every step."""
         pos, ids = self._pos, self._lane_ids
         return [list(map(pos, ids(ln))) for ln in lanes]
 
-    def accumulated_waiting(self, lanes: Sequence[str]) -> list[float]:
-        """[s] per lane, the sum over the vehicles on it after the last step of SUMO's
-        accumulated waiting time: the time each spent at speed <= 0.1 m/s (stops aside)
-        within the last ``--waiting-time-memory`` seconds (SUMO's default 100 s). One
-        getter per vehicle: for block boundaries, not every step."""
+    def accumulated_waiting(self, lanes: Sequence[str],
+                            starts: Sequence[float] | None = None) -> list[float]:
+        """[s] per lane, the sum over the vehicles on it after the last step (``starts``:
+        those at or past ``starts`` [m] along it) of SUMO's accumulated waiting time: the
+        time each spent at speed <= 0.1 m/s (stops aside) within the last
+        ``--waiting-time-memory`` seconds (SUMO's default 100 s). One getter per vehicle
+        (two with ``starts``): for block boundaries, not every step."""
         wait, ids = self._api.vehicle.getAccumulatedWaitingTime, self._lane_ids
-        return [float(sum(map(wait, ids(ln)))) for ln in lanes]
+        if starts is None:
+            return [float(sum(map(wait, ids(ln)))) for ln in lanes]
+        pos = self._pos
+        return [float(sum(wait(v) for v in ids(ln) if pos(v) >= x0))
+                for ln, x0 in zip(lanes, starts)]
 
     # --- one vehicle ----------------------------------------------------------------------
     def vehicle_type(self, vid: str) -> str:
