@@ -16,32 +16,23 @@ resumed there would not be the run never stopped.
 
 from __future__ import annotations
 
-from dataclasses import asdict, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from avsignal.config import ConfigError, Scenario, plain, short, stored_scenario
+from avsignal.config import ConfigError, Scenario, short, stored_scenario
 from avsignal.deep_training import (
     check_resumed_budget,
     first_difference,
     restore_state,
     save_state,
 )
-from avsignal.files import file_sha256, newest_checkpoint
-from avsignal.netloop import NetSetup
+from avsignal.files import newest_checkpoint
 
 NET_DEEP_CHECKPOINT_SCHEMA = "avsignal.net-deep-checkpoint"
 NET_DEEP_CHECKPOINT_VERSION = 1
 MAX_CHECKPOINT_JSON_BYTES = 16 << 20  # [bytes] ~0.1 MB: the generators' states and the run
 _SB3_COUNTS = ("num_timesteps", "n_updates", "n_calls", "episode_num")
-
-
-def run_config(setup: NetSetup) -> dict:
-    """The net, routes (by sha256) and setup a checkpoint must share with its resume."""
-    return {"net_sha256": file_sha256(setup.net, "net", "a readable SUMO net"),
-            "routes_sha256": file_sha256(setup.routes, "routes", "a readable routes file"),
-            "setup": {k: v for k, v in plain(asdict(setup)).items()
-                      if k not in ("net", "routes")}}
 
 
 def save_net_checkpoint(model, out: Path, sc: Scenario, seed: int, run: dict, block: int,
@@ -75,10 +66,10 @@ def _mismatch(data: dict, sc: Scenario, seed: int, run: dict, where: str) -> str
 def load_net_checkpoint(out: Path, sc: Scenario, seed: int, run: dict, signals: int
                         ) -> tuple[Path, dict]:
     """The newest checkpoint of ``out`` (its stem, its JSON), checked: made by this run
-    (``seed``, :func:`run_config`, ``sc`` but its budget) of ``signals`` signals, at the
-    start of an episode within ``sc``'s budget, and, for DQN, with the same exploration
-    (it lasts min(deep.dqn_exploration_blocks, training.blocks) blocks). Reads only; a
-    one-line ConfigError otherwise."""
+    (``seed``, ``run`` of :func:`avsignal.netpolicy.net_identity`, ``sc`` but its budget)
+    of ``signals`` signals, at the start of an episode within ``sc``'s budget, and, for
+    DQN, with the same exploration (it lasts min(deep.dqn_exploration_blocks,
+    training.blocks) blocks). Reads only; a one-line ConfigError otherwise."""
     newest, where, data = newest_checkpoint(out, MAX_CHECKPOINT_JSON_BYTES)
     if not isinstance(data, dict) or data.get("schema") != NET_DEEP_CHECKPOINT_SCHEMA or \
             data.get("schema_version") != NET_DEEP_CHECKPOINT_VERSION:

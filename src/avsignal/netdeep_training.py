@@ -54,6 +54,7 @@ from avsignal.netdeep import (
 )
 from avsignal.netenv import NetParallelEnv
 from avsignal.netloop import NetSetup, check_net_reward
+from avsignal.netpolicy import net_identity
 from avsignal.netspec import SignalSpec, read_signals
 from avsignal.sumo import sumo_version
 
@@ -80,7 +81,7 @@ class _NetRun:
     sc: Scenario
     seed: int
     out: Path
-    run: dict  # :func:`avsignal.netdeep_checkpoint.run_config`
+    run: dict  # :func:`avsignal.netpolicy.net_identity`
     layout: NetDeepLayout
     log: str  # training.csv's text so far
     rows: list[tuple]  # its rows not yet in ``log``
@@ -178,10 +179,10 @@ def train_net_deep(setup: NetSetup, sc: Scenario, seed: int, out: Path,
     model.zip, policy.json, training.csv and checkpoints (:mod:`avsignal.netdeep_checkpoint`;
     ``resume`` goes on from the newest, exactly); the summary. Everything is checked
     before anything is written."""
-    from avsignal.netdeep_checkpoint import load_net_checkpoint, run_config
+    from avsignal.netdeep_checkpoint import load_net_checkpoint
 
     sc, out, seeds = _checked(setup, sc, seed, out, blocks)
-    run = run_config(setup)
+    run = net_identity(setup)
     n = len(read_signals(setup.net))
     found = load_net_checkpoint(out, sc, seed, run, n) if resume else None
     prepare_run_dir(out, resume, overwrite)

@@ -64,7 +64,6 @@ from avsignal.files import (
     atomic_write,
     check_out_dir,
     csv_prefix,
-    file_sha256,
     out_path,
     prepare_run_dir,
     read_json,
@@ -76,7 +75,7 @@ from avsignal.netloop import (
     check_net_reward,
     net_reward,
 )
-from avsignal.netpolicy import check_trained_for, stored_signals
+from avsignal.netpolicy import check_trained_for, net_identity, stored_signals
 from avsignal.netspec import SignalSpec, read_signals
 from avsignal.sumo import sumo_version
 
@@ -133,10 +132,6 @@ def move_tail(n_greens: int) -> tuple[int, ...]:
     return (n_greens, HELD_CAP + 1)
 
 
-def _net_sha256(setup: NetSetup) -> str:
-    return file_sha256(setup.net, "net", "a readable SUMO net")
-
-
 LOG_COLUMNS = ["block", "signal", "action", "green", "reward", "epsilon", "td_error"]
 
 
@@ -149,9 +144,7 @@ def _log_text(rows: list[dict[str, Any]], header: bool) -> str:
 
 def _run_config(setup: NetSetup, sc: Scenario, seed: int) -> dict:
     """What a checkpoint must share with the run resuming it (JSON-ready)."""
-    return {"seed": seed, "net_sha256": _net_sha256(setup),
-            "routes_sha256": file_sha256(setup.routes, "routes", "a readable routes file"),
-            "setup": {k: v for k, v in plain(asdict(setup)).items() if k not in ("net", "routes")},
+    return {"seed": seed, **net_identity(setup),
             "qlearning": plain(asdict(sc.qlearning)), "reward": sc.reward.kind.value,
             "episode_blocks": sc.training.episode_blocks, "state": STATE_KIND,
             "held_cap": HELD_CAP}

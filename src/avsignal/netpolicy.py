@@ -5,9 +5,10 @@ the deep (:mod:`netdeep`) policies."""
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from typing import Any
 
-from avsignal.config import ConfigError, short
+from avsignal.config import ConfigError, plain, short
 from avsignal.files import file_sha256
 from avsignal.netloop import NetSetup
 from avsignal.netspec import SignalSpec
@@ -16,6 +17,15 @@ from avsignal.netspec import SignalSpec
 SETUP_FIELDS = (("delay_blocks", "timing.delay_blocks"), ("step", "timing.step"),
                 ("block_steps", "timing.block / timing.step"),
                 ("control_zone", "geometry.control_zone"))
+
+
+def net_identity(setup: NetSetup) -> dict:
+    """The net and routes (by sha256) and the setup a training's checkpoint must share with
+    the run resuming it (JSON-ready)."""
+    return {"net_sha256": file_sha256(setup.net, "net", "a readable SUMO net"),
+            "routes_sha256": file_sha256(setup.routes, "routes", "a readable routes file"),
+            "setup": {k: v for k, v in plain(asdict(setup)).items()
+                      if k not in ("net", "routes")}}
 
 
 def check_trained_for(data: dict, where: str, setup: NetSetup, seed: int | None) -> None:
