@@ -28,9 +28,9 @@ from pathlib import Path
 
 from avsignal.config import Planning, scenario
 from avsignal.controllers import make_controller
-from avsignal.loop import ControlLoop, run
-from avsignal.network import net_for
-from avsignal.sumo import SumoRun
+from avsignal.kernel.loop import ControlLoop, run
+from avsignal.kernel.sumo import SumoRun
+from avsignal.world.network import net_for
 
 
 def loop_alone(sc, seed: int, duration: float, work: Path) -> tuple[float, float, int]:

@@ -10,8 +10,8 @@ median and p99 wall time per call. Also times the fallback path on instances tha
 meet the window (d_a = 1), for information. A report, never a timed assertion; the target
 is median <= 0.5 ms and p99 <= 5 ms.
 
-planning = all (avsignal.follow): instances behind a predicted vehicle ahead (a queue at the
-line, released by the announced green, predicted by avsignal.predict) under random lights;
+planning = all (avsignal.avs.follow): instances behind a predicted vehicle ahead (a queue at the
+line, released by the announced green, predicted by avsignal.avs.predict) under random lights;
 times each QP solve (the issue's target is per solve) and each whole plan call (windows,
 bisection of the crossing or stop time: several solves).
 """
@@ -24,8 +24,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from avsignal import follow, predict
-from avsignal.planner import Planner, PlannerConfig, PlanStatus, closed_form
+from avsignal.avs import follow, predict
+from avsignal.avs.planner import Planner, PlannerConfig, PlanStatus, closed_form
 
 L_C, V_MAX, T_RL, T_DELAY, T_ALERT, DELTA = 400.0, 13.0, 15.0, 30.0, 3.0, 12.0
 

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from avsignal.files import atomic_write
-from avsignal.metrics import ci95, integral_complete
+from avsignal.measures.metrics import ci95, integral_complete
 from experiments.report.figures import _plt
 from experiments.report.load import vehicles
 from experiments.report.text import _cell, _fmt, _md_table

@@ -28,10 +28,10 @@ import pandas as pd
 
 from avsignal.config import ConfigError, load_toml, scenario
 from avsignal.controllers import POLICY_CONTROLLERS, load_any_policy
-from avsignal.cyclic_search import load_best
 from avsignal.files import atomic_write
-from avsignal.metrics import ci95_text
-from avsignal.runs import run_is_complete, simulate
+from avsignal.measures.metrics import ci95_text
+from avsignal.runs.cyclic_search import load_best
+from avsignal.runs.rundir import run_is_complete, simulate
 
 METRICS = {
     "waiting [s]": lambda s: s["mean_waiting_time"]["all"],

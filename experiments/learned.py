@@ -31,11 +31,11 @@ from pathlib import Path
 import pandas as pd
 
 from avsignal.config import ConfigError, Scenario, scenario, scenario_from_dict
-from avsignal.cyclic_search import EVALUATION_SEEDS, label, load_best, search
-from avsignal.executor import Task, outcome_line, run_tasks, summary_line
 from avsignal.files import atomic_write
-from avsignal.metrics import ci95_text
-from avsignal.runs import run_is_complete, simulate
+from avsignal.measures.metrics import ci95_text
+from avsignal.runs.cyclic_search import EVALUATION_SEEDS, label, load_best, search
+from avsignal.runs.executor import Task, outcome_line, run_tasks, summary_line
+from avsignal.runs.rundir import run_is_complete, simulate
 
 if not __package__:  # run as a file: the repository root on sys.path, for `experiments`
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -123,8 +123,8 @@ def search_task(plan: Plan, name: str) -> str:
 def train_task(plan: Plan, name: str, d_a: int) -> dict:
     """Train unless a complete training is there; resume a killed one from its last
     checkpoint (checkpoints of another configuration or seed: trained again)."""
-    from avsignal.deep_training import train_deep
-    from avsignal.sweep import training_is_complete
+    from avsignal.learning.deep_training import train_deep
+    from avsignal.runs.sweep import training_is_complete
 
     sc, out = plan.trained(name, d_a), plan.train_dir(name, d_a)
     if not training_is_complete(out, sc, TRAIN_SEED):

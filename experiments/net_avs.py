@@ -25,8 +25,8 @@ import pandas as pd
 
 from avsignal.config import EVALUATION_SEEDS, ConfigError, scenario, scenario_from_dict
 from avsignal.files import atomic_write
-from avsignal.metrics import ci95_text
-from avsignal.netrun import setup_of, simulate_net
+from avsignal.measures.metrics import ci95_text
+from avsignal.runs.netrun import setup_of, simulate_net
 
 METRICS = {"mean_waiting_time": "waiting [s]", "mean_total_delay": "total delay [s]",
            "mean_time_loss": "time loss [s]"}

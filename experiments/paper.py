@@ -9,7 +9,7 @@ One TOML per result lives in experiments/paper/. The Q-learning agent is trained
 scenario that has a ``train`` entry below (seed 1, the scenario's own budget); every
 controller is then evaluated on seeds training never saw. The "AVs in real queues" grid
 (AV share x world x AV behaviour, fixed time only) is generated from three of those TOMLs
-with overrides (``av_cells``). Every job is a task of avsignal.executor (Ray: a local
+with overrides (``av_cells``). Every job is a task of avsignal.runs.executor (Ray: a local
 instance on the cores or ``--jobs``, or a cluster by ``--address``). Runs already complete under
 ``--out`` with the same configuration (and the same policy file) are reused. The report
 (REPORT.md, its PNG figures and results.csv) is built from the run directories only.
@@ -26,10 +26,10 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from avsignal.config import ConfigError, Scenario, load_toml, scenario_from_dict
-from avsignal.controllers.qlearning import load_policy
-from avsignal.executor import Outcome, Task, run_tasks
-from avsignal.runs import run_is_complete, simulate
-from avsignal.training import train
+from avsignal.learning.qlearning import load_policy
+from avsignal.learning.training import train
+from avsignal.runs.executor import Outcome, Task, run_tasks
+from avsignal.runs.rundir import run_is_complete, simulate
 
 HERE = Path(__file__).resolve().parent
 CONFIGS = HERE / "paper"
@@ -222,7 +222,7 @@ class PipelineError(Exception):
 
 def run_all(proto: Protocol, out: Path, jobs: int | None, log: Callable[[str], None],
             address: str | None = None, progress: bool = True) -> dict:
-    """Every training and evaluation on the executor (avsignal.executor: Ray, one process
+    """Every training and evaluation on the executor (avsignal.runs.executor: Ray, one process
     per job, at most ``jobs`` at once; ``address``: a Ray cluster's): trainings first, the
     evaluations of a trained policy once its training is done.
 

@@ -26,7 +26,7 @@ import pandas as pd
 
 from avsignal.config import ConfigError, read_toml
 from avsignal.files import atomic_write
-from avsignal.sweep import run_sweep, sweep_from_dict
+from avsignal.runs.sweep import run_sweep, sweep_from_dict
 
 PROJECT = (4, 8, 16, 32, 64)  # Ray workers of the projection
 

@@ -24,7 +24,7 @@ from typing import Any
 import pandas as pd
 
 from avsignal.files import atomic_write
-from avsignal.metrics import ci95
+from avsignal.measures.metrics import ci95
 
 PANELS = {  # tidy-table column -> axis label
     "waiting_s": "mean waiting, all vehicles [s]",

@@ -1,6 +1,6 @@
 """Small SUMO test nets built with netconvert from plain XML, each with a routes file.
 
-netconvert (the project's: :func:`avsignal.network.netconvert_binary`) builds every net in
+netconvert (the project's: :func:`avsignal.world.network.netconvert_binary`) builds every net in
 the given directory and generates the traffic light programs itself; the options below
 choose what the program has to show. Each routes file holds two vTypes, ``hdv`` and ``av``,
 one route per entry -> exit pair the net connects (straight and turning, no U-turns) and
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import sumolib
 
-from avsignal.network import netconvert_binary
+from avsignal.world.network import netconvert_binary
 
 BEGIN = 0.0  # [s] flows start
 END = 3600.0  # [s] flows stop inserting
@@ -88,7 +88,7 @@ def netconvert(out_dir: Path, name: str, nodes: Sequence[str], edges: Sequence[s
         args += ["--connection-files", str(con)]
     net = out_dir / f"{name}.net.xml"
     binary = netconvert_binary()
-    # as avsignal.network.build_net: SUMO_HOME for the child, where its schemas are
+    # as avsignal.world.network.build_net: SUMO_HOME for the child, where its schemas are
     env = dict(os.environ, SUMO_HOME=str(Path(binary).resolve().parents[1]))
     proc = subprocess.run([binary, *args, "--output-file", str(net), *COMMON_OPTIONS,
                            *options], env=env, capture_output=True, text=True)

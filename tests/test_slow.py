@@ -7,8 +7,8 @@ from dataclasses import replace
 import pytest
 
 from avsignal.config import scenario
-from avsignal.runs import simulate
-from avsignal.training import train
+from avsignal.learning.training import train
+from avsignal.runs.rundir import simulate
 
 pytestmark = pytest.mark.slow
 

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 from avsignal.config import ARMS
-from avsignal.metrics import ci95
+from avsignal.measures.metrics import ci95
 
 
 def _plt():

@@ -9,7 +9,7 @@ import math
 import pandas as pd
 from scipy import stats
 
-from avsignal.metrics import ci95, describe, integral_complete
+from avsignal.measures.metrics import ci95, describe, integral_complete
 from experiments.report.load import vehicles
 
 # The paper's Table I (integral of u^2 per vehicle).
@@ -29,8 +29,8 @@ U2 = "u2_cz"  # Table I and the energy claims: the integral of u^2 over the cont
 
 def table_i_stats(runs: pd.DataFrame, base: tuple[str, str], column: str = "u2_cz",
                   controller: str = "qlearning") -> dict:
-    """The statistics of Table I (:func:`avsignal.metrics.describe`) from the ``controller``
-    runs of the two scenarios ``base`` (50 % AVs, 100 % HDVs), over the domain of
+    """The statistics of Table I (:func:`avsignal.measures.metrics.describe`) from the
+    ``controller`` runs of the two scenarios ``base`` (50 % AVs, 100 % HDVs), over the domain of
     ``column`` (u2_cz: the control zone; u2_integral: the trip): one per key of
     PAPER_TABLE_I, and "kept" (the AVs of the 50 % AV scenario that kept their plan)."""
     av_study, hdv_study = base

@@ -14,7 +14,7 @@ import pandas as pd
 
 from avsignal.config import ARMS, Scenario
 from avsignal.files import atomic_write
-from avsignal.metrics import ci95, integral_complete
+from avsignal.measures.metrics import ci95, integral_complete
 from experiments.report.load import METRICS, _num, vehicles
 from experiments.report.stats import (
     ALPHA,
@@ -687,7 +687,7 @@ def deviations(sc: Scenario, psc: Scenario) -> str:
     ε-regularised gap, senses its leader far ahead and brakes for lights with its own
     junction model; SUMO's safe-speed and insertion checks apply to every vehicle.
   - *The paper's world*: the loop computes every vehicle's acceleration from the paper's
-    Eqs. 1, 3, 4 (`avsignal.paper_driver`) and commands v + a T_S (clipped at 0) with SUMO
+    Eqs. 1, 3, 4 (`avsignal.world.paper_driver`) and commands v + a T_S (clipped at 0) with SUMO
     speed mode 0. Choices there: when the leader and a red line are both sensed the nearer
     one governs (the larger gap term); the amber rule is decided once, at the amber's onset
     (a vehicle that comes within d_follow during the amber treats it as red); the dynamic

@@ -11,7 +11,7 @@ ENV_ID = "avsignal/Intersection-v0"  # gymnasium.make(ENV_ID, scenario="50av", s
 
 
 def _register_env() -> None:
-    """Register :class:`avsignal.env.AVSignalEnv` with gymnasium as ``ENV_ID``.
+    """Register :class:`avsignal.learning.env.AVSignalEnv` with gymnasium as ``ENV_ID``.
 
     gymnasium >= 1.0 no longer reads plugin entry points: a package registers its envs
     when it is imported (as ale_py and minigrid do). Only gymnasium's registry changes;
@@ -22,7 +22,7 @@ def _register_env() -> None:
     except ImportError:  # gymnasium is a dependency; without it there is nothing to register
         return
     if ENV_ID not in registry:
-        register(id=ENV_ID, entry_point="avsignal.env:AVSignalEnv")
+        register(id=ENV_ID, entry_point="avsignal.learning.env:AVSignalEnv")
 
 
 _register_env()

@@ -169,7 +169,7 @@ def _on_net(args, sc_files) -> bool:
 
 def _net_setup(args, sc):
     """The user's net of --net / --routes / --av-type with scenario ``sc``'s settings."""
-    from avsignal.netrun import setup_of
+    from avsignal.runs.netrun import setup_of
 
     return setup_of(sc, args.net, args.routes, tuple(args.av_types or ()))
 
@@ -178,7 +178,7 @@ def _replay_net(args, sc) -> int:
     """``avsignal replay`` on a user's net (--net/--routes or a TOML's [net]) with the
     timing and control zone of scenario ``sc``."""
     from avsignal.config import EVALUATION_SEEDS
-    from avsignal.netrun import replay_net
+    from avsignal.runs.netrun import replay_net
 
     for flag, value in (("--net", args.net), ("--routes", args.routes)):
         if value is None:
@@ -189,7 +189,7 @@ def _replay_net(args, sc) -> int:
     if args.controller is not None:
         name = args.controller
     elif args.policy is not None:  # the controller that reads the policy given
-        from avsignal.netcontrollers import net_policy_kind
+        from avsignal.controllers.netcontrollers import net_policy_kind
 
         name = net_policy_kind(args.policy)
     else:
@@ -213,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
             if _on_net(args, sc_files):
                 return _replay_net(args, sc_files[0])
         if args.command == "simulate" and _on_net(args, sc_files):
-            from avsignal.netrun import simulate_net
+            from avsignal.runs.netrun import simulate_net
 
             out = out_path(args.out)
             sc = sc_files[0]
@@ -229,12 +229,12 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
                   f"{s['mean_waiting_time']:.1f} s, total delay {s['mean_total_delay']:.1f} s, "
                   f"time loss {s['mean_time_loss']:.1f} s ({s['wall_seconds']:.1f} s)")
         elif args.command == "simulate":
-            from avsignal.runs import simulate
+            from avsignal.runs.rundir import simulate
 
             out = out_path(args.out)
             sc = sc_files[0]
             if args.cyclic_best is not None:
-                from avsignal.cyclic_search import load_best
+                from avsignal.runs.cyclic_search import load_best
 
                 if args.controller != "cyclic":
                     raise ConfigError(f"--cyclic-best={str(args.cyclic_best)!r}: is read only "
@@ -257,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
             if args.agent is not None:
                 sc = scenario_from_dict({"training": {"agent": args.agent}}, base=sc)
             if sc.training.agent is Agent.QLEARNING:
-                from avsignal.netlearning import train_net
+                from avsignal.learning.netlearning import train_net
 
                 s = train_net(_net_setup(args, sc), sc, args.seed, Path(args.out),
                               blocks=args.blocks, overwrite=args.overwrite,
@@ -267,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
                       f"({s['wall_seconds']:.0f} s)")
             else:
                 from avsignal.config import RewardKind
-                from avsignal.netdeep_training import train_net_deep
+                from avsignal.learning.netdeep_training import train_net_deep
 
                 if sc.reward.kind is RewardKind.PAPER:
                     print(PAPER_REWARD_WARNING, file=sys.stderr)
@@ -279,7 +279,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
                       f"{s['training']['simulated_hours']:g} simulated hours "
                       f"({s['wall_seconds']:.0f} s)")
         elif args.command == "train":
-            from avsignal.training import train
+            from avsignal.learning.training import train
 
             sc = sc_files[0]
             changes = {k: v for k, v in (("blocks", args.blocks), ("agent", args.agent))
@@ -292,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
                 / f"{sc.training.agent.value + '-' if deep else ''}seed{args.seed}")
             if deep:
                 from avsignal.config import RewardKind
-                from avsignal.deep_training import train_deep as train
+                from avsignal.learning.deep_training import train_deep as train
 
                 if sc.reward.kind is RewardKind.PAPER:
                     print(PAPER_REWARD_WARNING, file=sys.stderr)
@@ -304,7 +304,8 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
                   "(first -> last 10 % of training)")
         elif args.command == "replay":
             from avsignal.controllers import load_any_policy
-            from avsignal.runs import check_display, replay
+            from avsignal.kernel.gui import check_display
+            from avsignal.runs.rundir import replay
 
             check_display()  # first: without one, nothing else matters
             kind, policy = load_any_policy(args.policy) if args.policy else (None, None)
@@ -323,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
             for problem in safety_problems(result):
                 print(f"avsignal: warning: {problem}", file=sys.stderr)
         elif args.command == "search-cyclic":
-            from avsignal.cyclic_search import SearchFailed, label, search
+            from avsignal.runs.cyclic_search import SearchFailed, label, search
 
             out = out_path(args.out)
             sc = load_toml(args.config) if args.config else scenario(args.scenario)
@@ -342,7 +343,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
                   f"{alt['mean_total_delay']:.1f} s), mean of seeds "
                   f"{' '.join(map(str, best['seeds']))}")
         elif args.command == "sweep":
-            from avsignal.sweep import load_sweep, run_sweep
+            from avsignal.runs.sweep import load_sweep, run_sweep
 
             sweep = load_sweep(args.file)
             out = out_path(args.out) if args.out is not None else (
@@ -357,7 +358,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
             if r["failures"]:
                 return 1
         elif args.command == "net":
-            from avsignal.network import build_net
+            from avsignal.world.network import build_net
 
             out = out_path(args.out)
             if out.exists() and not out.is_dir():

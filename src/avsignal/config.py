@@ -291,7 +291,7 @@ class DriverModel(enum.Enum):
     """Who drives the humans (and the AVs whenever they follow IDM)."""
 
     SUMO = "sumo"  # SUMO's own IDM: sees its leader far ahead, keeps the time gap tau
-    # The paper's Section II-B IDM, commanded by the loop every step (avsignal.paper_driver):
+    # The paper's Section II-B IDM, commanded by the loop every step (avsignal.world.paper_driver):
     # leader and red light sensed only within d_follow, the eps-regularised gap term
     PAPER = "paper"
 
@@ -407,7 +407,7 @@ class Demand:
     is piecewise linear through the knots (``profile_times[k]``, ``profile_factors[4k + j -
     1]``) and holds its last value after the last knot. The default, one knot at t = 0 with
     every factor 1, is the paper's constant rate, drawn exactly as before profiles existed.
-    A varying lane is sampled as a non-homogeneous Poisson process (avsignal.demand).
+    A varying lane is sampled as a non-homogeneous Poisson process (avsignal.world.demand).
     """
 
     # [veh/h] lambda, Poisson arrival rate per lane. [0, MAX_LANE_RATE = 3600]
@@ -526,7 +526,7 @@ class Timing:
 
 class RewardKind(enum.Enum):
     """The reward of block k, g_k, computed by the loop at its start t_k and its end
-    t_{k+1} (``avsignal.loop.block_reward``). W = ``reward.weights`` weighs lane j."""
+    t_{k+1} (``avsignal.kernel.loop.block_reward``). W = ``reward.weights`` weighs lane j."""
 
     # the paper's Eq. 12 [veh]: ||W X_k||_1 - ||W X_{k+1}||_1, X the CZ counts
     PAPER = "paper"
@@ -688,7 +688,7 @@ class AVs:
     # planning = all: the plan keeps the AV's front bumper no further than
     # follow_standstill behind where the rear bumper of the vehicle ahead was (predicted)
     # follow_time_gap earlier (Newell's car following; s_st + g v at a common speed v).
-    # Default: the lag of SUMO's IDM discharge at tau = 5 s (avsignal.predict: 0.8 tau +
+    # Default: the lag of SUMO's IDM discharge at tau = 5 s (avsignal.avs.predict: 0.8 tau +
     # 0.5 s), so a plan can drive as the world's drivers do; SUMO's safe speed (the AV's own
     # IDM, time gap tau) overrides a plan that follows closer than the IDM would. [0, 30]
     follow_time_gap: float = bounded(4.5, 0.0, 30.0, "s")
@@ -797,7 +797,7 @@ class Agent(enum.Enum):
 
 
 class ObservationKind(enum.Enum):
-    """An agent's observation vector (:mod:`avsignal.observations`). N = demand.n_max,
+    """An agent's observation vector (:mod:`avsignal.learning.observations`). N = demand.n_max,
     D = the episode's duration [s]."""
 
     # MultiDiscrete: X_1..X_4 in 0..N [veh], a_{k-d_a}..a_{k-1} in 0..1 (the paper's I_k)
@@ -982,7 +982,7 @@ MAX_ARRIVALS = 500_000
 def check_seed(seed: Any, where: str = "--seed") -> int:
     """A run seed: an integer in [0, 2^32 - 1], what numpy and the vector envs of
     gymnasium and SB3 draw. numpy's SeedSequence gets it whole; SUMO's --seed, a C int,
-    gets its 32-bit two's complement (:func:`avsignal.sumo.sumo_seed`)."""
+    gets its 32-bit two's complement (:func:`avsignal.kernel.sumo.sumo_seed`)."""
     if not _is_integer(seed) or not 0 <= seed < 2**32:
         _fail(where, seed, "an integer in [0, 2^32 - 1]")
     return int(seed)

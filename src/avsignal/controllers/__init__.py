@@ -1,9 +1,9 @@
 """Controllers plug into the one control loop through ``decide(observation) -> Pair``.
 
 ``CONTROLLERS`` maps the CLI names to factories taking the scenario; a new controller
-is one class with a ``name``, ``program = None`` and ``decide`` (:class:`~avsignal.protocol.
+is one class with a ``name``, ``program = None`` and ``decide`` (:class:`~avsignal.signals.protocol.
 Controller`), plus one entry here. One that has SUMO run a program of its own instead
-(``actuated``) is a :class:`~avsignal.protocol.ProgramController`.
+(``actuated``) is a :class:`~avsignal.signals.protocol.ProgramController`.
 """
 
 from __future__ import annotations
@@ -14,11 +14,11 @@ from pathlib import Path
 from avsignal.config import Agent, ConfigError, Scenario
 from avsignal.controllers.actuated import ActuatedController
 from avsignal.controllers.cyclic import CyclicController
-from avsignal.controllers.deep import DeepController
 from avsignal.controllers.fixed import FixedTimeController
 from avsignal.controllers.maxpressure import MaxPressureController
-from avsignal.controllers.qlearning import QLearningController, load_policy
-from avsignal.protocol import AnyController, Controller, ProgramController
+from avsignal.learning.deep_controller import DeepController
+from avsignal.learning.qlearning import QLearningController, load_policy
+from avsignal.signals.protocol import AnyController, Controller, ProgramController
 
 __all__ = ["CONTROLLERS", "POLICY_CONTROLLERS", "AnyController", "Controller",
            "ProgramController", "check_policy_arg", "make_controller"]
@@ -56,9 +56,9 @@ def check_policy_arg(policy: Path | None, name: str) -> None:
 
 def load_any_policy(path: Path):
     """(the controller that reads it, the policy) of a policy.json of any agent."""
-    from avsignal.controllers.deep import DEEP_POLICY_SCHEMA, load_deep_policy
-    from avsignal.controllers.qlearning import MAX_POLICY_BYTES
     from avsignal.files import read_json
+    from avsignal.learning.deep_controller import DEEP_POLICY_SCHEMA, load_deep_policy
+    from avsignal.learning.qlearning import MAX_POLICY_BYTES
 
     data = read_json(Path(path), "--policy", MAX_POLICY_BYTES, "a complete JSON policy file")
     if isinstance(data, dict) and data.get("schema") == DEEP_POLICY_SCHEMA:

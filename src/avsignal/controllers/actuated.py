@@ -10,14 +10,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from avsignal.config import Pair, Scenario
-from avsignal.protocol import Observation, SumoProgram
-from avsignal.signal import state_string
+from avsignal.signals.protocol import Observation, SumoProgram
+from avsignal.signals.signal import state_string
 
 
 @dataclass(frozen=True)
 class ActuatedController:
     """Gap-based actuation between the two pairs, 3 s amber between greens (a
-    :class:`~avsignal.protocol.ProgramController`)."""
+    :class:`~avsignal.signals.protocol.ProgramController`)."""
 
     program: SumoProgram
     name: str = "actuated"

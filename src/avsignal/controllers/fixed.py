@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from avsignal.config import Pair, Scenario
-from avsignal.protocol import Observation
+from avsignal.signals.protocol import Observation
 
 
 @dataclass(frozen=True)

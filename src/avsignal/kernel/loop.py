@@ -1,0 +1,322 @@
+"""The one control loop: SUMO -> observation -> decision -> signal plan -> metrics.
+
+``ControlLoop`` advances one block per call, so ``avsignal simulate`` (``run``) and the
+gymnasium environment drive the very same code. Time is an integer step count.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from avsignal.avs.fleet import Fleet
+from avsignal.config import (
+    Pair,
+    Planning,
+    RewardKind,
+    Scenario,
+    check_seed,
+    run_blocks,
+)
+from avsignal.files import check_sumo_dir
+from avsignal.kernel.avdriver import AVDriver
+from avsignal.kernel.inputs import stage_inputs
+from avsignal.kernel.sumo import (
+    COMMANDED_SPEED_MODE,
+    Snapshot,
+    Sumo,
+)
+from avsignal.measures.recorder import Recorder
+from avsignal.measures.records import BlockRecord, RunResult
+from avsignal.signals.protocol import ARMS, AnyController, Observation, SumoProgram
+from avsignal.signals.signal import (
+    Phase,
+    SignalSchedule,
+    block_states,
+    state_string,
+)
+from avsignal.world import demand as demand_mod
+from avsignal.world import frame as frame_mod
+from avsignal.world.paper_driver import PaperWorld
+
+
+def rng_streams(seed: int) -> dict[str, np.random.Generator]:
+    """Independent generators derived from the one run seed (SUMO gets the seed itself).
+    A new stream is spawned after the others: spawn keys are positional, so none moves."""
+    demand_ss, agent_ss, v2i_ss = np.random.SeedSequence(seed).spawn(3)
+    return {"demand": np.random.default_rng(demand_ss), "agent": np.random.default_rng(agent_ss),
+            "v2i": np.random.default_rng(v2i_ss)}
+
+
+def block_reward(kind: RewardKind, weights: tuple[float, ...], before: Observation,
+                 after: Observation, waiting: tuple | None = None) -> float:
+    """The reward g_k of the block from ``before`` (t_k) to ``after`` (t_{k+1}), W =
+    ``weights`` (see :class:`~avsignal.config.RewardKind`); ``waiting``: (A(t_k),
+    A(t_{k+1})), each lane's accumulated CZ waiting [s], for ``RewardKind.WAITING``."""
+    w = weights
+    if kind is RewardKind.PAPER:
+        # Eq. 12: g = ||W X_k||_1 - ||W X_{k+1}||_1 (counts are >= 0, W diagonal >= 0).
+        return float(np.dot(w, before.queues) - np.dot(w, after.queues))
+    if kind is RewardKind.WAITING:
+        assert waiting is not None, "the waiting reward needs (A(t_k), A(t_{k+1}))"
+        return float(np.dot(w, waiting[0]) - np.dot(w, waiting[1]))
+    if kind is RewardKind.PRESSURE:  # (0.0 - x: no -0.0 in blocks.csv)
+        return 0.0 - abs(float(np.dot(w, np.subtract(after.queues, after.outgoing))))
+    if kind is RewardKind.QUEUE:
+        return 0.0 - float(np.dot(w, after.halting))
+    if kind is RewardKind.COUNT:
+        return 0.0 - float(np.dot(w, np.add(after.queues, after.backlog)))
+    raise AssertionError(f"unhandled reward kind {kind!r}")
+
+
+class ControlLoop:
+    """Owns SUMO for one run; ``reset`` then ``step_block`` until ``done``, then ``close``."""
+
+    def __init__(self, scenario: Scenario, seed: int, duration: float, work_dir: Path,
+                 gui: bool = False, sumo_extra: tuple[str, ...] = (),
+                 arrivals: tuple[demand_mod.Arrival, ...] | None = None,
+                 outputs: bool = True,
+                 on_step: Callable[[Sumo, str], None] | None = None,
+                 program: SumoProgram | None = None) -> None:
+        """``arrivals`` replaces the seeded demand (a scripted experiment); default: the
+        scenario's Poisson demand drawn from ``seed``. ``outputs`` = False skips SUMO's
+        file outputs (tripinfo, signal states, statistics): training needs none.
+        ``on_step(sim, state)`` is called after every step with the light's state (the
+        sumo-gui replay uses it to paint the lights). ``program``: SUMO runs this program
+        of its own (the actuated baseline); no decision is committed, AVs get no
+        announcement, and blocks.csv's ``decided`` is 0."""
+        check_seed(seed)
+        self.n_blocks = run_blocks(scenario, duration)  # whole blocks, bounded run and demand
+        self.scenario = scenario
+        self.seed = seed
+        self.duration = duration
+        self.work_dir = Path(work_dir)
+        check_sumo_dir(self.work_dir.resolve(), "work_dir")
+        self.gui = gui
+        self.sumo_extra = sumo_extra
+        self.sim: Sumo | None = None
+        self._scripted_arrivals = arrivals
+        self.outputs = outputs
+        self.on_step = on_step
+        self.program = program
+
+    # --- set-up ---------------------------------------------------------------------------
+    def reset(self) -> Observation:
+        """Build the inputs, start SUMO on an empty intersection, observe block 0."""
+        self.close()
+        sc, t = self.scenario, self.scenario.timing
+        rngs = rng_streams(self.seed)
+        inputs = stage_inputs(sc, self.seed, self.duration, self.work_dir, rngs["demand"],
+                              arrivals=self._scripted_arrivals, program=self.program,
+                              outputs=self.outputs, gui=self.gui, sumo_extra=self.sumo_extra)
+        self.net, self.arrivals, self.sumo_run = inputs.net, inputs.arrivals, inputs.sumo_run
+        self.routes_path, self.tls_path = inputs.routes, inputs.tls_states
+        self.tripinfo_path = inputs.tripinfo
+        self._waiting = sc.reward.kind is RewardKind.WAITING
+        d = sc.driver
+        self.recorder = Recorder(self.arrivals, t.step, d, sc.demand.n_max,
+                                 sc.geometry.free_flow_to_box_exit, t.amber_steps)
+        self.vehicles = self.recorder.vehicles
+        self.paper = (PaperWorld(d, sc.geometry.v_max, t.step,
+                                 protect_planned=sc.avs.planning is Planning.ALL)
+                      if d.paper else None)
+        # the planning AVs; their V2I is lossy or late (avsignal.avs.v2i) with a channel only
+        self.avs = AVDriver.of(sc, self.arrivals, self.program is not None, rngs["v2i"])
+        self.schedule = SignalSchedule(t)
+        self.blocks: list[BlockRecord] = []
+        self._wall0 = time.perf_counter()
+        self.sim = Sumo(self.sumo_run)
+        if self.program is not None:
+            self.sim.set_program(self.net.tl_id, self.program.program_id)
+        self._cz_lanes = [self.net.cz_lane[j] for j in ARMS]
+        self._ez_lanes = [self.net.ez_lane[j] for j in ARMS]
+        self._switch_time = 0.0  # [s] start of the last block that changed pair (or 0)
+        self._cz_waiting = self.sim.accumulated_waiting(self._cz_lanes) if self._waiting else None
+        self._lanes = frame_mod.LaneMap.from_net(self.net)
+        self._frames = frame_mod.Frames(self._lanes, sc.driver.length)
+        self._frame = self._frames.build(Snapshot.empty())
+        self._obs = self._observe(0)
+        return self._obs
+
+    @property
+    def fleet(self) -> Fleet | None:
+        """The planning AVs' fleet (None: nothing plans)."""
+        return None if self.avs is None else self.avs.fleet
+
+    @property
+    def box_yields(self) -> int:
+        """The paper's world: vehicle-steps held at the line by a crossing vehicle in the
+        box (0 in SUMO's)."""
+        return 0 if self.paper is None else self.paper.box_yields
+
+    @property
+    def block(self) -> int:
+        return len(self.blocks)
+
+    @property
+    def time(self) -> float:
+        """[s] SUMO's time now: steps * T_S, rounded to SUMO's 1 ms resolution."""
+        assert self.sim is not None, "reset() first"
+        return round(self.sim.steps * self.scenario.timing.step, 3)
+
+    @property
+    def done(self) -> bool:
+        return self.block >= self.n_blocks
+
+    @property
+    def observation(self) -> Observation:
+        return self._obs
+
+    def _observe(self, block: int) -> Observation:
+        """What a controller sees at the start of ``block`` (now)."""
+        sim = self.sim
+        assert sim is not None, "reset() started SUMO"
+        queues, halting = sim.lane_counts(self._cz_lanes)
+        outgoing, _ = sim.lane_counts(self._ez_lanes)
+        now = self.time
+        return Observation(
+            block=block, time=now,
+            queues=tuple(queues), halting=tuple(halting), pending=self.schedule.pending,
+            previous=self.schedule.previous,
+            time_since_switch=round(now - self._switch_time, 3), outgoing=tuple(outgoing),
+            backlog=tuple(self.recorder.backlog))
+
+    # --- one block ------------------------------------------------------------------------
+    def step_block(self, decision: Pair | None) -> Observation:
+        """Commit ``decision`` for block k + d_a, run block k in SUMO, observe block k + 1.
+
+        With a SUMO ``program`` the decision is ignored (None) and SUMO's program runs on.
+        """
+        assert self.sim is not None and not self.done, "reset() first; run ended"
+        sim, t = self.sim, self.scenario.timing
+        obs = self._obs
+        in_system = sim.running()
+        assert in_system == len(self._frame), "a vehicle off the approaches' lanes"
+        if self.program is None:
+            prev = self.schedule.previous
+            assert decision is not None, "a decision for every block without a SUMO program"
+            block = self.schedule.commit(Pair(decision))
+            phases = self.schedule.phases(block, prev)
+            # Past the committed horizon nothing is decided: the installed program shows
+            # red there (never reached, it is reinstalled each block), so that SUMO's GLOSA,
+            # which reads the program cyclically, never counts on a green not decided.
+            sim.install_program(self.net.tl_id, (*phases, Phase(t.block_steps, state_string())))
+            if self.avs is not None:
+                self.avs.broadcast(sim, block, obs.time, phases, self._frame)
+            expected: Sequence[str | None] = block_states(block, prev, t)
+            decided, applied = int(block.decided), int(block.applied)
+        else:
+            state = sim.tls_state(self.net.tl_id)
+            expected = [None] * t.block_steps
+            decided, applied = 0, int(Pair.P13 if state[0] != "r" else Pair.P24)
+        if not self.blocks or self.blocks[-1].applied != applied:
+            self._switch_time = obs.time  # this block switches (block 0: the first green)
+        outflow, blocked, waiting, amber = self._run_steps(expected)
+        nxt = self._observe(self.block + 1)
+        r = self.scenario.reward
+        cz_waiting = None
+        if self._waiting:
+            cz_waiting = (self._cz_waiting, self.sim.accumulated_waiting(self._cz_lanes))
+            self._cz_waiting = cz_waiting[1]
+        reward = block_reward(r.kind, r.weights, obs, nxt, cz_waiting)
+        self.blocks.append(BlockRecord(
+            block=self.block, t_start=obs.time, decided=decided, applied=applied,
+            amber=amber if self.program is not None else block.amber, queues=obs.queues,
+            halting=obs.halting, reward=reward, outflow=outflow, in_system=in_system,
+            blocked_arrivals=blocked, waiting=waiting))
+        self._obs = nxt
+        return self._obs
+
+    def _command(self, state: str | None) -> None:
+        """The speeds of the coming step: the fleet's (a late broadcast arriving now heard
+        first) and, in the paper's world (``state``: the light now), every vehicle's."""
+        avs, paper, sim = self.avs, self.paper, self.sim
+        assert sim is not None, "step_block() checked it"
+        commands: dict[str, float] = {}
+        if avs is not None:
+            if avs.v2i is not None:
+                avs.deliver(sim, self._frame)
+            commands = avs.commands((sim.steps + 1) * self.scenario.timing.step, self._frame)
+        if paper is not None:
+            assert state is not None, "the paper's world reads the light"
+            v = paper.speeds(self._frame, state, commands)
+            if v is not None:
+                sim.set_speeds(self._frame.ids, v.tolist())
+        elif avs is not None:
+            avs.apply(sim, commands)
+
+    def _run_steps(self, expected: Sequence[str | None]) -> tuple:
+        """Run the block's steps: drive the AVs, step SUMO, hand each step's readings to
+        the recorder; the block's sums (:meth:`Recorder.end_block`)."""
+        sim, dt = self.sim, self.scenario.timing.step
+        assert sim is not None, "step_block() checked it"
+        tl = self.net.tl_id
+        vehicles, rec = self.vehicles, self.recorder
+        avs, paper = self.avs, self.paper
+        lane_ids = self._lanes.lanes
+        frames = self._frames
+        emissions = self.outputs  # fuel and CO2 past the line (training needs none)
+        state = None  # the light as the last step left it (the block's program is new)
+        rec.begin_block()
+        for i in range(len(expected)):
+            self._command(state if state is not None or paper is None else sim.tls_state(tl))
+            sim.step()
+            step = sim.steps
+            # SUMO labels a step's events with its time before the clock advances
+            # (tripinfo's depart and arrival): the step just done is step - 1.
+            now = (step - 1) * dt
+            state = sim.tls_state(tl)
+            if self.on_step is not None:
+                self.on_step(sim, state)
+            departed = sim.departed()
+            if paper is not None:
+                for vid in departed:
+                    sim.set_speed_mode(vid, COMMANDED_SPEED_MODE)
+            arrived = sim.arrived()
+            f = self._frame = frames.build(sim.snapshot(lane_ids))
+            if avs is not None:
+                avs.stepped(departed, arrived, vehicles, f)
+            rec.step(step, now, state, expected[i], departed, arrived, f, sim.collisions())
+            if emissions:
+                rec.tally.add_emissions(*sim.emission_rates(rec.tally.past_line))
+        return rec.end_block()
+
+    # --- end ------------------------------------------------------------------------------
+    def close(self) -> None:
+        """Stop SUMO (this writes tripinfo.xml)."""
+        if self.sim is not None:
+            self.sim.close()
+            self.sim = None
+
+    def result(self, controller: str) -> RunResult:
+        """The run's records; closes SUMO first so its outputs are complete."""
+        steps = self.sim.steps if self.sim is not None else 0
+        self.close()
+        rec = self.recorder
+        rec.finish(emissions=self.outputs)
+        return RunResult(
+            scenario=self.scenario, controller=controller, seed=self.seed,
+            duration=self.duration, blocks=self.blocks, vehicles=self.vehicles,
+            monitor=rec.monitor, collisions=rec.collisions, max_in_system=rec.max_in_system,
+            wall_seconds=time.perf_counter() - self._wall0, steps=steps,
+            tripinfo=self.tripinfo_path, fleet=self.fleet, plausibility=rec.tally.summary(),
+            box_yields=self.box_yields)
+
+
+def run(loop: ControlLoop, controller: AnyController, progress: bool = False) -> RunResult:
+    """Drive ``loop`` to its end with ``controller``; SUMO is closed whatever happens."""
+    try:
+        obs = loop.reset()
+        blocks = range(loop.n_blocks)
+        if progress:
+            from tqdm import tqdm
+
+            blocks = tqdm(blocks, desc=f"{loop.scenario.name}/{controller.name}", unit="block")
+        for _ in blocks:
+            obs = loop.step_block(controller.decide(obs))
+        return loop.result(controller.name)
+    finally:
+        loop.close()

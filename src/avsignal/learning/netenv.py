@@ -1,0 +1,128 @@
+"""A user's net as a PettingZoo ParallelEnv: one agent per signal, one step per block.
+
+The multi-agent counterpart of :class:`avsignal.learning.env.AVSignalEnv`, stepping the very loop of
+``simulate --net`` (:class:`~avsignal.kernel.netloop.NetLoop`). Agent ``tl_id`` observes its
+information state as a ``MultiDiscrete``: the vehicles in each incoming lane's control
+zone (0 .. the most that fit in it, 5 m a vehicle), then its d_a pending greens; its
+action is ``Discrete(number of its green phases)``, the green of block k + d_a; its reward
+is its own lanes' (``reward.kind`` paper, count or waiting,
+:func:`avsignal.kernel.netloop.net_reward`).
+An episode lasts ``episode_blocks`` blocks from an empty net and is truncated there for
+every agent at once; episode e of a run seeded s runs SUMO on ``episode_seed(s, e)``.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from avsignal.config import ConfigError, RewardKind, check_seed
+from avsignal.kernel.netloop import (
+    NetLoop,
+    NetSetup,
+    NetSignal,
+    SignalObservation,
+    check_net_reward,
+    net_reward,
+)
+from avsignal.learning.env import episode_seed
+from avsignal.signals.netspec import read_signals
+
+VEHICLE_SPACING = 5.0  # [m] at least a vehicle's length and gap: bounds a zone's count
+
+
+class NetParallelEnv(ParallelEnv):
+    """Every signal of ``setup``'s net an agent (see the module's docstring)."""
+
+    metadata = {"name": "avsignal_net_v0", "render_modes": []}
+    render_mode = None  # it renders nothing (SuperSuit's vector env reads the attribute)
+
+    def __init__(self, setup: NetSetup, seed: int = 1, episode_blocks: int = 240,
+                 reward: RewardKind = RewardKind.PAPER) -> None:
+        check_seed(seed)
+        if not isinstance(episode_blocks, int) or episode_blocks < 1:
+            raise ConfigError(f"episode_blocks={episode_blocks!r}: must be an integer >= 1")
+        check_net_reward(reward)
+        self.setup, self.base_seed, self.episode_blocks = setup, seed, episode_blocks
+        self.reward_kind = reward
+        self.specs = read_signals(setup.net)
+        self.possible_agents = [s.tl_id for s in self.specs]
+        self.agents: list[str] = []
+        self._signals = {s.tl_id: NetSignal.of(s, setup.control_zone) for s in self.specs}
+        self._obs_spaces = {
+            tl: spaces.MultiDiscrete(
+                [int(z // VEHICLE_SPACING) + 1 for z in s.zones]
+                + [len(s.spec.greens)] * setup.delay_blocks)
+            for tl, s in self._signals.items()}
+        self._act_spaces = {tl: spaces.Discrete(len(s.spec.greens))
+                            for tl, s in self._signals.items()}
+        self._work = Path(tempfile.mkdtemp(prefix="avsignal-netenv-"))
+        self._episode = -1
+        self.loop: NetLoop | None = None
+
+    def observation_space(self, agent: str) -> spaces.MultiDiscrete:
+        return self._obs_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Discrete:
+        return self._act_spaces[agent]
+
+    def _encode(self, obs: dict[str, SignalObservation]) -> dict[str, np.ndarray]:
+        out = {}
+        for tl, o in obs.items():
+            top = self._obs_spaces[tl].nvec[:len(o.counts)] - 1
+            out[tl] = np.concatenate([np.minimum(o.counts, top), o.pending]).astype(np.int64)
+        return out
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            check_seed(seed)
+            self.base_seed, self._episode = seed, -1
+        self.close_loop()
+        self._episode += 1
+        run_seed = episode_seed(self.base_seed, self._episode)
+        block = self.setup.step * self.setup.block_steps
+        self.loop = NetLoop(self.setup, self.specs, run_seed, self.episode_blocks * block,
+                            self._work / f"episode{self._episode}",
+                            waiting=self.reward_kind is RewardKind.WAITING)
+        self._obs = self.loop.reset()
+        self.agents = list(self.possible_agents)
+        return self._encode(self._obs), {tl: {"seed": run_seed} for tl in self.agents}
+
+    def step(self, actions: dict[str, Any]):
+        loop = self.loop
+        assert loop is not None and self.agents, "reset() first"
+        decisions = {}
+        for tl in self.agents:
+            a = actions.get(tl)
+            if a is None or not self._act_spaces[tl].contains(int(a)):
+                raise ConfigError(f"actions[{tl!r}]={a!r}: must be a green phase index "
+                                  f"0..{self._act_spaces[tl].n - 1}")
+            decisions[tl] = int(a)
+        before, after = self._obs, loop.step_block(decisions)
+        self._obs = after
+        rewards = {tl: net_reward(self.reward_kind, before[tl], after[tl]) for tl in self.agents}
+        done = loop.done
+        terminations = {tl: False for tl in self.agents}
+        truncations = {tl: done for tl in self.agents}
+        infos: dict[str, dict] = {tl: {} for tl in self.agents}
+        obs = self._encode(after)
+        if done:
+            self.agents = []
+            self.close_loop()
+        return obs, rewards, terminations, truncations, infos
+
+    def close_loop(self) -> None:
+        if self.loop is not None:
+            self.loop.close()
+            shutil.rmtree(self.loop.work_dir, ignore_errors=True)
+            self.loop = None
+
+    def close(self) -> None:
+        self.close_loop()
+        shutil.rmtree(self._work, ignore_errors=True)

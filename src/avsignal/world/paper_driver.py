@@ -1,0 +1,207 @@
+"""The paper's human driver (Section II-B), vectorised over the vehicles of one step.
+
+Pure numpy, no SUMO: the loop reads every vehicle's speed, its bumper gap to the vehicle
+ahead and its distance to the stop line, calls :meth:`PaperWorld.speeds` (the IDM of
+:class:`PaperIDM`, the amber and box rules, the fleet's commands), and commands the result
+in SUMO (speed mode 0, so SUMO's own car-following never intervenes).
+
+The model (Eqs. 1, 3 and 4 of the paper):
+
+    a = u_max * (1 - (v / v_bar)^delta - s*^2 / (s^2 + eps^2))
+    s* = s0 + T v + v * Delta v / (2 sqrt(u_max u_min))
+
+- The leader is sensed only within ``d_follow``: with a bumper gap s > d_follow the
+  interaction term is dropped (s = infinity).
+- A red light is a standing vehicle at the stop line (Delta v from v_TL = 0), sensed only
+  when the line is within ``d_follow``.
+- Amber (:class:`AmberRule`): a vehicle within ``d_follow`` of the line when the amber
+  comes on goes on; every other vehicle treats that amber as red.
+- When both the leader and a red line are sensed, the nearer obstacle governs: the larger
+  of the two interaction terms (the paper describes one at a time; in its world they
+  coincide only when a leader stands at the line).
+- Delta v: the paper prints Delta v = v_leader - v_i with a plus sign in s*, the opposite
+  of Treiber's IDM (``DeltaV``). The paper's is the default here: it is the paper's world.
+  The dynamic part of s* is clipped at 0 as in Treiber's IDM; with the paper's
+  T = 5 s it never binds below 2 T sqrt(u_max u_min) = 34 m/s.
+
+Speeds are integrated as SUMO moves a commanded vehicle: v' = max(0, v + a dt), and the
+vehicle advances by v' (semi-implicit Euler, SUMO's default step method). Within d_follow
+the gap term is large: a vehicle at 13 m/s that first senses a standing leader 5 m ahead
+decelerates at about 170 m/s^2 and stops within one 0.1 s step. That is the paper's
+model, physically impossible, and counted as such (``summary.json``: ``plausibility``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from avsignal.config import DeltaV, Driver
+from avsignal.world.frame import BOX, Frame
+
+
+@dataclass(frozen=True)
+class PaperIDM:
+    """The paper's IDM with limited sensing; physical fields as in :class:`Driver`."""
+
+    u_max: float  # [m/s^2] maximum acceleration
+    u_min: float  # [m/s^2] comfortable deceleration (the paper's "maximum deceleration")
+    v_bar: float  # [m/s] desired speed (v_max)
+    s0: float  # [m] jam distance
+    tau: float  # [s] safety time gap T
+    delta: float  # [-] acceleration exponent
+    epsilon: float  # [m] regularisation of s^2
+    d_follow: float  # [m] sensing range of the leader and of a red line
+    treiber: bool = False  # Delta v = v_i - v_leader (Treiber) instead of the paper's sign
+
+    @classmethod
+    def from_driver(cls, driver: Driver, v_max: float) -> PaperIDM:
+        return cls(u_max=driver.accel, u_min=driver.decel, v_bar=v_max, s0=driver.min_gap,
+                   tau=driver.tau, delta=driver.delta, epsilon=driver.epsilon,
+                   d_follow=driver.d_follow, treiber=driver.delta_v is DeltaV.TREIBER)
+
+    def _interaction(self, v: np.ndarray, s: np.ndarray, v_obstacle: np.ndarray) -> np.ndarray:
+        """s*^2 / (s^2 + eps^2) (Eq. 1's last term) for an obstacle at bumper distance ``s``
+        moving at ``v_obstacle``."""
+        dv = (v - v_obstacle) if self.treiber else (v_obstacle - v)
+        dynamic = np.maximum(0.0, self.tau * v + v * dv / (2.0 * math.sqrt(self.u_max
+                                                                         * self.u_min)))
+        s_star = self.s0 + dynamic
+        return s_star * s_star / (s * s + self.epsilon ** 2)
+
+    def accelerations(self, v, gap, v_leader, to_line, stop) -> np.ndarray:
+        """[m/s^2] each vehicle's acceleration.
+
+        ``v`` speed [m/s]; ``gap`` bumper gap to the vehicle ahead [m] (inf: none);
+        ``v_leader`` its speed [m/s]; ``to_line`` distance from the front bumper to the stop
+        line [m] (inf: past it or not approaching one); ``stop``: the light is red for this
+        vehicle (red, or an amber it treats as red).
+        """
+        v = np.asarray(v, dtype=float)
+        gap = np.asarray(gap, dtype=float)
+        to_line = np.asarray(to_line, dtype=float)
+        free = 1.0 - (v / self.v_bar) ** self.delta
+        # Who senses a leader, who a red line (a standing obstacle), both within d_follow:
+        # the terms of the few that do are computed together, for the leaders and then
+        # the lines; where both are sensed the nearer obstacle, the larger term, governs.
+        lead = (gap <= self.d_follow).nonzero()[0]
+        line = (np.asarray(stop, dtype=bool) & (to_line <= self.d_follow)).nonzero()[0]
+        interaction = np.zeros(v.shape)
+        if len(lead) or len(line):
+            term = self._interaction(
+                v[np.concatenate((lead, line))], np.concatenate((gap[lead], to_line[line])),
+                np.concatenate((np.asarray(v_leader, dtype=float)[lead], np.zeros(len(line)))))
+            interaction[lead] = term[:len(lead)]
+            interaction[line] = np.maximum(interaction[line], term[len(lead):])
+        return self.u_max * (free - interaction)
+
+    def speeds(self, v, gap, v_leader, to_line, stop, dt: float) -> np.ndarray:
+        """[m/s] the speeds to command for the next step of ``dt`` [s]: v + a dt, >= 0."""
+        a = self.accelerations(v, gap, v_leader, to_line, stop)
+        return np.maximum(0.0, np.asarray(v, dtype=float) + a * dt)
+
+
+def crossing_in_box(arm, in_box) -> np.ndarray:
+    """Per vehicle: a vehicle of the crossing pair is inside the box now. Arms 1, 3 and
+    2, 4 are the two pairs that share a green (``arm % 2`` tells them apart).
+
+    Not in the paper, whose point vehicles clear the box within the amber: in SUMO a
+    vehicle that the amber rule lets go from a standstill at the line needs ~5 s to clear
+    the 30 m box (from rest at u_max = 2.6 m/s^2), longer than the 3 s amber, and one that
+    enters the conflicting green at speed hits it (measured: 1 collision in 25 paper-world
+    hours of Q-learning without this rule)."""
+    pair = np.asarray(arm) % 2
+    busy = np.zeros(2, dtype=bool)
+    busy[pair[np.asarray(in_box, dtype=bool)]] = True
+    return busy[1 - pair]
+
+
+class AmberRule:
+    """Which vehicles may go through an amber: those within ``d_follow`` of the line at
+    its onset. Every other vehicle treats the amber as red (Section II-B, last paragraph).
+    """
+
+    def __init__(self, d_follow: float) -> None:
+        self.d_follow = d_follow
+        self._previous: dict[int, str] = {}
+        self._go: dict[int, frozenset[str]] = {}
+        self._last: tuple = (None, None, None)  # the last call's vehicles, arms and mask
+
+    def stop_mask(self, state: dict[int, str], vehicles, arms, to_line) -> np.ndarray:
+        """For each vehicle (ids, arm of its approach, distance to the line): True if its
+        light is red to it now. ``state`` maps each arm to its light: 'G'/'g', 'y' or 'r'
+        (an arm it does not list is green). Called again with the same light and the very
+        same ``vehicles`` and ``arms`` objects (no light changed, no vehicle came or left),
+        the mask is the last one: no amber starts, and who goes through one is latched."""
+        last_vehicles, last_arms, last_stop = self._last
+        if state == self._previous and vehicles is last_vehicles and arms is last_arms:
+            return last_stop.copy()
+        given = arms
+        arms = np.asarray(arms)
+        to_line = np.asarray(to_line, dtype=float)
+        for arm, ch in state.items():
+            if ch == "y" and self._previous.get(arm) != "y":  # amber onset: latch who goes
+                near = (arms == arm) & (to_line <= self.d_follow)
+                self._go[arm] = frozenset(v for v, n in zip(vehicles, near) if n)
+            elif ch != "y":
+                self._go.pop(arm, None)
+        self._previous = dict(state)
+        stop = np.zeros(len(vehicles), dtype=bool)
+        for arm, ch in state.items():
+            if ch == "r":
+                stop |= arms == arm
+            elif ch == "y":
+                mine = np.flatnonzero(arms == arm)
+                go = self._go.get(arm, frozenset())
+                stop[[i for i in mine.tolist() if vehicles[i] not in go]] = True
+        self._last = (vehicles, given, stop.copy())
+        return stop
+
+
+class PaperWorld:
+    """The paper's world for one run: every vehicle's speed for the coming step from the
+    paper's IDM (Section II-B), unless the fleet drives it (an AV on its plan). Fed the
+    loop's frame of the last step; it counts the vehicle-steps the box rule held."""
+
+    def __init__(self, driver: Driver, v_max: float, step: float,
+                 protect_planned: bool) -> None:
+        """``protect_planned``: a planned AV's speed is capped by the paper's IDM (every
+        AV planning, where SUMO's safe speed is off); else only a box yield caps it."""
+        self.driver, self.step, self.protect_planned = driver, step, protect_planned
+        self._idm = PaperIDM.from_driver(driver, v_max)
+        self._amber = AmberRule(driver.d_follow)
+        self.box_yields = 0  # vehicle-steps held at the line by a crossing vehicle in the box
+
+    def speeds(self, frame: Frame, state: str, commands: dict[str, float]
+               ) -> np.ndarray | None:
+        """Per vehicle of ``frame`` its speed [m/s] for the coming step under the light
+        ``state`` (a character per arm, arm j at j - 1); None for an empty frame."""
+        f = frame
+        if not len(f):
+            return None
+        light = {j: state[j - 1] for j in range(1, len(state) + 1)}
+        stop = self._amber.stop_mask(light, f.ids, f.arm, f.to_line)
+        yielding = None
+        if self.driver.box_yield and (f.zone == BOX).any():
+            # a crossing vehicle still in the box is a standing obstacle at the line
+            yielding = (crossing_in_box(f.arm, f.zone == BOX)
+                        & (f.to_line <= self.driver.d_follow) & ~stop)
+            if yielding.any():
+                stop = stop | yielding
+            else:
+                yielding = None
+        v = self._idm.speeds(f.speed, f.gap, f.v_leader, f.to_line, stop, self.step)
+        if yielding is not None:
+            self.box_yields += int(yielding.sum())
+        if commands:
+            row = f.index
+            for vid, cmd in commands.items():
+                if cmd >= 0.0 and vid in row:
+                    i = row[vid]
+                    # a planned AV yields to a crossing vehicle in the box as well; with
+                    # every AV planning the paper's IDM is its safe speed (SUMO's is off)
+                    v[i] = (min(cmd, v[i]) if self.protect_planned or (
+                        yielding is not None and yielding[i]) else cmd)
+        return v
