@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, ClassVar, NamedTuple
 
@@ -183,7 +183,7 @@ class Fleet:
             if heard is not None and r.vehicle not in heard:
                 self._missed(st)
                 continue
-            green = self._green_for(r, green_lanes)
+            green = self._green_for(r, green_lanes, t_now)
             if st.mode is Mode.RED and not green:
                 continue  # red again: the stop plan stands
             plan = self._plan_for(r, green, t_k, amber, t_now)
@@ -199,9 +199,10 @@ class Fleet:
             if green and plan.t_cross is not None:
                 st.planned_t_cross = plan.t_cross
 
-    def _green_for(self, r: AVReading, green_lanes: tuple[int, ...]) -> bool:
-        """Whether the broadcast is a green for ``r`` (the paper: its lane is green in
-        block k + d_a)."""
+    def _green_for(self, r: AVReading, green_lanes: tuple[int, ...],
+                   t_now: float | None) -> bool:
+        """Whether the broadcast, heard at ``t_now`` (None: at t_k), is a green for ``r``
+        (the paper: its lane is green in block k + d_a, whenever heard)."""
         return r.lane in green_lanes
 
     def _plan_for(self, r: AVReading, green: bool, t_k: float, amber: bool,
@@ -336,13 +337,7 @@ class Fleet:
     def v2i_summary(self) -> dict | None:
         """The channel's counts and what the AVs did with what they missed (None: ideal
         V2I)."""
-        if self.v2i is None:
-            return None
-        heard = self.v2i.heard_by
-        return {**self.v2i.summary(),
-                "avs_never_heard": sum(vid not in heard for vid in self.avs),
-                "plans_kept": int(self.v2i_kept), "unplanned": int(self.v2i_unplanned),
-                "avs_unplanned": sum(st.unplanned for st in self.avs.values())}
+        return None if self.v2i is None else v2i_summary(self.v2i, (self,))
 
     def leave(self, vehicle: str) -> None:
         """The AV left the network."""
@@ -354,3 +349,15 @@ class Fleet:
         self._set(st, Mode.IDM)
         st.fell_back = True
         st.plan = None
+
+
+def v2i_summary(channel: Channel, fleets: Iterable[Fleet]) -> dict:
+    """The channel's counts and what the AVs of ``fleets`` (one per signal on a user's
+    net) did with what they missed; an AV in several fleets counts once among the AVs."""
+    fleets = tuple(fleets)
+    vids = {vid for f in fleets for vid in f.avs}
+    unplanned = {st.vehicle for f in fleets for st in f.avs.values() if st.unplanned}
+    return {**channel.summary(), "avs_never_heard": len(vids - channel.heard_by),
+            "plans_kept": sum(int(f.v2i_kept) for f in fleets),
+            "unplanned": sum(int(f.v2i_unplanned) for f in fleets),
+            "avs_unplanned": len(unplanned)}

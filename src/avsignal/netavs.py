@@ -146,8 +146,9 @@ class HorizonFleet(Fleet):
                 return w
         return None
 
-    def _green_for(self, r: AVReading, green_lanes: tuple[int, ...]) -> bool:
-        return self._reachable(r, None) is not None
+    def _green_for(self, r: AVReading, green_lanes: tuple[int, ...],
+                   t_now: float | None) -> bool:
+        return self._reachable(r, t_now) is not None
 
     def light(self, link: int, t: float) -> str:
         """The committed light of ``link`` at time ``t`` [s]: 'G' in its green runs, 'r'

@@ -6,11 +6,12 @@ step for the broadcasts due (:meth:`Channel.arrivals`), and draws who hears each
 (:mod:`avsignal.fleet`). The rules (``avs.v2i_loss``, ``avs.v2i_latency``):
 
 - a broadcast sent at step s arrives at step s + ``latency_steps`` (at most one block
-  later, so broadcasts arrive in the order sent, at most one in flight besides the new one);
-- it reaches each AV on the network at its arrival independently with probability
-  1 - ``loss``: one uniform draw per AV, in sorted id order, from the run's own "v2i"
-  stream (:func:`avsignal.loop.rng_streams`), so the losses are seeded and no other
-  stream's draws move; with ``loss`` = 0 nothing is drawn;
+  later, so broadcasts arrive in the order sent, at most one per signal in flight besides
+  the new one);
+- it reaches each AV on the network (on a user's net: on its signal's approaches) at its
+  arrival independently with probability 1 - ``loss``: one uniform draw per AV, in sorted
+  id order, from the run's own "v2i" stream (:func:`avsignal.loop.rng_streams`), so the
+  losses are seeded and no other stream's draws move; with ``loss`` = 0 nothing is drawn;
 - an AV that enters after a broadcast arrived and catches up on it on entry (the all-AV
   fleet plans at once from the last broadcast) hears it with the same probability (one
   draw; :meth:`Channel.hears_last`).
@@ -36,6 +37,9 @@ class Message:
     green_lanes: tuple[int, ...]  # green in block k + d_a
     amber: bool  # block k + d_a opens with amber
     lights: Any = None  # each arm's committed light (avsignal.predict.lights)
+    # what else the sender needs back at the arrival (a user's net: the signal and its
+    # committed windows, avsignal.netloop.NetAVDriver); the channel never reads it
+    payload: Any = None
 
 
 @dataclass
@@ -64,10 +68,10 @@ class Channel:
             raise ValueError("a lossy channel needs its rng")
 
     def send(self, step: int, t_sent: float, green_lanes: tuple[int, ...], amber: bool,
-             lights: Any = None) -> Message:
+             lights: Any = None, payload: Any = None) -> Message:
         """Send block k's decision at simulation step ``step`` (t_k = ``t_sent``)."""
         msg = Message(step, step + self.latency_steps, t_sent, tuple(green_lanes),
-                      bool(amber), lights)
+                      bool(amber), lights, payload)
         self._in_flight.append(msg)
         self.sent += 1
         return msg
