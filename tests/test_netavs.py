@@ -3,8 +3,10 @@ T-junction of nets.py in the real SUMO."""
 
 from __future__ import annotations
 
+import json
 import math
 
+import pandas as pd
 import pytest
 
 from avsignal.config import AVs, ConfigError, PlannerConfig, scenario, scenario_from_dict
@@ -29,8 +31,8 @@ def _spec() -> SignalSpec:
                       (300.0,) * 3, PHASES, (13.89,) * 3)
 
 
-def _avs(delay_blocks: int = 2) -> NetAVs:
-    return NetAVs([_spec()], AVs(), PlannerConfig(), 400.0, 15.0, delay_blocks, 3.0,
+def _avs(delay_blocks: int = 2, avs: AVs | None = None) -> NetAVs:
+    return NetAVs([_spec()], avs or AVs(), PlannerConfig(), 400.0, 15.0, delay_blocks, 3.0,
                   {"X": 13.89})
 
 
@@ -104,6 +106,58 @@ def test_an_av_let_go_at_an_announcement_is_handed_back_to_sumo():
     assert avs.speeds("X", 15.2, follower, 0.1) == {}
 
 
+def test_a_late_broadcast_is_planned_from_its_arrival_and_the_guard_reads_the_commit():
+    avs = _avs()
+    fleet = avs.fleets["X"]
+    # block k at t_k = 15 s commits link 2 green in block k only (green 1, then 0, 0)
+    windows = avs.commit("X", 15.0, committed=(1, 0, 0), before=1)
+    # the guard reads the commit at once; the AVs plan against what they heard (nothing)
+    assert fleet.light(2, 20.0) == "G" and fleet.windows == {}
+    # heard 10 s late, 100 m before the line: from t_k it could cross in block k
+    # (7.2 s at v_max), from its arrival not (block k ends, less the 3 s margin, at 27 s);
+    # it would reach the line within the horizon, on red: it stops there
+    avs.hear("X", 15.0, windows, [Approach("late", 2, 100.0, 12.0, INF)], t_now=25.0)
+    st = fleet.avs["late"]
+    assert st.mode is Mode.RED and st.plan.kind is PlanKind.P2 and st.plan.t0 == 25.0
+    # heard in time, the same AV crosses in block k
+    avs.hear("X", 15.0, windows, [Approach("now", 2, 100.0, 12.0, INF)])
+    assert fleet.avs["now"].mode is Mode.GREEN and fleet.avs["now"].plan.t0 == 15.0
+
+
+def test_an_av_that_misses_the_broadcast_keeps_its_plan_or_is_left_to_sumo():
+    avs = _avs()
+    fleet = avs.fleets["X"]
+    a = Approach("a", 1, 300.0, 12.0, INF)
+    entered = {"a": a, "b": Approach("b", 1, 250.0, 12.0, INF)}
+    assert avs.speeds("X", 0.1, entered, 0.1) == {"a": 12.0, "b": 12.0}  # both hold
+    w = avs.commit("X", 15.0, committed=(0, 1, 1), before=0)
+    avs.hear("X", 15.0, w, [a], heard={"a"})  # b not on the approach then: not drawn
+    assert fleet.avs["a"].mode is Mode.RED  # its link's green ends before it can cross
+    w = avs.commit("X", 30.0, committed=(1, 1, 1), before=0)
+    near = [Approach("a", 1, 200.0, 8.0, INF), Approach("b", 1, 150.0, 12.0, INF)]
+    avs.hear("X", 30.0, w, near, heard=set())  # lost for both
+    # a keeps its stop plan; b, holding none, is handed to SUMO (unplanned)
+    assert fleet.avs["a"].mode is Mode.RED and fleet.avs["a"].plans == 1
+    assert fleet.avs["b"].mode is Mode.FREE and fleet.avs["b"].unplanned
+    assert (fleet.v2i_kept, fleet.v2i_unplanned) == (1, 1)
+
+
+def test_price_regain_reaches_the_nets_planners():
+    """avs.price_regain prices regaining v_max after the line in P1 (planner.py): the
+    same AV on the same announcement plans other speeds."""
+    plans = []
+    for price in (False, True):
+        avs = _avs(avs=AVs(regain_accel=1.0, price_regain=price))
+        assert avs.fleets["X"].planners(0, 1).reward == (0.5 if price else 0.0)
+        avs.announce("X", 15.0, committed=(0, 0, 0), before=0,
+                     approaching=[Approach("a", 0, 200.0, 8.0, INF)])
+        plans.append(avs.fleets["X"].avs["a"].plan)
+    free, priced = plans
+    assert free.kind is priced.kind is PlanKind.P1
+    # priced, it crosses sooner and faster (the regain after the line costs less)
+    assert priced.t_cross < free.t_cross and priced.v[-1] > free.v[-1]
+
+
 def test_a_transition_longer_than_the_block_is_refused():
     with pytest.raises(ConfigError, match="signal 'X': its longest transition between greens "
                                           r"\(5 s\) must be shorter than the block \(5 s\)"):
@@ -144,7 +198,7 @@ def test_avs_plan_on_a_users_net_and_the_run_repeats(t_net, tmp_path):
 
 @pytest.mark.parametrize("change, message", [
     ({"avs": {"planning": "all"}}, "avs.planning='all': must be leaders on a user's net"),
-    ({"avs": {"v2i_loss": 0.1}}, "avs.v2i_loss=0.1: must be 0 on a user's net"),
+    ({"avs": {"after_line": "idm"}}, "avs.after_line='idm': must be world on a user's net"),
     ({"driver": {"model": "paper"}}, "driver.model='paper': must be sumo on a user's net"),
 ])
 def test_what_a_users_net_does_not_run_is_refused(t_net, change, message):
@@ -181,3 +235,143 @@ def test_the_cli_and_the_toml_name_the_av_types(t_net, tmp_path, capsys):
                  str(tmp_path / "builtin")]) == 2
     err = capsys.readouterr().err
     assert "--av-type='av': is read only on a user's net" in err and err.count("\n") == 1
+
+
+# --- lossy, late V2I on a user's net (real SUMO) -------------------------------------------
+
+def _setup(net, **avs):
+    from avsignal.netrun import setup_of
+
+    return setup_of(scenario_from_dict({"avs": avs}, base=scenario("50av")), net.net,
+                    net.routes, ("av",))
+
+
+def _run(setup, net, seed, duration, work, on_reset=None):
+    """A maxpressure run of ``setup`` on ``net`` by NetLoop: (the AVs' summary, the
+    (AV, broadcast) pairs: the AVs on each signal's approaches at each block start)."""
+    from avsignal.netcontrollers import make_net_controllers
+    from avsignal.netloop import NetLoop
+    from avsignal.netspec import read_signals
+
+    loop = NetLoop(setup, read_signals(net.net), seed, duration, work)
+    controllers = make_net_controllers("maxpressure", setup, loop.signals, seed)
+    assert controllers is not None
+    pairs = 0
+    try:
+        obs = loop.reset()
+        if on_reset is not None:
+            on_reset(loop)
+        while not loop.done:
+            pairs += sum(len(loop.avs.approaching(s)) for s in loop.signals)
+            obs = loop.step_block({tl: c.decide(obs[tl]) for tl, c in controllers.items()})
+    finally:
+        loop.close()
+    return loop.avs.summary(), pairs
+
+
+def test_with_every_broadcast_lost_no_av_on_the_net_plans(t_net, tmp_path):
+    from avsignal.netrun import simulate_net
+
+    s = simulate_net(_setup(t_net, v2i_loss=1.0), "maxpressure", 1001, 300.0, tmp_path / "r")
+    assert s == json.loads((tmp_path / "r" / "summary.json").read_text())
+    c = s["v2i"]
+    assert c["loss"] == 1.0 and c["latency_steps"] == 0
+    assert c["broadcasts_sent"] == c["broadcasts_arrived"] == 20
+    assert c["receptions"] == 0 and c["missed"] > 10 and c["avs_heard_any"] == 0
+    assert s["av_plans"] == 0 and s["av_planned"] == 0 and c["plans_kept"] == 0
+    # one signal: an AV is one approach; some entered after the last broadcast
+    assert c["avs_never_heard"] == s["av_approaches"] >= c["avs_missed_any"] > 0
+    assert 0 < c["avs_unplanned"] <= c["unplanned"] and s["collisions"] == 0
+
+
+@pytest.fixture(scope="module")
+def corridor2(tmp_path_factory):
+    from nets import corridor
+
+    return corridor(tmp_path_factory.mktemp("c"), n=2)
+
+
+def test_seeded_losses_on_two_signals_count_every_av_broadcast_pair(corridor2, tmp_path):
+    setup = _setup(corridor2, v2i_loss=0.5)
+    a, pairs = _run(setup, corridor2, 1001, 300.0, tmp_path / "a")
+    b, again = _run(setup, corridor2, 1001, 300.0, tmp_path / "b")
+    assert a == b and pairs == again
+    c = a["v2i"]
+    assert c["broadcasts_sent"] == c["broadcasts_arrived"] == 2 * 20
+    # every AV on a signal's approaches at its broadcast drew once
+    assert c["receptions"] + c["missed"] == pairs > 20
+    assert c["missed"] / pairs == pytest.approx(0.5, abs=0.15) and a["av_plans"] > 0
+    other, _ = _run(setup, corridor2, 1002, 300.0, tmp_path / "c")
+    assert other["v2i"] != c
+
+
+def _first_plan(setup, net, work):
+    """(simulation step, plan start t0) of the first plan any AV makes."""
+    seen = []
+
+    def spy(loop):
+        drv, drive = loop.avs, loop.avs.drive
+
+        def drive_and_look():
+            drive()  # a broadcast arriving now is heard in it, before the step
+            if not seen:
+                t0 = [st.plan.t0 for f in drv.fleets.fleets.values()
+                      for st in f.avs.values() if st.plan is not None]
+                if t0:
+                    seen.append((loop.sim.steps, min(t0)))
+
+        drv.drive = drive_and_look
+
+    summary, _ = _run(setup, net, 1001, 90.0, work, on_reset=spy)
+    assert seen, "no AV planned"
+    return seen[0], summary
+
+
+def test_a_latency_of_one_second_delays_the_first_plan_by_ten_steps(t_net, tmp_path):
+    (step0, t0), ideal = _first_plan(_setup(t_net), t_net, tmp_path / "now")
+    (step1, t1), late = _first_plan(_setup(t_net, v2i_latency=1.0), t_net, tmp_path / "late")
+    assert step0 % 150 == 0 and t0 == pytest.approx(step0 * 0.1)  # at a block start
+    assert step1 - step0 == 10 and t1 == pytest.approx(t0 + 1.0)
+    assert "v2i" not in ideal
+    c = late["v2i"]
+    assert c["latency_steps"] == 10 and c["broadcasts_sent"] == c["broadcasts_arrived"] == 6
+    assert c["missed"] == 0 and c["receptions"] > 0 and c["broadcasts_in_flight"] == 0
+
+
+def test_an_ideal_channel_on_the_net_changes_nothing(t_net, tmp_path):
+    from avsignal.netrun import vehicles_frame
+    from avsignal.v2i import Channel
+
+    setup = _setup(t_net)
+    plain, _ = _run(setup, t_net, 1001, 300.0, tmp_path / "plain")
+
+    def use_channel(loop):
+        loop.avs.v2i = Channel(0.0, 0)
+
+    channel, _ = _run(setup, t_net, 1001, 300.0, tmp_path / "channel", on_reset=use_channel)
+    pd.testing.assert_frame_equal(vehicles_frame(tmp_path / "plain" / "tripinfo.xml"),
+                                  vehicles_frame(tmp_path / "channel" / "tripinfo.xml"))
+    assert {k: v for k, v in channel.items() if k != "v2i"} == plain and plain["av_plans"] > 0
+    assert channel["v2i"]["missed"] == 0 and channel["v2i"]["broadcasts_arrived"] == 20
+
+
+def test_price_regain_changes_the_planned_avs_on_a_net(t_net, tmp_path):
+    from avsignal.netrun import simulate_net
+
+    for price in ("free", "priced"):
+        setup = _setup(t_net, regain_accel=1.0, price_regain=price == "priced")
+        s = simulate_net(setup, "maxpressure", 1001, 300.0, tmp_path / price)
+        assert s["av_plans"] > 0
+    free, priced = (pd.read_csv(tmp_path / p / "vehicles.csv") for p in ("free", "priced"))
+    avs = free["vtype"] == "av"
+    assert not free[avs].equals(priced[priced["vtype"] == "av"])
+
+
+@pytest.mark.parametrize("latency", [0.05, 15.1])
+def test_a_latency_of_part_steps_or_over_a_block_is_refused_on_a_net(t_net, latency):
+    from avsignal.netloop import NetSetup
+
+    with pytest.raises(ConfigError, match=rf"^avs.v2i_latency={latency}: must be in \[0, 15\] "
+                                          r"s \(one block\) and a whole number of the step "
+                                          r"\(0.1 s\)$"):
+        NetSetup(net=t_net.net, routes=t_net.routes, avs=AVs(v2i_latency=latency))

@@ -28,6 +28,11 @@ Choices where the paper has one approach per arm (README, "Bring your own net"):
   safe speed behind a leader and at a red light; the fleet's red guard reads the committed
   light (red in a transition and beyond the horizon) and hands an AV back to SUMO while it
   can still stop. The paper's world (commanded drivers) does not run on a user's net.
+- Lossy, late V2I (:mod:`avsignal.v2i`, driven by :class:`avsignal.netloop.NetAVDriver`):
+  a signal's broadcast is drawn for the AVs on its approaches within the CZ at its
+  arrival (on the built-in net, with its one signal, every AV on the network); they plan
+  from the arrival (:meth:`NetAVs.hear`), the red guard reads the commit at once
+  (:meth:`NetAVs.commit`); a miss is :class:`avsignal.fleet.Fleet`'s.
 """
 
 from __future__ import annotations
@@ -38,29 +43,32 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from avsignal.config import AfterLine, AVMode, AVs, ConfigError, PlannerConfig, Planning
-from avsignal.fleet import AVReading, Fleet
+from avsignal.fleet import AVReading, Fleet, v2i_summary
 from avsignal.netspec import GREEN_CHARS, SignalSpec
 from avsignal.planner import Plan, Planner
+from avsignal.v2i import Channel
 
 
-def check_net_avs(avs: AVs) -> None:
+def check_net_avs(avs: AVs, step: float, block_steps: int) -> None:
     """A ConfigError unless the AVs' settings are ones a user's net runs: the paper's
-    leaders planning (or no planning, mode idm) over an ideal channel, SUMO's world past
-    the line."""
+    leaders planning (or no planning, mode idm), SUMO's world past the line, a V2I
+    latency of whole steps ``step`` [s] and at most one block (``block_steps``)."""
     # field -> (its value here, the value a user's net runs, why)
     rules = {
         "mode": (avs.mode, (AVMode.PLANNER, AVMode.IDM), "planner or idm"),
         "planning": (avs.planning, (Planning.LEADERS,), "leaders"),
         "after_line": (avs.after_line, (AfterLine.WORLD,), "world"),
-        "v2i_loss": (avs.v2i_loss, (0.0,), "0"),
-        "v2i_latency": (avs.v2i_latency, (0.0,), "0"),
-        "price_regain": (avs.price_regain, (False,), "false"),
     }
     for field, (value, allowed, text) in rules.items():
         if value not in allowed:
             shown = value.value if isinstance(value, enum.Enum) else value
             raise ConfigError(f"avs.{field}={shown!r}: must be {text} on a user's net "
                               "(README, Bring your own net: limits)")
+    # as the built-in net's (config.Scenario): the channel delays by whole steps
+    latency, n = avs.v2i_latency, round(avs.v2i_latency / step)
+    if abs(n * step - latency) > 1e-9 * max(1.0, latency) or n > block_steps:
+        raise ConfigError(f"avs.v2i_latency={latency!r}: must be in [0, {step * block_steps:g}]"
+                          f" s (one block) and a whole number of the step ({step:g} s)")
 
 
 @dataclass(frozen=True)
@@ -123,7 +131,11 @@ def link_windows(spec: SignalSpec, committed: tuple[int, ...],
 
 class HorizonFleet(Fleet):
     """The paper's leaders fleet, planning against the committed horizon of the AV's own
-    link (module docstring): the windows are set before each broadcast."""
+    link (module docstring): the windows are set before each broadcast. The red guard
+    reads the windows committed last (:meth:`set_light`), the planning those of the
+    broadcast heard (:meth:`set_horizon`): the same with ideal V2I, the older ones while a
+    late broadcast is in flight (as on the built-in net, where the guard reads the plan
+    installed and the AV the decision it heard)."""
 
     def __init__(self, planners: PlannerFactory, delay_blocks: int, **kw) -> None:
         super().__init__(planners(0, 1), **kw)
@@ -131,9 +143,15 @@ class HorizonFleet(Fleet):
         self.delay_blocks = delay_blocks
         self.windows: dict[int, tuple[Window, ...]] = {}
         self._t_k = 0.0
+        self._light: tuple[float, dict[int, tuple[Window, ...]]] = (0.0, {})
 
     def set_horizon(self, t_k: float, windows: dict[int, tuple[Window, ...]]) -> None:
+        """The windows of the broadcast sent at ``t_k`` that the AVs plan against now."""
         self._t_k, self.windows = t_k, windows
+
+    def set_light(self, t_k: float, windows: dict[int, tuple[Window, ...]]) -> None:
+        """The windows committed at ``t_k``, block k: the light the red guard reads."""
+        self._light = (t_k, windows)
 
     def _reachable(self, r: AVReading, t_now: float | None) -> Window | None:
         """The first green run of the AV's link whose end it can reach at v_max."""
@@ -154,9 +172,10 @@ class HorizonFleet(Fleet):
         """The committed light of ``link`` at time ``t`` [s]: 'G' in its green runs, 'r'
         elsewhere, in a transition and beyond the horizon (for the red guard)."""
         block = self.planner.T_RL
-        rel = t - self._t_k
+        t_k, windows = self._light
+        rel = t - t_k
         j = math.floor(rel / block)
-        for w in self.windows.get(link, ()):
+        for w in windows.get(link, ()):
             if w.first <= j < w.first + w.blocks:
                 opening = w.alert and j == w.first and rel - j * block < self.planner.T_alert
                 return "r" if opening else "G"
@@ -195,7 +214,8 @@ class PlannerFactory:
             config, cz, v_max, block, alert, avs = self._args
             p = self._built[key] = Planner(
                 config, cz, v_max, blocks * block, first * block, alert,
-                green_margin=avs.green_margin, end_margin=avs.end_margin)
+                green_margin=avs.green_margin, end_margin=avs.end_margin,
+                regain_accel=avs.regain_accel if avs.price_regain else 0.0)
         return p
 
 
@@ -227,14 +247,30 @@ class NetAVs:
     def _reading(self, a: Approach) -> AVReading:
         return AVReading(a.vehicle, a.link, self.control_zone - a.dist, a.speed, a.gap)
 
-    def announce(self, tl: str, t_k: float, committed: tuple[int, ...], before: int | None,
-                 approaching: Iterable[Approach]) -> None:
+    def commit(self, tl: str, t_k: float, committed: tuple[int, ...],
+               before: int | None) -> dict[int, tuple[Window, ...]]:
         """Signal ``tl`` at ``t_k``, block k: its ``committed`` greens of blocks
         k .. k + d_a (the last one decided now), after ``before`` in block k - 1 (None:
-        block 0); heard by ``approaching``."""
+        block 0). The red guard reads them from now; the windows, for the broadcast."""
+        windows = link_windows(self.specs[tl], committed, before)
+        self.fleets[tl].set_light(t_k, windows)
+        return windows
+
+    def hear(self, tl: str, t_k: float, windows: dict[int, tuple[Window, ...]],
+             approaching: Iterable[Approach], t_now: float | None = None,
+             heard: set[str] | None = None) -> None:
+        """Signal ``tl``'s broadcast of ``t_k`` (its :meth:`commit` windows) arrives at
+        ``t_now`` (None: at ``t_k``), heard by ``approaching`` (those in ``heard`` only,
+        unless None: lossy V2I, :class:`avsignal.fleet.Fleet`'s rules)."""
         fleet = self.fleets[tl]
-        fleet.set_horizon(t_k, link_windows(self.specs[tl], committed, before))
-        fleet.broadcast(t_k, (), False, [self._reading(a) for a in approaching])
+        fleet.set_horizon(t_k, windows)
+        fleet.broadcast(t_k, (), False, [self._reading(a) for a in approaching],
+                        t_now=t_now, heard=heard)
+
+    def announce(self, tl: str, t_k: float, committed: tuple[int, ...], before: int | None,
+                 approaching: Iterable[Approach]) -> None:
+        """Ideal V2I: :meth:`commit` and :meth:`hear` at once."""
+        self.hear(tl, t_k, self.commit(tl, t_k, committed, before), approaching)
 
     def speeds(self, tl: str, t: float, approaching: Mapping[str, Approach],
                dt: float) -> dict[str, float]:
@@ -258,11 +294,14 @@ class NetAVs:
         self._commanded[tl] = {vid for vid, v in out.items() if v >= 0.0}
         return out
 
-    def summary(self) -> dict:
-        """Per run: AVs that planned, plans, and AVs that fell back to SUMO for good."""
+    def summary(self, v2i: Channel | None = None) -> dict:
+        """Per run: AVs that planned, plans, and AVs that fell back to SUMO for good; with
+        lossy or late V2I (``v2i``, the net's channel) its counts under ``v2i``, the
+        built-in run's keys (:meth:`avsignal.fleet.Fleet.v2i_summary`)."""
         states = [st for f in self.fleets.values() for st in f.avs.values()]
         return {"av_approaches": len(states),
                 "av_planned": sum(1 for st in states if st.plans > 0),
                 "av_plans": sum(st.plans for st in states),
                 "av_solver_failed": sum(st.failed for st in states),
-                "av_fell_back": sum(1 for st in states if st.fell_back)}
+                "av_fell_back": sum(1 for st in states if st.fell_back),
+                **({} if v2i is None else {"v2i": v2i_summary(v2i, self.fleets.values())})}

@@ -31,12 +31,14 @@ from avsignal.config import (
     short,
 )
 from avsignal.files import atomic_write, check_sumo_dir
+from avsignal.loop import rng_streams
 from avsignal.netavs import Approach, NetAVs, check_net_avs
 from avsignal.netspec import SignalSpec, control_zone_lengths
 from avsignal.phase_plan import PhaseBlock, PhaseSchedule
 from avsignal.protocol import SumoProgram
 from avsignal.signal import Phase
 from avsignal.sumo import Sumo, SumoRun
+from avsignal.v2i import Channel
 
 # the net's own programs: SUMO runs what it loaded with the net, nothing is added
 NET_PROGRAMS = SumoProgram(program_id="", xml="")
@@ -85,7 +87,7 @@ class NetSetup:
         if not isinstance(self.avs, AVs) or not isinstance(self.planner, PlannerConfig):
             raise ConfigError(f"avs={short(self.avs)}, planner={short(self.planner)}: must "
                               "be an AVs and a PlannerConfig")
-        check_net_avs(self.avs)
+        check_net_avs(self.avs, self.step, self.block_steps)
 
 
 @dataclass(frozen=True)
@@ -170,26 +172,39 @@ class NetBlock:
 class NetAVDriver:
     """The AVs of a user's net in the loop: it reads them from SUMO as plain
     :class:`~avsignal.netavs.Approach` data for :class:`~avsignal.netavs.NetAVs` (pure)
-    and sets the speeds it returns."""
+    and sets the speeds it returns.
+
+    Lossy or late V2I (``avs.v2i_loss``, ``avs.v2i_latency``) runs through one
+    :class:`~avsignal.v2i.Channel` for the net, as on the built-in net: each signal's
+    announcement is one broadcast (sent in the signals' order), arriving ``latency_steps``
+    later; at its arrival each AV then on that signal's approaches, within their control
+    zones (its addressees, as every AV on the built-in net is the one signal's), hears it
+    by one draw, in sorted id order, from the run's "v2i" stream."""
 
     def __init__(self, avs: NetAVs, av_types: tuple[str, ...], signals: tuple[NetSignal, ...],
-                 sim: Sumo, step: float) -> None:
+                 sim: Sumo, step: float, v2i: Channel | None = None) -> None:
         self.fleets, self.av_types, self.signals = avs, av_types, signals
-        self.sim, self.step = sim, step
+        self.sim, self.step, self.v2i = sim, step, v2i
         self._is_av: dict[str, bool] = {}  # vehicle -> of an AV vType (while it runs)
+        self._signal = {s.spec.tl_id: s for s in signals}
 
     @classmethod
     def of(cls, setup: NetSetup, signals: tuple[NetSignal, ...], sim: Sumo,
-           program: SumoProgram | None) -> NetAVDriver | None:
+           program: SumoProgram | None, seed: int) -> NetAVDriver | None:
         """The driver when AVs hear a plan: AV vTypes named, mode planner, and the signals
-        deciding (under a program nothing is announced: they drive as SUMO)."""
+        deciding (under a program nothing is announced: they drive as SUMO). Its channel,
+        lossy or late, draws from ``seed``'s "v2i" stream (:func:`avsignal.loop.rng_streams`)."""
         su = setup
         if not su.av_types or su.avs.mode is not AVMode.PLANNER or program is not None:
             return None
         avs = NetAVs((s.spec for s in signals), su.avs, su.planner, su.control_zone,
                      su.step * su.block_steps, su.delay_blocks, su.yellow,
                      {s.spec.tl_id: min(s.spec.lane_speeds) for s in signals})
-        return cls(avs, su.av_types, signals, sim, su.step)
+        channel = None
+        if su.avs.v2i_loss > 0 or su.avs.v2i_latency > 0:
+            channel = Channel(su.avs.v2i_loss, round(su.avs.v2i_latency / su.step),
+                              rng_streams(seed)["v2i"])
+        return cls(avs, su.av_types, signals, sim, su.step, channel)
 
     def approaching(self, s: NetSignal) -> dict[str, Approach]:
         """The AVs on signal ``s``'s incoming lanes within their control zones."""
@@ -206,15 +221,37 @@ class NetAVDriver:
 
     def announce(self, s: NetSignal, committed: tuple[int, ...], before: int | None,
                  t_k: float) -> None:
-        """Signal ``s``'s committed greens of blocks k .. k + d_a, to its AVs."""
-        self.fleets.announce(s.spec.tl_id, t_k, committed, before,
-                             self.approaching(s).values())
+        """Signal ``s``'s committed greens of blocks k .. k + d_a, to its AVs (through the
+        channel, if any)."""
+        tl = s.spec.tl_id
+        windows = self.fleets.commit(tl, t_k, committed, before)
+        if self.v2i is None:
+            self.fleets.hear(tl, t_k, windows, self.approaching(s).values())
+            return
+        self.v2i.send(self.sim.steps, t_k, (), False, payload=(tl, windows))
+        self.deliver()
+
+    def deliver(self) -> None:
+        """Lossy or late V2I: the broadcasts arriving now, each heard by the AVs on its
+        signal's approaches that the channel's draws pick (every one with v2i_loss = 0)."""
+        v2i = self.v2i
+        assert v2i is not None, "called with a channel only"
+        now = self.sim.steps
+        for msg in v2i.arrivals(now):
+            tl, windows = msg.payload
+            approaching = self.approaching(self._signal[tl])
+            heard = v2i.deliver(approaching)
+            self.fleets.hear(tl, msg.t_sent, windows, approaching.values(),
+                             t_now=round(now * self.step, 3) if msg.sent_step != now else None,
+                             heard=heard if v2i.loss > 0 else None)
 
     def drive(self) -> None:
         """Command the speeds of the AVs each signal drives, for the next step. SUMO's
         default speed mode stays: its safe speed, right of way and red lights cap every
         command (measured on the T-junction, seed 1001: modes 7, 15 and 31 give the same
         delay to 0.1 s)."""
+        if self.v2i is not None:  # a late broadcast arriving now is heard first
+            self.deliver()
         t = round((self.sim.steps + 1) * self.step, 3)  # the step ending at t
         running = self._is_av  # every vehicle seen on an approach that has not arrived
         for s in self.signals:
@@ -229,7 +266,7 @@ class NetAVDriver:
             self._is_av.pop(vid, None)
 
     def summary(self) -> dict:
-        return self.fleets.summary()
+        return self.fleets.summary(self.v2i)
 
 
 class NetLoop:
@@ -283,7 +320,7 @@ class NetLoop:
         self.collisions: set[tuple[str, str]] = set()
         self._wall0 = time.perf_counter()
         self.sim = Sumo(self.sumo_run)
-        self.avs = NetAVDriver.of(self.setup, self.signals, self.sim, self.program)
+        self.avs = NetAVDriver.of(self.setup, self.signals, self.sim, self.program, self.seed)
         if own:
             assert self.program is not None, "own: the program's file"
             for s in self.signals:
