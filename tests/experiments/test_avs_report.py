@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from experiments import avs_report, paper
 
 from avsignal.config import NAME_PATTERN
+from experiments import avs_report, paper
 
 NAN = math.nan
 

@@ -1,10 +1,10 @@
 """experiments/evaluate.py: every controller on held-out seeds, paired by seed (real SUMO)."""
 
 import pandas as pd
-from experiments import evaluate
 
 from avsignal.config import scenario
 from avsignal.runs.cyclic_search import search
+from experiments import evaluate
 
 
 def test_controllers_are_compared_on_all_vehicles_and_paired_by_seed(tmp_path, capsys):

@@ -1,8 +1,8 @@
 """experiments/net_avs.py on the T-junction of nets.py, a short horizon, the real SUMO."""
 
 import pandas as pd
-from experiments import net_avs
 
+from experiments import net_avs
 from nets import t_junction
 
 

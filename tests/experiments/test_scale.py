@@ -1,6 +1,7 @@
 """experiments/scale.py: a shrunk sweep measured on 1 and 2 Ray workers."""
 
 import pandas as pd
+
 from experiments import scale
 
 
