@@ -110,7 +110,7 @@ def test_a_bad_net_setup_is_a_config_error(nets, field, value, message):
 
     with pytest.raises(ConfigError, match=message.replace("(", r"\(")):
         dataclasses.replace(_setup(nets["t"]), **{field: value})
-    with pytest.raises(ConfigError, match="routes='nowhere.rou.xml': must be an existing file"):
+    with pytest.raises(ConfigError, match="routes='nowhere.rou.xml': must be an existing SUMO routes file"):
         dataclasses.replace(_setup(nets["t"]), routes="nowhere.rou.xml")
 
 

@@ -988,13 +988,19 @@ def check_seed(seed: Any, where: str = "--seed") -> int:
     return int(seed)
 
 
-def run_blocks(scenario: Scenario, duration: Any, where: str = "--duration") -> int:
-    """The number of blocks of a run of ``duration`` [s]: a whole positive number of
-    blocks, at most MAX_DURATION, and no more than MAX_ARRIVALS expected arrivals."""
-    t = scenario.timing
-    n = whole_steps(where, duration, t.block, "timing.block")
+def run_length(duration: Any, block: float, where: str = "--duration") -> int:
+    """The number of blocks of a run of ``duration`` [s] on any net: a whole positive
+    number of blocks of ``block`` [s] (timing.block), at most MAX_DURATION."""
+    n = whole_steps(where, duration, block, "timing.block")
     if duration > MAX_DURATION:
         _fail(where, duration, f"at most {_num(MAX_DURATION)} s (7 days of simulated time)")
+    return n
+
+
+def run_blocks(scenario: Scenario, duration: Any, where: str = "--duration") -> int:
+    """The number of blocks of a run of ``duration`` [s] on the built-in net: its
+    :func:`run_length`, and no more than MAX_ARRIVALS expected arrivals."""
+    n = run_length(duration, scenario.timing.block, where)
     rate = scenario.demand.total_rate
     if rate * duration / 3600.0 > MAX_ARRIVALS:
         _fail(where, duration, f"at most {math.floor(MAX_ARRIVALS * 3600.0 / rate):d} s at "

@@ -120,16 +120,12 @@ def check_sumo_dir(path: Path, where: str) -> None:
 
 
 # --- bounded input -----------------------------------------------------------------------
-def read_limited(path: Path, where: str, max_bytes: int, what: str) -> bytes:
-    """The bytes of the regular file ``path``, at most ``max_bytes`` of them, else a
+def regular_file(path: Path, where: str, max_bytes: int, what: str) -> os.stat_result:
+    """The stat of ``path``, a regular file of at most ``max_bytes`` bytes, else a
     ConfigError ``where='path': must be <what> (...)``."""
     shown = f"{where}={quoted(path)}: must be {what}"
-    raw = b""
     try:
         st = os.stat(path)
-        if stat.S_ISREG(st.st_mode) and st.st_size <= max_bytes:
-            with open(path, "rb") as f:
-                raw = f.read(max_bytes + 1)
     except OSError as exc:
         raise path_error(where, path, what, exc) from None
     except ValueError as exc:  # an embedded NUL byte in the path
@@ -137,9 +133,23 @@ def read_limited(path: Path, where: str, max_bytes: int, what: str) -> bytes:
     if not stat.S_ISREG(st.st_mode):
         kind = "a directory" if stat.S_ISDIR(st.st_mode) else "not a regular file"
         raise ConfigError(f"{shown} (it is {kind})")
-    if st.st_size > max_bytes or len(raw) > max_bytes:
-        raise ConfigError(f"{shown} of at most {max_bytes} bytes (it has "
-                          f"{max(st.st_size, len(raw))})")
+    if st.st_size > max_bytes:
+        raise ConfigError(f"{shown} of at most {max_bytes} bytes (it has {st.st_size})")
+    return st
+
+
+def read_limited(path: Path, where: str, max_bytes: int, what: str) -> bytes:
+    """The bytes of the regular file ``path``, at most ``max_bytes`` of them, else a
+    ConfigError ``where='path': must be <what> (...)``."""
+    regular_file(path, where, max_bytes, what)
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(max_bytes + 1)
+    except OSError as exc:
+        raise path_error(where, path, what, exc) from None
+    if len(raw) > max_bytes:  # it grew since
+        raise ConfigError(f"{where}={quoted(path)}: must be {what} of at most {max_bytes} "
+                          f"bytes (it has {len(raw)})")
     return raw
 
 

@@ -161,6 +161,7 @@ def _checked(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int | 
                           "user's net (it weighs the built-in net's four arms)")
     if blocks is not None:
         sc = scenario_from_dict({"training": {"blocks": blocks}}, base=sc)
+    setup.check_training(sc.training)
     episodes = -(-sc.training.blocks // sc.training.episode_blocks)
     seeds = [episode_seed(seed, e) for e in range(episodes)]
     for e, s in enumerate(seeds):

@@ -49,6 +49,8 @@ class NetParallelEnv(ParallelEnv):
         if not isinstance(episode_blocks, int) or episode_blocks < 1:
             raise ConfigError(f"episode_blocks={episode_blocks!r}: must be an integer >= 1")
         check_net_reward(reward)
+        setup.run_blocks(episode_blocks * setup.block, f"episode_blocks={episode_blocks}: "
+                         "duration")
         self.setup, self.base_seed, self.episode_blocks = setup, seed, episode_blocks
         self.reward_kind = reward
         self.specs = read_signals(setup.net)

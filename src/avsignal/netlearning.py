@@ -50,6 +50,7 @@ from avsignal.config import (
     Scenario,
     check_seed,
     plain,
+    scenario_from_dict,
     short,
 )
 from avsignal.controllers.qlearning import (
@@ -166,10 +167,11 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
     if sc.reward.weights != Reward().weights:
         raise ConfigError(f"reward.weights={list(sc.reward.weights)}: must be left at 1 on a "
                           "user's net (it weighs the built-in net's four arms)")
-    total = sc.training.blocks if blocks is None else blocks
+    if blocks is not None:
+        sc = scenario_from_dict({"training": {"blocks": blocks}}, base=sc)
+    setup.check_training(sc.training)
+    total = sc.training.blocks
     per_episode = sc.training.episode_blocks or total
-    if total < 1 or per_episode < 1:
-        raise ConfigError(f"training.blocks={total}: must be >= 1 (and episodes >= 1 block)")
     signals = read_signals(setup.net)
     rngs = np.random.SeedSequence(seed).spawn(len(signals))
     agents = {s.tl_id: QLearningAgent(sc.qlearning, setup.delay_blocks,

@@ -21,6 +21,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from avsignal.config import (
     AVMode,
@@ -28,11 +29,13 @@ from avsignal.config import (
     ConfigError,
     PlannerConfig,
     RewardKind,
+    Training,
+    run_length,
     short,
 )
-from avsignal.files import atomic_write, check_sumo_dir
+from avsignal.files import atomic_write, check_sumo_dir, quoted
 from avsignal.netavs import Approach, NetAVs, check_net_avs
-from avsignal.netspec import SignalSpec, control_zone_lengths
+from avsignal.netspec import RoutesDemand, SignalSpec, check_net_files, control_zone_lengths
 from avsignal.phase_plan import PhaseBlock, PhaseSchedule
 from avsignal.protocol import SumoProgram
 from avsignal.signal import Phase
@@ -65,10 +68,7 @@ class NetSetup:
             raise ConfigError(f"{field}={getattr(self, field)!r}: must be {allowed}")
 
         for field in ("net", "routes"):
-            path = Path(getattr(self, field))
-            if not path.is_file():
-                bad(field, "an existing file")
-            check_sumo_dir(path.resolve(), field)
+            check_sumo_dir(Path(getattr(self, field)).resolve(), field)
         numbers = {"step": (self.step, 0.0), "control_zone": (self.control_zone, 0.0),
                    "yellow": (self.yellow, 0.0)}
         for field, (value, lo) in numbers.items():
@@ -86,6 +86,46 @@ class NetSetup:
             raise ConfigError(f"avs={short(self.avs)}, planner={short(self.planner)}: must "
                               "be an AVs and a PlannerConfig")
         check_net_avs(self.avs)
+        check_net_files(self.net, self.routes, self.av_types)  # last: it reads the files
+
+    @property
+    def demand(self) -> RoutesDemand:
+        """What the routes schedule, the net and routes checked
+        (:func:`~avsignal.netspec.check_net_files`, read once while the files are
+        unchanged)."""
+        return check_net_files(self.net, self.routes, self.av_types)
+
+    @property
+    def block(self) -> float:
+        """[s] T_RL, a block's duration."""
+        return round(self.step * self.block_steps, 9)
+
+    def check_departures(self, duration: float, run: str) -> None:
+        """A ConfigError unless a vehicle of the routes departs (or may) before
+        ``duration`` [s], the end of the run that ``run`` names: a run without one decides
+        on an empty net."""
+        first = self.demand.first_depart
+        if first >= duration:
+            raise ConfigError(f"routes={quoted(self.routes)}: must have a vehicle departing "
+                              f"before the run ends ({run}); its first departs at {first:g} s")
+
+    def run_blocks(self, duration: Any, where: str = "--duration") -> int:
+        """The blocks of a run of ``duration`` [s] on this net: a whole number of blocks,
+        at most MAX_DURATION (:func:`~avsignal.config.run_length`, as on the built-in net),
+        and a vehicle departing before its end."""
+        n = run_length(duration, self.block, where)
+        self.check_departures(duration, f"{where}={duration:g} s")
+        return n
+
+    def check_training(self, training: Training) -> None:
+        """A training's longest run on this net (an episode, or the whole budget) bounded
+        as on the built-in net (:func:`avsignal.training.check_longest_run`), with a
+        vehicle departing in it."""
+        from avsignal.training import check_longest_run
+
+        key, n = check_longest_run(training, self.block, lambda d: run_length(d, self.block))
+        self.check_departures(n * self.block, f"training.{key}={n} blocks, "
+                              f"{n * self.block:g} s")
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,7 @@ from avsignal.netcontrollers import (
     net_program,
 )
 from avsignal.netloop import NetLoop, NetSetup, NetSignal
-from avsignal.netspec import SignalSpec, read_signals
+from avsignal.netspec import SignalSpec, read_net, read_signals
 from avsignal.protocol import SumoProgram
 from avsignal.sumo import sumo_version
 
@@ -158,10 +158,7 @@ def _checked(setup: NetSetup, controller: str, seed: int, duration: float,
     if controller not in NET_CONTROLLERS:
         raise ConfigError(f"--controller={controller!r}: must be one of "
                           f"{', '.join(NET_CONTROLLERS)} on a user's net")
-    block = setup.step * setup.block_steps
-    if duration <= 0 or not math.isclose(round(duration / block) * block, duration):
-        raise ConfigError(f"--duration={duration!r}: must be a whole positive multiple of "
-                          f"the block ({block:g} s)")
+    setup.run_blocks(duration)
     specs = read_signals(setup.net, tl_ids)
     signals = tuple(NetSignal.of(s, setup.control_zone) for s in specs)
     controllers = make_net_controllers(controller, setup, signals, seed, policy)
@@ -218,7 +215,7 @@ def replay_net(setup: NetSetup, controller: str, seed: int, duration: float,
     check_gui_args(delay_ms, screenshot)
     signals, controllers, program = _checked(setup, controller, seed, duration, tl_ids,
                                              policy)
-    (x0, y0), (x1, y1) = sumolib.net.readNet(str(setup.net)).getBBoxXY()
+    (x0, y0), (x1, y1) = read_net(setup.net).getBBoxXY()
     with tempfile.TemporaryDirectory(prefix="avsignal-replay-") as tmp:
         extra = gui_options(Path(tmp), 90.0, ((x0 + x1) / 2, (y0 + y1) / 2), delay_ms)
         loop = NetLoop(setup, signals, seed, duration, Path(tmp) / "run", program=program,

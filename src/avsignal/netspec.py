@@ -17,14 +17,18 @@ from __future__ import annotations
 
 import math
 import numbers
+import xml.etree.ElementTree as ET
+import xml.sax
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import sumolib
 
 from avsignal.config import ConfigError, short
+from avsignal.files import path_error, quoted, regular_file
 
 GREEN_CHARS = frozenset("Gg")  # 'G' green with priority, 'g' green that has to yield
 YELLOW_CHARS = frozenset("yY")
@@ -204,13 +208,10 @@ def read_signals(net_path: str | Path,
     :class:`SignalSpec`, sorted by id. Each must run a program of >= 2 green phases: with
     fewer there is nothing to decide."""
     path = Path(net_path)
-    if not path.is_file():
-        raise ConfigError(f"net={short(str(path))}: must be an existing SUMO .net.xml file")
     if isinstance(tl_ids, str):
         raise ConfigError(f"tl_ids={short(tl_ids)}: must be a list of traffic light ids, "
                           "not one string")
-    net = sumolib.net.readNet(str(path), withPrograms=True)
-    by_id = _tls_of(net)
+    by_id = _tls_of(read_net(path))
     if tl_ids is None:
         ids = sorted(by_id)
         if not ids:
@@ -236,3 +237,294 @@ def control_zone_lengths(spec: SignalSpec, control_zone: float) -> tuple[float, 
         raise ConfigError(f"control_zone={short(control_zone)}: must be a finite number "
                           "> 0 [m]")
     return tuple(min(float(length), float(control_zone)) for length in spec.lane_lengths)
+
+
+# --- the user's files, checked before SUMO reads them ------------------------------------
+# Every refusal below is one SUMO would make when it loads the files (an error that stops
+# it, or a run with nothing in it), said in one line naming the file before any run starts.
+MAX_XML_BYTES = 2 << 30  # [bytes] a net or routes file: 2 GiB (larger is not a test case)
+NET_FILE = "an existing SUMO .net.xml file"
+ROUTES_FILE = "an existing SUMO routes file (.rou.xml)"
+# the vTypes SUMO defines itself (a vehicle without type= is DEFAULT_VEHTYPE)
+DEFAULT_VTYPES = frozenset({"DEFAULT_VEHTYPE", "DEFAULT_PEDTYPE", "DEFAULT_BIKETYPE",
+                            "DEFAULT_CONTAINERTYPE", "DEFAULT_TAXITYPE", "DEFAULT_RAILTYPE"})
+# a flow's rates: one of them, or number (SUMO's "Repeated vehicles (Flows)")
+FLOW_RATES = ("period", "vehsPerHour", "perHour", "probability")
+# departures SUMO decides at run time (counted as possibly at 0 s)
+RUNTIME_DEPARTS = frozenset({"triggered", "containerTriggered", "now", "split", "begin"})
+_CACHE: dict[tuple, Any] = {}  # (kind, file identities) -> what was read, a few at most
+
+
+def _cached(key: tuple, read: Callable[[], Any]) -> Any:
+    """``read()`` once per key (the files' path, size and modification time)."""
+    if key not in _CACHE:
+        if len(_CACHE) >= 8:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = read()
+    return _CACHE[key]
+
+
+def _identity(path: Path, where: str, what: str) -> tuple:
+    """A key that changes with the file; a ConfigError unless it is a non-empty regular
+    file of at most MAX_XML_BYTES."""
+    st = regular_file(path, where, MAX_XML_BYTES, what)
+    if st.st_size == 0:
+        raise ConfigError(f"{where}={quoted(path)}: must be {what} (it is empty)")
+    return (str(Path(path).resolve()), st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+def _xml_events(path: Path, where: str, what: str, roots: tuple[str, ...]
+                ) -> Iterator[tuple[str, ET.Element, int]]:
+    """(event, element, depth) of the XML file ``path`` ("start" / "end", the root at
+    depth 0), streamed with what it holds cleared as it goes; a ConfigError naming the file
+    when it is not XML, is cut short or its root is not one of ``roots``."""
+    depth, root = -1, None
+    try:
+        for event, elem in ET.iterparse(str(path), events=("start", "end")):
+            if event == "start":
+                depth += 1
+                root = elem if depth == 0 else root
+                if depth == 0 and elem.tag not in roots:
+                    hint = {"net": ", a SUMO net's", "routes": ", a routes file's"}
+                    raise ConfigError(f"{where}={quoted(path)}: must be {what} (its root "
+                                      f"element is <{short(elem.tag)[1:-1]}>"
+                                      f"{hint.get(elem.tag, '')}, not <{roots[0]}>)")
+                yield event, elem, depth
+            else:
+                yield event, elem, depth
+                depth -= 1
+                if depth == 0 and root is not None:
+                    root.clear()  # a top-level element read: let it go
+    except ET.ParseError as exc:
+        raise ConfigError(f"{where}={quoted(path)}: must be {what} (not readable XML: "
+                          f"{exc})") from None
+    except OSError as exc:
+        raise path_error(where, path, what, exc) from None
+
+
+def read_net(path: str | Path, where: str = "net") -> sumolib.net.Net:
+    """The SUMO net at ``path`` as sumolib reads it (its programs too), read once while the
+    file is unchanged; a ConfigError naming the file when it is not a net SUMO can read."""
+    path = Path(path)
+    key = ("net", _identity(path, where, NET_FILE))
+
+    def read() -> sumolib.net.Net:
+        for _ in _xml_events(path, where, NET_FILE, ("net",)):
+            break  # the root is a <net>: sumolib reads the rest
+        try:
+            return sumolib.net.readNet(str(path), withPrograms=True)
+        except xml.sax.SAXParseException as exc:
+            raise ConfigError(f"{where}={quoted(path)}: must be {NET_FILE} (not readable "
+                              f"XML: {exc.getMessage()}: line {exc.getLineNumber()}, column "
+                              f"{exc.getColumnNumber()})") from None
+        except OSError as exc:
+            raise path_error(where, path, NET_FILE, exc) from None
+        except (xml.sax.SAXException, LookupError, ValueError, TypeError,
+                AttributeError) as exc:  # sumolib's reader on what no netconvert wrote
+            raise ConfigError(f"{where}={quoted(path)}: must be {NET_FILE} (sumolib cannot "
+                              f"read it: {type(exc).__name__}: {short(str(exc))})") from None
+
+    return _cached(key, read)
+
+
+@dataclass(frozen=True)
+class RoutesDemand:
+    """What a routes file schedules, read without SUMO (:func:`read_routes`)."""
+
+    vtypes: frozenset[str]  # the vTypes it defines: the type ids its vehicles run with
+    vehicles: int  # its vehicles, trips and flows that insert at least one vehicle
+    first_depart: float  # [s] the earliest departure any of them has (or may have)
+
+
+def _time(text: str | None) -> float | None:
+    """A SUMO time [s] (seconds, or [[d:]h:]m:s); None if ``text`` is not one."""
+    if text is None:
+        return None
+    parts = text.strip().split(":")
+    try:
+        nums = [float(p) for p in parts]
+    except ValueError:
+        return None
+    if len(nums) > 4 or not all(math.isfinite(x) for x in nums):
+        return None
+    return sum(x * unit for x, unit in zip(reversed(nums), (1, 60, 3600, 86400)))
+
+
+class _RoutesReader:
+    """One pass over a routes file: what it defines, what it refers to, and when its
+    vehicles depart."""
+
+    def __init__(self, path: Path, edges: frozenset[str], net_name: str) -> None:
+        self.path, self.edges, self.net_name = path, edges, net_name
+        self.vtypes: set[str] = set()
+        self.type_names: set[str] = set(DEFAULT_VTYPES)  # vTypes and vTypeDistributions
+        self.route_names: set[str] = set()  # routes and routeDistributions
+        self.type_refs: list[tuple[str, str]] = []  # (who, type id), checked at the end
+        self.route_refs: list[tuple[str, str]] = []
+        self.defined = self.departing = 0
+        self.first = math.inf
+        self.owner = ""  # the top-level element being read, naming what it holds
+
+    def fail(self, who: str, attr: str, value: Any, allowed: str) -> None:
+        raise ConfigError(f"routes={quoted(self.path)}: {who} {attr}={short(value)}: must be "
+                          f"{allowed}")
+
+    def check_edges(self, who: str, attr: str, value: str | None) -> None:
+        if value is None:
+            return
+        unknown = [e for e in value.split() if e not in self.edges]
+        if unknown or (attr == "edges" and not value.split()):
+            what = "an edge" if attr in ("from", "to") else "edges"
+            self.fail(who, attr, value, f"{what} of the net {self.net_name!r} "
+                      + (f"({unknown[0]!r} is not one of its {len(self.edges)} edges)"
+                         if unknown else "(at least one)"))
+
+    def element(self, elem: ET.Element, interval: dict[str, str]) -> None:
+        tag, a = elem.tag, elem.attrib
+        who = f"{tag} {a['id']!r}" if "id" in a else (
+            f"the {tag} of {self.owner}" if self.owner else f"a <{tag}>")
+        if tag in ("vehicle", "trip", "flow", "routeDistribution", "vTypeDistribution"):
+            self.owner = who
+        if tag == "vType":
+            self.vtypes.add(a.get("id", ""))
+            self.type_names.add(a.get("id", ""))
+        elif tag == "vTypeDistribution":
+            self.type_names.add(a.get("id", ""))
+            self.type_refs += [(who, t) for t in a.get("vTypes", "").split()]
+        elif tag == "routeDistribution":
+            self.route_names.add(a.get("id", ""))
+            self.route_refs += [(who, r) for r in a.get("routes", "").split()]
+        elif tag == "route":
+            self.route_names.add(a.get("id", ""))
+            if "refId" in a:
+                self.route_refs.append((who, a["refId"]))
+            else:
+                self.check_edges(who, "edges", a.get("edges", ""))
+        elif tag in ("vehicle", "trip", "flow"):
+            for attr in ("from", "to", "via"):
+                self.check_edges(who, attr, a.get(attr))
+            if "type" in a:
+                self.type_refs.append((who, a["type"]))
+            if "route" in a:
+                self.route_refs.append((who, a["route"]))
+            self.defined += 1
+            first = self.flow(who, a, interval) if tag == "flow" else self.depart(who, a)
+            if first is not None:
+                self.departing += 1
+                self.first = min(self.first, first)
+
+    def depart(self, who: str, a: dict[str, str]) -> float:
+        text = a.get("depart", "0")
+        if text in RUNTIME_DEPARTS:
+            return 0.0
+        t = _time(text)
+        if t is None or t < 0:
+            self.fail(who, "depart", text, "a time >= 0 [s] or one of "
+                      + ", ".join(sorted(RUNTIME_DEPARTS)))
+        return t
+
+    def flow(self, who: str, a: dict[str, str], interval: dict[str, str]) -> float | None:
+        """The flow's first departure [s], None if it inserts no vehicle, as SUMO counts
+        them: from ``begin`` (default 0) every ``period`` / at ``vehsPerHour`` / with
+        ``probability`` per second until ``end``, or ``number`` vehicles."""
+        values = {k: a.get(k, interval.get(k)) for k in ("begin", "end")}
+        times = {}
+        for k, default in (("begin", 0.0), ("end", math.inf)):
+            text = values[k]
+            times[k] = default if text is None else _time(text)
+            if times[k] is None or times[k] < 0:
+                self.fail(who, k, text, "a time >= 0 [s]")
+        begin, end = times["begin"], times["end"]
+        rates = [k for k in FLOW_RATES if k in a]
+        if len(rates) > 1 or (rates and "number" in a and values["end"] is not None) or (
+                not rates and "number" not in a):
+            self.fail(who, "attributes", sorted(k for k in (*FLOW_RATES, "number", "end")
+                                                if k in a),
+                      f"one of {', '.join(FLOW_RATES)} with end or number, or number "
+                      "(with begin and end)")
+        if end < begin:
+            self.fail(who, "end", values["end"], f">= its begin ({begin:g} s)")
+        if "number" in a:
+            try:
+                number = int(a["number"])
+            except ValueError:
+                number = -1
+            if number < 0:
+                self.fail(who, "number", a["number"], "an integer >= 0")
+            if number == 0:
+                return None
+        if rates:
+            rate, text = rates[0], a[rates[0]]
+            exp = rate == "period" and text.startswith("exp(") and text.endswith(")")
+            x = _time(text[4:-1] if exp else text)
+            top = 1.0 if rate == "probability" else math.inf
+            if x is None or not 0 < x <= top:
+                self.fail(who, rate, text, "a number in (0, 1]" if top == 1.0 else
+                          "a number > 0" + (" or exp(RATE)" if rate == "period" else ""))
+            if "number" not in a and begin >= end:
+                return None
+        return begin
+
+    def demand(self) -> RoutesDemand:
+        for refs, names, what in ((self.type_refs, self.type_names, "vTypes"),
+                                  (self.route_refs, self.route_names, "routes")):
+            for who, name in refs:
+                if name not in names:
+                    own = sorted(names - DEFAULT_VTYPES)
+                    self.fail(who, "type" if what == "vTypes" else "route", name,
+                              f"one of the file's {what}" + (
+                                  " or DEFAULT_VEHTYPE" if what == "vTypes" else "")
+                              + f" ({short(own) if own else 'it defines none'})")
+        if not self.defined:
+            raise ConfigError(f"routes={quoted(self.path)}: must hold a vehicle, trip or flow "
+                              "(it has none)")
+        if not self.departing:
+            raise ConfigError(f"routes={quoted(self.path)}: must hold a vehicle, trip or flow "
+                              f"that inserts a vehicle (none of its {self.defined} flows does: "
+                              "number = 0, or end = begin)")
+        return RoutesDemand(frozenset(self.vtypes), self.departing, self.first)
+
+
+def read_routes(path: str | Path, net: str | Path, where: str = "routes") -> RoutesDemand:
+    """What the routes file at ``path`` schedules on the net at ``net``, read once while
+    both files are unchanged; a ConfigError naming the file when SUMO could not load it
+    (not XML, not a routes file, an edge the net lacks, a route or vType it does not
+    define, a flow SUMO refuses) or when it holds no vehicle."""
+    path, net = Path(path), Path(net)
+    key = ("routes", _identity(path, where, ROUTES_FILE), _identity(net, "net", NET_FILE))
+
+    def read() -> RoutesDemand:
+        n = read_net(net)
+        reader = _RoutesReader(path, frozenset(e.getID() for e in n.getEdges()), net.name)
+        interval: dict[str, str] = {}  # an <interval>'s begin and end, its flows' defaults
+        person = None  # depth of an open person or container: its walks are no vehicles
+        for event, elem, depth in _xml_events(path, where, ROUTES_FILE,
+                                              ("routes", "additional")):
+            if event == "end":
+                person = None if person == depth else person
+                interval = {} if elem.tag == "interval" else interval
+                reader.owner = "" if depth == 1 else reader.owner
+            elif depth and person is None:
+                if elem.tag in ("person", "personFlow", "container", "containerFlow"):
+                    person = depth
+                elif elem.tag == "interval":
+                    interval = {k: v for k, v in elem.attrib.items() if k in ("begin", "end")}
+                else:
+                    reader.element(elem, interval)
+        return reader.demand()
+
+    return _cached(key, read)
+
+
+def check_net_files(net: str | Path, routes: str | Path,
+                    av_types: tuple[str, ...] = ()) -> RoutesDemand:
+    """The one check of a user's net and routes, before any run: the net SUMO can read,
+    the routes it can load on that net with at least one vehicle (:func:`read_routes`),
+    and ``av_types`` vTypes the routes define. What the routes schedule."""
+    demand = read_routes(routes, net)
+    for t in av_types:
+        if t not in demand.vtypes and t != "DEFAULT_VEHTYPE":
+            raise ConfigError(f"av_types={short(t)}: must be a vType of routes="
+                              f"{quoted(routes)} (its vTypes: "
+                              f"{', '.join(sorted(demand.vtypes)) or 'none'})")
+    return demand

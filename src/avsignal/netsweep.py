@@ -49,11 +49,17 @@ class NetWorld:
         f = self.files
         return setup_of(sc, f.net, f.routes, f.av_types)
 
-    def check(self, sc: Scenario, controllers: tuple[str, ...]) -> None:
-        """A ConfigError unless a cell's scenario and the controllers run on the net."""
+    def check(self, sc: Scenario, controllers: tuple[str, ...], duration: float,
+              trainings: tuple[Scenario, ...] = ()) -> None:
+        """A ConfigError unless a cell's scenario and the controllers run on the net, its
+        files pass the checks of every net run (:class:`~avsignal.netloop.NetSetup`), a
+        vehicle departs within its runs of ``duration`` [s] and within each episode of its
+        ``trainings``' scenarios."""
         from avsignal.netcontrollers import NET_CONTROLLERS
 
-        self.setup(sc)
+        self.setup(sc).run_blocks(duration, "duration")
+        for t in trainings:
+            self.setup(t).check_training(t.training)
         for c in controllers:
             if c not in NET_CONTROLLERS:
                 raise ConfigError(f"controllers={c!r}: must be one of "

@@ -371,7 +371,8 @@ def sweep_from_dict(data: Any, name: str, base_dir: Path | None = None) -> Sweep
 
         for c in cells:
             try:
-                NetWorld(net).check(c.scenario, tuple(controllers))
+                NetWorld(net).check(c.scenario, tuple(controllers), duration,
+                                    tuple(sc for _, sc in c.trainings))
             except ConfigError as exc:
                 raise ConfigError(f"grid cell {c.label}: {exc}" if grid else str(exc)) from None
     n_learned = sum(c in LEARNED for c in controllers)

@@ -18,6 +18,7 @@ import io
 import json
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -30,6 +31,7 @@ from avsignal.config import (
     ConfigError,
     RewardKind,
     Scenario,
+    Training,
     check_seed,
     run_blocks,
     stored_scenario,
@@ -162,19 +164,27 @@ def train(sc: Scenario, seed: int, out: Path, resume: bool = False, overwrite: b
     return guarded(_train, sc, seed, out, resume, overwrite, progress)
 
 
+def check_longest_run(t: Training, block: float,
+                      check: Callable[[float], object]) -> tuple[str, int]:
+    """``check(duration [s])`` of a training's longest single run (an episode, or the whole
+    budget when ``t.episode_blocks`` is 0; ``block`` [s] each), its ConfigError said of
+    the training field; (that field, its blocks)."""
+    key, n = ("episode_blocks", t.episode_blocks) if t.episode_blocks else ("blocks", t.blocks)
+    try:
+        check(n * block)
+    except ConfigError as exc:
+        detail = str(exc).split(": must be ", 1)[-1]
+        raise ConfigError(f"training.{key}={n}: must keep one run ({n} x timing.block = "
+                          f"{n * block:g} s) {detail}") from None
+    return key, n
+
+
 def guarded(trainer, sc: Scenario, seed: int, out: Path, *args) -> dict:
     """``trainer(sc, seed, out, *args)`` once the seed and the longest single run (an
     episode, or the whole budget) are checked; a file-system error as a PathError."""
     out = out_path(out)
     check_seed(seed)
-    t = sc.training
-    key, n = ("episode_blocks", t.episode_blocks) if t.episode_blocks else ("blocks", t.blocks)
-    try:
-        run_blocks(sc, n * sc.timing.block)
-    except ConfigError as exc:
-        detail = str(exc).split(": must be ", 1)[-1]
-        raise ConfigError(f"training.{key}={n}: must keep one run ({n} x timing.block = "
-                          f"{n * sc.timing.block:g} s) {detail}") from None
+    check_longest_run(sc.training, sc.timing.block, lambda d: run_blocks(sc, d))
     try:
         return trainer(sc, seed, out, *args)
     except OSError as exc:
