@@ -175,3 +175,269 @@ def test_replay_without_a_display_says_what_to_do_at_once(tmp_path, display, mes
     assert res.stderr.count("\n") == 1 and message in res.stderr, res.stderr
     assert "xvfb-run -a avsignal replay" in res.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+# --- a user's net: every bad file or value refused in one line before SUMO starts --------
+@pytest.fixture(scope="module")
+def t_net(tmp_path_factory):
+    from nets import t_junction
+
+    return t_junction(tmp_path_factory.mktemp("t_net"))
+
+
+VTYPES = '<vType id="hdv"/><vType id="av"/>'
+ROUTE = '<route id="r0" edges="W_C C_E"/>'
+
+
+def _routes(*rows):
+    return "<routes>" + "".join(rows) + "</routes>\n"
+
+
+# name -> (the file written as {tmp}/name, or "DIR" / "FIFO"; its content)
+NET_FILES = {
+    "prose.xml": "this is not XML\n",
+    "cut.net.xml": None,  # the T-junction's net cut short (below)
+    "cut.rou.xml": _routes(VTYPES, ROUTE, '<vehicle id="v" route="r0" depart="0"/>')[:80],
+    "empty.xml": "",
+    "dir": "DIR",
+    "fifo": "FIFO",
+    "edge.rou.xml": _routes(VTYPES, '<route id="r0" edges="W_C C_X"/>',
+                            '<vehicle id="v" type="hdv" route="r0" depart="0"/>'),
+    "inline.rou.xml": _routes('<vehicle id="v" depart="0"><route edges="W_C X_C"/></vehicle>'),
+    "route.rou.xml": _routes(VTYPES, ROUTE, '<flow id="f" route="rX" begin="0" end="60" '
+                             'period="5"/>'),
+    "type.rou.xml": _routes(VTYPES, ROUTE, '<vehicle id="v" type="car" route="r0" depart="0"/>'),
+    "dist.rou.xml": _routes('<vTypeDistribution id="mix" vTypes="hdv car"/>', VTYPES, ROUTE,
+                            '<vehicle id="v" type="mix" route="r0" depart="0"/>'),
+    "from.rou.xml": _routes('<trip id="t" from="N_C" to="C_E" depart="0"/>'),
+    "to.rou.xml": _routes('<trip id="t" from="W_C" to="C_N" depart="0"/>'),
+    "via.rou.xml": _routes('<flow id="f" from="W_C" to="C_E" via="C_N" begin="0" end="60" '
+                           'number="3"/>'),
+    "negative.rou.xml": _routes(ROUTE, '<vehicle id="v" route="r0" depart="-5"/>'),
+    "when.rou.xml": _routes(ROUTE, '<vehicle id="v" route="r0" depart="soon"/>'),
+    "backwards.rou.xml": _routes(ROUTE, '<flow id="f" route="r0" begin="60" end="30" '
+                                 'period="5"/>'),
+    "norate.rou.xml": _routes(ROUTE, '<flow id="f" route="r0" begin="0" end="60"/>'),
+    "prob.rou.xml": _routes(ROUTE, '<flow id="f" route="r0" begin="0" end="60" '
+                            'probability="1.5"/>'),
+    "number.rou.xml": _routes(ROUTE, '<flow id="f" route="r0" begin="0" end="60" '
+                              'number="2.5"/>'),
+    "none.rou.xml": "<routes/>\n",
+    "vtypes.rou.xml": _routes(VTYPES, ROUTE),
+    "zero.rou.xml": _routes(ROUTE, '<flow id="f" route="r0" begin="0" end="60" number="0"/>',
+                            '<flow id="g" route="r0" begin="30" end="30" period="5"/>'),
+    "late.rou.xml": _routes(ROUTE, '<vehicle id="v" route="r0" depart="5000"/>',
+                            '<flow id="f" route="r0" begin="1:00:00" period="5"/>'),
+}
+N, R = "{net}", "{routes}"
+NET_CASES = {  # name -> (arguments of simulate, part of the one-line message)
+    "net not XML": (["--net", "{tmp}/prose.xml"],
+                    "net='{tmp}/prose.xml': must be an existing SUMO .net.xml file (not "
+                    "readable XML: syntax error: line 1, column 0)"),
+    "net cut short": (["--net", "{tmp}/cut.net.xml"],
+                      "net='{tmp}/cut.net.xml': must be an existing SUMO .net.xml file (not "
+                      "readable XML: "),
+    "routes as the net": (["--net", R], f"net='{R}': must be an existing SUMO .net.xml file "
+                          "(its root element is <routes>, a routes file's, not <net>)"),
+    "net empty": (["--net", "{tmp}/empty.xml"], "net='{tmp}/empty.xml': must be an existing "
+                  "SUMO .net.xml file (it is empty)"),
+    "net a directory": (["--net", "{tmp}/dir"], "net='{tmp}/dir': must be an existing SUMO "
+                        ".net.xml file (it is a directory)"),
+    "net a fifo": (["--net", "{tmp}/fifo"], "net='{tmp}/fifo': must be an existing SUMO "
+                   ".net.xml file (it is not a regular file)"),
+    "net missing": (["--net", "{tmp}/nowhere.net.xml"], "net='{tmp}/nowhere.net.xml': must "
+                    "be an existing SUMO .net.xml file (No such file or directory"),
+    "routes not XML": (["--routes", "{tmp}/prose.xml"], "routes='{tmp}/prose.xml': must be "
+                       "an existing SUMO routes file (.rou.xml) (not readable XML: syntax"),
+    "routes cut short": (["--routes", "{tmp}/cut.rou.xml"], "routes='{tmp}/cut.rou.xml': "
+                         "must be an existing SUMO routes file (.rou.xml) (not readable XML: "
+                         "unclosed token: line 1, column"),
+    "net as the routes": (["--routes", N], f"routes='{N}': must be an existing SUMO routes "
+                          "file (.rou.xml) (its root element is <net>, a SUMO net's, not "
+                          "<routes>)"),
+    "routes empty": (["--routes", "{tmp}/empty.xml"], "routes='{tmp}/empty.xml': must be an "
+                     "existing SUMO routes file (.rou.xml) (it is empty)"),
+    "routes a directory": (["--routes", "{tmp}/dir"], "(it is a directory)"),
+    "routes missing": (["--routes", "{tmp}/nowhere.rou.xml"], "routes='{tmp}/nowhere.rou.xml"
+                       "': must be an existing SUMO routes file (.rou.xml) (No such file"),
+    "unknown edge": (["--routes", "{tmp}/edge.rou.xml"], "routes='{tmp}/edge.rou.xml': route "
+                     "'r0' edges='W_C C_X': must be edges of the net 't_junction.net.xml' "
+                     "('C_X' is not one of its 6 edges)"),
+    "unknown edge inline": (["--routes", "{tmp}/inline.rou.xml"], "the route of vehicle 'v' "
+                            "edges='W_C X_C': must be edges of the net"),
+    "unknown route": (["--routes", "{tmp}/route.rou.xml"], "routes='{tmp}/route.rou.xml': "
+                      "flow 'f' route='rX': must be one of the file's routes (['r0'])"),
+    "unknown vType": (["--routes", "{tmp}/type.rou.xml"], "routes='{tmp}/type.rou.xml': "
+                      "vehicle 'v' type='car': must be one of the file's vTypes or "
+                      "DEFAULT_VEHTYPE (['av', 'hdv'])"),
+    "unknown vType of a distribution": (["--routes", "{tmp}/dist.rou.xml"],
+                                        "vTypeDistribution 'mix' type='car': must be one of"),
+    "trip from": (["--routes", "{tmp}/from.rou.xml"], "trip 't' from='N_C': must be an edge "
+                  "of the net 't_junction.net.xml'"),
+    "trip to": (["--routes", "{tmp}/to.rou.xml"], "trip 't' to='C_N': must be an edge of"),
+    "flow via": (["--routes", "{tmp}/via.rou.xml"], "flow 'f' via='C_N': must be edges of"),
+    "negative depart": (["--routes", "{tmp}/negative.rou.xml"], "vehicle 'v' depart='-5': "
+                        "must be a time >= 0 [s] or one of begin, containerTriggered, now"),
+    "depart no time": (["--routes", "{tmp}/when.rou.xml"], "vehicle 'v' depart='soon': must "
+                       "be a time >= 0 [s]"),
+    "flow ends first": (["--routes", "{tmp}/backwards.rou.xml"], "flow 'f' end='30': must be "
+                        ">= its begin (60 s)"),
+    "flow of no rate": (["--routes", "{tmp}/norate.rou.xml"], "flow 'f' attributes=['end']: "
+                        "must be one of period, vehsPerHour, perHour, probability with end "
+                        "or number, or number"),
+    "flow probability": (["--routes", "{tmp}/prob.rou.xml"], "flow 'f' probability='1.5': "
+                         "must be a number in (0, 1]"),
+    "flow number": (["--routes", "{tmp}/number.rou.xml"], "flow 'f' number='2.5': must be an "
+                    "integer >= 0"),
+    "--av-type of no vType": (["--av-type", "bus"], f"av_types='bus': must be a vType of "
+                              f"routes='{R}' (its vTypes: av, hdv)"),
+    "no vehicle": (["--routes", "{tmp}/none.rou.xml"], "routes='{tmp}/none.rou.xml': must "
+                   "hold a vehicle, trip or flow (it has none)"),
+    "only vTypes": (["--routes", "{tmp}/vtypes.rou.xml"], "must hold a vehicle, trip or flow "
+                    "(it has none)"),
+    "flows of no vehicle": (["--routes", "{tmp}/zero.rou.xml"], "routes='{tmp}/zero.rou.xml'"
+                            ": must hold a vehicle, trip or flow that inserts a vehicle (none "
+                            "of its 2 flows does"),
+    "every departure after the end": (["--routes", "{tmp}/late.rou.xml", "--duration", "600"],
+                                      "routes='{tmp}/late.rou.xml': must have a vehicle "
+                                      "departing before the run ends (--duration=600 s); its "
+                                      "first departs at 3600 s"),
+    "--duration nan": (["--duration", "nan"], "--duration=nan: must be a whole positive "
+                       "multiple of timing.block (15.0 s)"),
+    "--duration inf": (["--duration", "inf"], "--duration=inf: must be a whole positive"),
+    "--duration negative": (["--duration", "-15"], "--duration=-15.0: must be a whole "
+                            "positive multiple of timing.block"),
+    "--duration zero": (["--duration", "0"], "--duration=0.0: must be a whole positive"),
+    "--duration over 7 days": (["--duration", "604815"], "--duration=604815.0: must be at "
+                               "most 604800 s (7 days of simulated time)"),
+    "--duration 1.5e9": (["--duration", "1.5e9"], "--duration=1500000000.0: must be at most"),
+    "--duration not whole blocks": (["--duration", "20"], "--duration=20.0: must be a whole "
+                                    "positive multiple of timing.block (15.0 s)"),
+}
+
+
+def _net_case(tmp_path, t_net, args):
+    """The files of NET_FILES in ``tmp_path`` and ``args`` with its placeholders filled."""
+    for name, content in NET_FILES.items():
+        path = tmp_path / name
+        if content == "DIR":
+            path.mkdir()
+        elif content == "FIFO":
+            os.mkfifo(path)
+        else:
+            path.write_text(content if content is not None
+                            else t_net.net.read_text()[:3000])
+    return [a.replace("{tmp}", str(tmp_path)).replace(N, str(t_net.net)).replace(
+        R, str(t_net.routes)) for a in args]
+
+
+def _refused(code, err, message, tmp_path, t_net, before):
+    assert code == 2, err
+    assert err.count("\n") == 1 and err.startswith("avsignal: error: "), err
+    message = message.replace("{tmp}", str(tmp_path)).replace(N, str(t_net.net)).replace(
+        R, str(t_net.routes))
+    assert message in err, err
+    assert _snapshot(tmp_path) == before  # nothing written: no --out, nothing beside it
+
+
+@pytest.mark.parametrize("args,message", list(NET_CASES.values()), ids=list(NET_CASES))
+def test_simulate_on_a_bad_net_exits_2_in_one_line_and_writes_nothing(
+        t_net, tmp_path, args, message, capsys, monkeypatch):
+    args = _net_case(tmp_path, t_net, args)
+    monkeypatch.chdir(tmp_path)
+    before = _snapshot(tmp_path)
+    code = main(["simulate", "--net", str(t_net.net), "--routes", str(t_net.routes),
+                 "--duration", "30", *args, "--out", str(tmp_path / "run")])
+    _refused(code, capsys.readouterr().err, message, tmp_path, t_net, before)
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root reads a file of mode 000")
+def test_an_unreadable_net_exits_2_in_one_line(t_net, tmp_path, capsys):
+    net = tmp_path / "locked.net.xml"
+    net.write_text(t_net.net.read_text())
+    net.chmod(0)
+    code = main(["simulate", "--net", str(net), "--routes", str(t_net.routes), "--out",
+                 str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1, err
+    assert f"net='{net}': must be an existing SUMO .net.xml file (Permission denied" in err
+    assert not (tmp_path / "run").exists()
+
+
+TRAIN_CASES = {  # name -> (arguments of train --net, part of the one-line message)
+    "net not XML": (["--net", "{tmp}/prose.xml"], "net='{tmp}/prose.xml': must be an "
+                    "existing SUMO .net.xml file (not readable XML"),
+    "net as the routes": (["--routes", N], "(its root element is <net>, a SUMO net's, not "
+                          "<routes>)"),
+    "unknown edge": (["--routes", "{tmp}/edge.rou.xml"], "route 'r0' edges='W_C C_X': must "
+                     "be edges of the net"),
+    "unknown vType": (["--routes", "{tmp}/type.rou.xml"], "vehicle 'v' type='car': must be"),
+    "--av-type of no vType": (["--av-type", "bus"], "av_types='bus': must be a vType of"),
+    "no vehicle": (["--routes", "{tmp}/none.rou.xml"], "must hold a vehicle, trip or flow"),
+    "no departure in an episode": (["--routes", "{tmp}/late.rou.xml"], "routes='{tmp}/late."
+                                   "rou.xml': must have a vehicle departing before the run "
+                                   "ends (training.episode_blocks=240 blocks, 3600 s); its "
+                                   "first departs at 3600 s"),
+    "--blocks out of range": (["--blocks", "10000000"], "training.blocks=10000000: must be "
+                              "an integer in [1, 200000]"),
+    "--blocks 0": (["--blocks", "0"], "training.blocks=0: must be an integer in [1, 200000]"),
+    "one run over 7 days": (["--config", "{tmp}/endless.toml", "--blocks", "50000"],
+                            "training.blocks=50000: must keep one run (50000 x timing.block "
+                            "= 750000 s) at most 604800 s"),
+    "deep: no departure": (["--config", "{tmp}/count.toml", "--agent", "dqn", "--routes",
+                            "{tmp}/late.rou.xml"],
+                           "must have a vehicle departing before the run ends "
+                           "(training.episode_blocks=240 blocks"),
+}
+
+
+@pytest.mark.parametrize("args,message", list(TRAIN_CASES.values()), ids=list(TRAIN_CASES))
+def test_train_on_a_bad_net_exits_2_in_one_line_and_writes_nothing(
+        t_net, tmp_path, args, message, capsys, monkeypatch):
+    args = _net_case(tmp_path, t_net, args)
+    (tmp_path / "endless.toml").write_text("[training]\nepisode_blocks = 0\n")
+    (tmp_path / "count.toml").write_text('[reward]\nkind = "count"\n')
+    monkeypatch.chdir(tmp_path)
+    before = _snapshot(tmp_path)
+    code = main(["train", "--no-progress", "--net", str(t_net.net), "--routes",
+                 str(t_net.routes), "--blocks", "8", *args, "--out", str(tmp_path / "run")])
+    _refused(code, capsys.readouterr().err, message, tmp_path, t_net, before)
+
+
+@pytest.mark.parametrize("table,message", [
+    ('file = "{net}"\nroutes = "edge.rou.xml"', "routes='{tmp}/edge.rou.xml': route 'r0' "
+     "edges='W_C C_X': must be edges of the net"),
+    ('file = "prose.xml"\nroutes = "{routes}"', "net='{tmp}/prose.xml': must be an existing "
+     "SUMO .net.xml file (not readable XML"),
+    ('file = "{net}"\nroutes = "{routes}"\nav_types = ["bus"]', "av_types='bus': must be a "
+     "vType of"),
+    ('file = "{net}"\nroutes = "late.rou.xml"', "routes='{tmp}/late.rou.xml': must have a "
+     "vehicle departing before the run ends (duration=600 s)"),
+])
+def test_a_sweep_whose_net_fails_exits_2_in_one_line_and_writes_nothing(
+        t_net, tmp_path, table, message, capsys, monkeypatch):
+    _net_case(tmp_path, t_net, [])
+    table = table.replace(N, str(t_net.net)).replace(R, str(t_net.routes))
+    sweep = tmp_path / "mine.toml"
+    sweep.write_text('controllers = ["maxpressure", "fixed"]\neval_seeds = [1001]\n'
+                     f"duration = 600.0\n[scenario]\nbase = \"50av\"\n[net]\n{table}\n")
+    monkeypatch.chdir(tmp_path)
+    before = _snapshot(tmp_path)
+    code = main(["sweep", str(sweep), "--no-progress", "--out", str(tmp_path / "out")])
+    _refused(code, capsys.readouterr().err, message, tmp_path, t_net, before)
+
+
+def test_a_config_and_replay_on_a_bad_net_exit_2_in_one_line(t_net, tmp_path, capsys,
+                                                            monkeypatch):
+    _net_case(tmp_path, t_net, [])
+    toml = tmp_path / "mine.toml"
+    toml.write_text(f'[net]\nfile = "{t_net.net}"\nroutes = "type.rou.xml"\n')
+    monkeypatch.chdir(tmp_path)
+    before = _snapshot(tmp_path)
+    code = main(["simulate", "--config", str(toml), "--out", str(tmp_path / "run")])
+    _refused(code, capsys.readouterr().err, "routes='{tmp}/type.rou.xml': vehicle 'v' "
+             "type='car': must be one of the file's vTypes", tmp_path, t_net, before)
+    # replay reads the files before it looks for a display
+    code = main(["replay", "--net", str(t_net.net), "--routes", str(tmp_path / "none.rou.xml")])
+    _refused(code, capsys.readouterr().err, "routes='{tmp}/none.rou.xml': must hold a "
+             "vehicle, trip or flow (it has none)", tmp_path, t_net, before)

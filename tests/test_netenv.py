@@ -62,3 +62,21 @@ def test_a_bad_action_or_reward_is_a_config_error(net):
             env.step({"J0": 9, "J1": 0})
     finally:
         env.close()
+
+
+def test_the_constructor_runs_the_checks_of_every_net_run(net, tmp_path):
+    # an episode must be a run simulate --net would accept: bounded, with a departure
+    with pytest.raises(ConfigError, match=r"episode_blocks=50000: duration=750000.0: must be "
+                       r"at most 604800 s"):
+        _env(net, episode_blocks=50_000)
+    late = tmp_path / "late.rou.xml"
+    late.write_text('<routes><vehicle id="v" depart="900" from="W_J0" to="J1_E"/></routes>')
+    env = NetParallelEnv(setup_of(scenario("50av"), net.net, late), episode_blocks=61)
+    env.close()  # 61 blocks: 915 s, it departs in them
+    with pytest.raises(ConfigError, match=r"routes='.*late.rou.xml': must have a vehicle "
+                       r"departing before the run ends \(episode_blocks=60: duration=900 s\); "
+                       r"its first departs at 900 s"):
+        NetParallelEnv(setup_of(scenario("50av"), net.net, late), episode_blocks=60)
+    with pytest.raises(ConfigError, match=r"routes='.*none.rou.xml': must hold a vehicle"):
+        (tmp_path / "none.rou.xml").write_text("<routes/>")
+        setup_of(scenario("50av"), net.net, tmp_path / "none.rou.xml")

@@ -16,6 +16,7 @@ from avsignal.netspec import (
     Link,
     ProgramPhase,
     SignalSpec,
+    check_net_files,
     control_zone_lengths,
     is_green_state,
     read_signals,
@@ -353,3 +354,55 @@ def test_builtin_net() -> None:
     assert spec.transition(1, 0) == (("ryry", 3.0),)
     info = network.read_net(BUILTIN_NET)
     assert [info.cz_lane[j] for j in (1, 2, 3, 4)] == list(spec.incoming)
+
+
+# what SUMO loads is accepted: vType and route distributions, the default vType, trips, a
+# flow by probability (possibly empty, so counted), by number and exp(rate), an interval's
+# flows, a time as h:m:s, a departure decided at run time, a person (no vehicle); sorted
+# by departure, as SUMO's incremental loading wants
+SUMO_LOADS = """<routes>
+    <vTypeDistribution id="mix">
+        <vType id="car" probability="0.7"/>
+        <vType id="av" probability="0.3"/>
+    </vTypeDistribution>
+    <route id="r0" edges="W_C C_E"/>
+    <routeDistribution id="west">
+        <route id="r1" edges="W_C C_S" probability="1"/>
+        <route refId="r0" probability="1"/>
+    </routeDistribution>
+    <flow id="p0" type="av" route="r0" begin="0" end="120" probability="0.1"/>
+    <vehicle id="v1" depart="triggered" route="r0"/>
+    <person id="p" depart="0"><walk from="W_C" to="C_E"/></person>
+    <vehicle id="v0" depart="0:00:05" route="west" type="mix"/>
+    <trip id="t0" depart="10" from="S_C" to="C_W"/>
+    <flow id="n0" route="west" begin="20" number="3" period="exp(0.2)"/>
+    <interval begin="30" end="90">
+        <flow id="i0" from="E_C" to="C_W" vehsPerHour="120"/>
+    </interval>
+</routes>
+"""
+
+
+def test_routes_sumo_loads_are_accepted_and_run(t_net: BuiltNet, tmp_path: Path) -> None:
+    from avsignal.config import scenario
+    from avsignal.netrun import setup_of, simulate_net
+
+    routes = tmp_path / "mine.rou.xml"
+    routes.write_text(SUMO_LOADS)
+    demand = check_net_files(t_net.net, routes, ("av", "car", "DEFAULT_VEHTYPE"))
+    assert demand.vtypes == {"car", "av"} and demand.vehicles == 6
+    assert demand.first_depart == 0.0
+    with pytest.raises(ConfigError, match=r"av_types='mix': must be a vType of routes=.*"
+                                          r"\(its vTypes: av, car\)"):
+        check_net_files(t_net.net, routes, ("mix",))  # a distribution is no vehicle's type
+    s = simulate_net(setup_of(scenario("50av"), t_net.net, routes, ("av",)), "maxpressure",
+                     1001, 150.0, tmp_path / "run")
+    assert s["vehicles_inserted"] >= 7 and s["collisions"] == 0  # SUMO loaded every one
+    # a flow by probability may insert none: it still counts, from its begin
+    only = tmp_path / "prob.rou.xml"
+    only.write_text('<routes><flow id="f" from="W_C" to="C_E" begin="45" end="60" '
+                    'probability="0.01"/></routes>')
+    assert check_net_files(t_net.net, only).first_depart == 45.0
+    # a file changed after it was read is read again
+    only.write_text('<routes><vehicle id="v" depart="7" from="W_C" to="C_E"/></routes>')
+    assert check_net_files(t_net.net, only).first_depart == 7.0
