@@ -376,8 +376,8 @@ TRAIN_CASES = {  # name -> (arguments of train --net, part of the one-line messa
     "no vehicle": (["--routes", "{tmp}/none.rou.xml"], "must hold a vehicle, trip or flow"),
     "no departure in an episode": (["--routes", "{tmp}/late.rou.xml"], "routes='{tmp}/late."
                                    "rou.xml': must have a vehicle departing before the run "
-                                   "ends (training.episode_blocks=240 blocks, 3600 s); its "
-                                   "first departs at 3600 s"),
+                                   "ends (training.blocks=8 blocks, 120 s); its first departs "
+                                   "at 3600 s"),
     "--blocks out of range": (["--blocks", "10000000"], "training.blocks=10000000: must be "
                               "an integer in [1, 200000]"),
     "--blocks 0": (["--blocks", "0"], "training.blocks=0: must be an integer in [1, 200000]"),
@@ -385,7 +385,7 @@ TRAIN_CASES = {  # name -> (arguments of train --net, part of the one-line messa
                             "training.blocks=50000: must keep one run (50000 x timing.block "
                             "= 750000 s) at most 604800 s"),
     "deep: no departure": (["--config", "{tmp}/count.toml", "--agent", "dqn", "--routes",
-                            "{tmp}/late.rou.xml"],
+                            "{tmp}/late.rou.xml", "--blocks", "480"],
                            "must have a vehicle departing before the run ends "
                            "(training.episode_blocks=240 blocks"),
 }

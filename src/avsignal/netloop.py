@@ -119,11 +119,14 @@ class NetSetup:
 
     def check_training(self, training: Training) -> None:
         """A training's longest run on this net (an episode, or the whole budget) bounded
-        as on the built-in net (:func:`avsignal.training.check_longest_run`), with a
-        vehicle departing in it."""
+        as on the built-in net (:func:`avsignal.training.check_longest_run`), and a
+        vehicle departing in its first episode (the budget when that is shorter)."""
         from avsignal.training import check_longest_run
 
-        key, n = check_longest_run(training, self.block, lambda d: run_length(d, self.block))
+        check_longest_run(training, self.block, lambda d: run_length(d, self.block))
+        t = training
+        key, n = (("episode_blocks", t.episode_blocks) if 0 < t.episode_blocks < t.blocks
+                  else ("blocks", t.blocks))
         self.check_departures(n * self.block, f"training.{key}={n} blocks, "
                               f"{n * self.block:g} s")
 
