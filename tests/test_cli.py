@@ -222,6 +222,13 @@ NET_FILES = {
                             'probability="1.5"/>'),
     "number.rou.xml": _routes(ROUTE, '<flow id="f" route="r0" begin="0" end="60" '
                               'number="2.5"/>'),
+    "twice.rou.xml": _routes(VTYPES, '<vType id="av"/>', ROUTE,
+                             '<vehicle id="v" route="r0" depart="0"/>'),
+    "twins.rou.xml": _routes(ROUTE, '<vehicle id="v" route="r0" depart="0"/>',
+                             '<trip id="v" from="W_C" to="C_E" depart="1"/>'),
+    "anonymous.rou.xml": _routes(ROUTE, '<vehicle route="r0" depart="0"/>'),
+    "nodepart.rou.xml": _routes(ROUTE, '<vehicle id="v" route="r0"/>'),
+    "noway.rou.xml": _routes('<vehicle id="v" depart="0"/>'),
     "none.rou.xml": "<routes/>\n",
     "vtypes.rou.xml": _routes(VTYPES, ROUTE),
     "zero.rou.xml": _routes(ROUTE, '<flow id="f" route="r0" begin="0" end="60" number="0"/>',
@@ -289,6 +296,18 @@ NET_CASES = {  # name -> (arguments of simulate, part of the one-line message)
                          "must be a number in (0, 1]"),
     "flow number": (["--routes", "{tmp}/number.rou.xml"], "flow 'f' number='2.5': must be an "
                     "integer >= 0"),
+    "a vType twice": (["--routes", "{tmp}/twice.rou.xml"], "routes='{tmp}/twice.rou.xml': a "
+                      "second <vType> id='av': must be unique among the file's vTypes and "
+                      "vTypeDistributions"),
+    "a vehicle id twice": (["--routes", "{tmp}/twins.rou.xml"], "a second <trip> id='v': "
+                           "must be unique among the file's vehicles and trips"),
+    "a vehicle of no id": (["--routes", "{tmp}/anonymous.rou.xml"], "a <vehicle> id=None: "
+                           "must be given (SUMO needs one for each vehicle)"),
+    "a vehicle of no depart": (["--routes", "{tmp}/nodepart.rou.xml"], "vehicle 'v' "
+                               "depart=None: must be a time >= 0 [s]"),
+    "a vehicle of no route": (["--routes", "{tmp}/noway.rou.xml"], "vehicle 'v' route=None: "
+                              "must be a route of the file, or the vehicle hold a <route>, "
+                              "or name its from and to edges"),
     "--av-type of no vType": (["--av-type", "bus"], f"av_types='bus': must be a vType of "
                               f"routes='{R}' (its vTypes: av, hdv)"),
     "no vehicle": (["--routes", "{tmp}/none.rou.xml"], "routes='{tmp}/none.rou.xml': must "

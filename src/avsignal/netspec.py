@@ -252,6 +252,14 @@ DEFAULT_VTYPES = frozenset({"DEFAULT_VEHTYPE", "DEFAULT_PEDTYPE", "DEFAULT_BIKET
 FLOW_RATES = ("period", "vehsPerHour", "perHour", "probability")
 # departures SUMO decides at run time (counted as possibly at 0 s)
 RUNTIME_DEPARTS = frozenset({"triggered", "containerTriggered", "now", "split", "begin"})
+# what a vehicle's way may be given by besides route= or a <route> inside it
+WAY_ATTRS = ("from", "to", "fromJunction", "toJunction", "fromTaz", "toTaz", "fromXY", "toXY",
+             "fromLonLat", "toLonLat")
+# the ids SUMO keeps apart: one of each per file
+ID_SPACES = {"vType": "vTypes and vTypeDistributions", "vTypeDistribution": "vTypes and "
+             "vTypeDistributions", "route": "routes and routeDistributions",
+             "routeDistribution": "routes and routeDistributions",
+             "vehicle": "vehicles and trips", "trip": "vehicles and trips", "flow": "flows"}
 _CACHE: dict[tuple, Any] = {}  # (kind, file identities) -> what was read, a few at most
 
 
@@ -361,9 +369,11 @@ class _RoutesReader:
         self.route_names: set[str] = set()  # routes and routeDistributions
         self.type_refs: list[tuple[str, str]] = []  # (who, type id), checked at the end
         self.route_refs: list[tuple[str, str]] = []
+        self.ids: dict[str, set[str]] = {space: set() for space in ID_SPACES.values()}
         self.defined = self.departing = 0
         self.first = math.inf
         self.owner = ""  # the top-level element being read, naming what it holds
+        self.routed = True  # whether the vehicle being read has its way
 
     def fail(self, who: str, attr: str, value: Any, allowed: str) -> None:
         raise ConfigError(f"routes={quoted(self.path)}: {who} {attr}={short(value)}: must be "
@@ -379,10 +389,26 @@ class _RoutesReader:
                       + (f"({unknown[0]!r} is not one of its {len(self.edges)} edges)"
                          if unknown else "(at least one)"))
 
+    def define(self, tag: str, a: dict[str, str]) -> None:
+        """One id more of its kind: given where SUMO needs one, and not given twice."""
+        space = self.ids.get(ID_SPACES.get(tag, ""))
+        inside = bool(self.owner) and tag in ("route", "routeDistribution")
+        if space is None or ("id" not in a and inside):
+            return  # an element of no id, or a vehicle's own route
+        if "id" not in a:
+            self.fail(f"a <{tag}>", "id", None, f"given (SUMO needs one for each {tag})")
+        if a["id"] in space:
+            self.fail(f"a second <{tag}>", "id", a["id"], f"unique among the file's "
+                      f"{ID_SPACES[tag]}")
+        space.add(a["id"])
+
     def element(self, elem: ET.Element, interval: dict[str, str]) -> None:
         tag, a = elem.tag, elem.attrib
+        self.define(tag, a)
         who = f"{tag} {a['id']!r}" if "id" in a else (
             f"the {tag} of {self.owner}" if self.owner else f"a <{tag}>")
+        if tag in ("route", "routeDistribution") and self.owner:
+            self.routed = True  # the vehicle's own
         if tag in ("vehicle", "trip", "flow", "routeDistribution", "vTypeDistribution"):
             self.owner = who
         if tag == "vType":
@@ -408,13 +434,20 @@ class _RoutesReader:
             if "route" in a:
                 self.route_refs.append((who, a["route"]))
             self.defined += 1
+            self.routed = "route" in a or any(k in a for k in WAY_ATTRS)
             first = self.flow(who, a, interval) if tag == "flow" else self.depart(who, a)
             if first is not None:
                 self.departing += 1
                 self.first = min(self.first, first)
 
+    def finish(self, elem: ET.Element) -> None:
+        """The end of a vehicle, trip or flow: it has its way."""
+        if not self.routed:
+            self.fail(self.owner, "route", None, "a route of the file, or the "
+                      f"{elem.tag} hold a <route>, or name its from and to edges")
+
     def depart(self, who: str, a: dict[str, str]) -> float:
-        text = a.get("depart", "0")
+        text = a.get("depart")
         if text in RUNTIME_DEPARTS:
             return 0.0
         t = _time(text)
@@ -503,7 +536,10 @@ def read_routes(path: str | Path, net: str | Path, where: str = "routes") -> Rou
             if event == "end":
                 person = None if person == depth else person
                 interval = {} if elem.tag == "interval" else interval
-                reader.owner = "" if depth == 1 else reader.owner
+                vehicle = elem.tag in ("vehicle", "trip", "flow") and person is None
+                if vehicle:
+                    reader.finish(elem)
+                reader.owner = "" if depth == 1 or vehicle else reader.owner
             elif depth and person is None:
                 if elem.tag in ("person", "personFlow", "container", "containerFlow"):
                     person = depth
