@@ -411,20 +411,18 @@ class _RoutesReader:
             self.routed = True  # the vehicle's own
         if tag in ("vehicle", "trip", "flow", "routeDistribution", "vTypeDistribution"):
             self.owner = who
-        if tag == "vType":
-            self.vtypes.add(a.get("id", ""))
-            self.type_names.add(a.get("id", ""))
-        elif tag == "vTypeDistribution":
-            self.type_names.add(a.get("id", ""))
+        if tag in ("vType", "vTypeDistribution"):
+            self.type_names.add(a["id"])  # define() saw it given
+            if tag == "vType":
+                self.vtypes.add(a["id"])
             self.type_refs += [(who, t) for t in a.get("vTypes", "").split()]
-        elif tag == "routeDistribution":
-            self.route_names.add(a.get("id", ""))
+        elif tag in ("route", "routeDistribution"):
+            if "id" in a:  # a vehicle's own has none
+                self.route_names.add(a["id"])
             self.route_refs += [(who, r) for r in a.get("routes", "").split()]
-        elif tag == "route":
-            self.route_names.add(a.get("id", ""))
             if "refId" in a:
                 self.route_refs.append((who, a["refId"]))
-            else:
+            elif tag == "route":
                 self.check_edges(who, "edges", a.get("edges", ""))
         elif tag in ("vehicle", "trip", "flow"):
             for attr in ("from", "to", "via"):
@@ -469,7 +467,7 @@ class _RoutesReader:
                 self.fail(who, k, text, "a time >= 0 [s]")
         begin, end = times["begin"], times["end"]
         rates = [k for k in FLOW_RATES if k in a]
-        if len(rates) > 1 or (rates and "number" in a and values["end"] is not None) or (
+        if len(rates) > 1 or (rates and "number" in a and "end" in a) or (
                 not rates and "number" not in a):
             self.fail(who, "attributes", sorted(k for k in (*FLOW_RATES, "number", "end")
                                                 if k in a),
