@@ -30,6 +30,7 @@ from avsignal.config import (
     ConfigError,
     RewardKind,
     Scenario,
+    check_longest_run,
     check_seed,
     run_blocks,
     stored_scenario,
@@ -167,14 +168,7 @@ def guarded(trainer, sc: Scenario, seed: int, out: Path, *args) -> dict:
     episode, or the whole budget) are checked; a file-system error as a PathError."""
     out = out_path(out)
     check_seed(seed)
-    t = sc.training
-    key, n = ("episode_blocks", t.episode_blocks) if t.episode_blocks else ("blocks", t.blocks)
-    try:
-        run_blocks(sc, n * sc.timing.block)
-    except ConfigError as exc:
-        detail = str(exc).split(": must be ", 1)[-1]
-        raise ConfigError(f"training.{key}={n}: must keep one run ({n} x timing.block = "
-                          f"{n * sc.timing.block:g} s) {detail}") from None
+    check_longest_run(sc.training, sc.timing.block, lambda d: run_blocks(sc, d))
     try:
         return trainer(sc, seed, out, *args)
     except OSError as exc:
