@@ -12,10 +12,12 @@ from avsignal.config import (
     Agent,
     ConfigError,
     load_toml,
+    path_error,
+    reason,
     scenario,
     scenario_from_dict,
 )
-from avsignal.files import out_path, path_error, reason
+from avsignal.files import out_path
 
 
 def _net_arguments(parser: argparse.ArgumentParser, what: str) -> None:

@@ -12,7 +12,10 @@ item its range, an enum one of its values, a name the safe characters of
 :data:`NAME_PATTERN`. Cross-field rules follow in the class. A bad value raises
 :class:`ConfigError` naming the field, the value (shortened) and what is allowed, in one
 line. Run-level limits (a run's duration and the demand it builds up front) are in
-:func:`run_blocks`.
+:func:`run_blocks`. A path the user gave that cannot be read is a :class:`PathError`
+(:func:`read_limited` reads the user's files, of bounded size, here and in avsignal.files).
+
+The bottom layer: this module imports none of avsignal's others.
 """
 
 from __future__ import annotations
@@ -22,8 +25,10 @@ import enum
 import functools
 import math
 import numbers
+import os
 import re
 import reprlib
+import stat
 import tomllib
 import typing
 from dataclasses import dataclass, field
@@ -1090,14 +1095,57 @@ def stored_scenario(data: Any, where: str) -> Scenario:
         raise ConfigError(f"{where}: scenario.{exc}") from None
 
 
+# --- the user's files: one-line path errors, bounded reads -------------------------------
+class PathError(ConfigError):
+    """A file-system operation failed on a path the user gave; the message is one line."""
+
+
+def reason(exc: OSError) -> str:
+    """Why an OS call failed, with the path it failed on: 'Permission denied: /x'."""
+    why = exc.strerror or str(exc) or type(exc).__name__
+    return f"{why}: {exc.filename}" if exc.filename else why
+
+
+def quoted(path: Any) -> str:
+    """A path as it appears in a message: quoted in full (shortened only past 500 chars)."""
+    text = os.fspath(path) if isinstance(path, os.PathLike) else str(path)
+    return repr(text) if len(text) <= 500 else short(text)
+
+
+def path_error(where: str, path: Any, allowed: str, exc: OSError) -> PathError:
+    """``where=path: must be allowed (reason)`` as a PathError."""
+    return PathError(f"{where}={quoted(path)}: must be {allowed} ({reason(exc)})")
+
+
+def read_limited(path: Path, where: str, max_bytes: int, what: str) -> bytes:
+    """The bytes of the regular file ``path``, at most ``max_bytes`` of them, else a
+    ConfigError ``where='path': must be <what> (...)``."""
+    shown = f"{where}={quoted(path)}: must be {what}"
+    raw = b""
+    try:
+        st = os.stat(path)
+        if stat.S_ISREG(st.st_mode) and st.st_size <= max_bytes:
+            with open(path, "rb") as f:
+                raw = f.read(max_bytes + 1)
+    except OSError as exc:
+        raise path_error(where, path, what, exc) from None
+    except ValueError as exc:  # an embedded NUL byte in the path
+        raise ConfigError(f"{shown} ({exc})") from None
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a directory" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+        raise ConfigError(f"{shown} (it is {kind})")
+    if st.st_size > max_bytes or len(raw) > max_bytes:
+        raise ConfigError(f"{shown} of at most {max_bytes} bytes (it has "
+                          f"{max(st.st_size, len(raw))})")
+    return raw
+
+
 MAX_TOML_BYTES = 1 << 20  # [bytes] a scenario file is a few hundred bytes; 1 MiB is plenty
 
 
 def read_toml(path: Path, where: str) -> dict[str, Any]:
     """The tables of a TOML file of at most MAX_TOML_BYTES; a one-line ConfigError naming
     ``where`` and the file otherwise."""
-    from avsignal.files import read_limited
-
     raw = read_limited(path, where, MAX_TOML_BYTES, "a readable TOML file")
     try:
         return tomllib.loads(raw.decode("utf-8"))

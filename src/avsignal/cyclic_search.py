@@ -29,11 +29,13 @@ from avsignal.config import (
     Pair,
     Scenario,
     check_seed,
+    path_error,
+    quoted,
     run_blocks,
     scenario_from_dict,
     short,
 )
-from avsignal.files import check_out_dir, out_path, path_error, quoted, read_json
+from avsignal.files import check_out_dir, out_path, read_json
 from avsignal.runs import run_is_complete, simulate
 from avsignal.sumo import sumo_version
 

@@ -1,11 +1,13 @@
 """File output and input, guarded.
 
 * Atomic output: every file the project writes goes through a temp file and a rename.
-* File-system errors on a path the user gave become one-line :class:`PathError` s naming
-  the path and the reason (the CLI prints them and exits with status 2).
-* Bounded input: files read from the user (scenarios, policies, checkpoints) are regular
-  files of limited size, and JSON is parsed strictly: no NaN / Infinity, no number of more
-  than 40 digits, no nesting deeper than the parser allows.
+* File-system errors on a path the user gave become one-line
+  :class:`~avsignal.config.PathError` s naming the path and the reason (the CLI prints them
+  and exits with status 2); they and the bounded reader of the user's files
+  (:func:`~avsignal.config.read_limited`: regular files of limited size) are the
+  configuration's, which reads scenario files with them.
+* Strict JSON input (policies, checkpoints): read with ``read_limited`` and parsed with no
+  NaN / Infinity, no number of more than 40 digits, no nesting deeper than the parser allows.
 * Locked folders (:class:`LockedFolder`, :class:`Staging`): a run is produced in a private
   folder beside its run directory, locked while its process lives, so that the next run
   on the same ``--out`` can tell a killed run's leftovers from a live one's and remove
@@ -17,33 +19,16 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import stat
 import tempfile
 from pathlib import Path
 from typing import Any
 
-from avsignal.config import ConfigError, short
+from avsignal.config import ConfigError, path_error, quoted, read_limited, short
 
 try:
     import fcntl
 except ImportError:  # Windows: no advisory locks; stale staging folders are then kept
     fcntl = None  # type: ignore[assignment]
-
-
-class PathError(ConfigError):
-    """A file-system operation failed on a path the user gave; the message is one line."""
-
-
-def reason(exc: OSError) -> str:
-    """Why an OS call failed, with the path it failed on: 'Permission denied: /x'."""
-    why = exc.strerror or str(exc) or type(exc).__name__
-    return f"{why}: {exc.filename}" if exc.filename else why
-
-
-def quoted(path: Any) -> str:
-    """A path as it appears in a message: quoted in full (shortened only past 500 chars)."""
-    text = os.fspath(path) if isinstance(path, os.PathLike) else str(path)
-    return repr(text) if len(text) <= 500 else short(text)
 
 
 def file_sha256(path: str | os.PathLike[str], where: str, allowed: str) -> str:
@@ -54,11 +39,6 @@ def file_sha256(path: str | os.PathLike[str], where: str, allowed: str) -> str:
         return hashlib.sha256(Path(path).read_bytes()).hexdigest()
     except OSError as exc:
         raise path_error(where, path, allowed, exc) from None
-
-
-def path_error(where: str, path: Any, allowed: str, exc: OSError) -> PathError:
-    """``where=path: must be allowed (reason)`` as a PathError."""
-    return PathError(f"{where}={quoted(path)}: must be {allowed} ({reason(exc)})")
 
 
 def atomic_write(path: str | os.PathLike[str], data: str | bytes) -> None:
@@ -117,30 +97,6 @@ def check_sumo_dir(path: Path, where: str) -> None:
     """A ConfigError if SUMO could not be given files in ``path`` (resolved)."""
     if "," in str(path):
         raise ConfigError(f"{where}={quoted(str(path))}: {NO_COMMA}")
-
-
-# --- bounded input -----------------------------------------------------------------------
-def read_limited(path: Path, where: str, max_bytes: int, what: str) -> bytes:
-    """The bytes of the regular file ``path``, at most ``max_bytes`` of them, else a
-    ConfigError ``where='path': must be <what> (...)``."""
-    shown = f"{where}={quoted(path)}: must be {what}"
-    raw = b""
-    try:
-        st = os.stat(path)
-        if stat.S_ISREG(st.st_mode) and st.st_size <= max_bytes:
-            with open(path, "rb") as f:
-                raw = f.read(max_bytes + 1)
-    except OSError as exc:
-        raise path_error(where, path, what, exc) from None
-    except ValueError as exc:  # an embedded NUL byte in the path
-        raise ConfigError(f"{shown} ({exc})") from None
-    if not stat.S_ISREG(st.st_mode):
-        kind = "a directory" if stat.S_ISDIR(st.st_mode) else "not a regular file"
-        raise ConfigError(f"{shown} (it is {kind})")
-    if st.st_size > max_bytes or len(raw) > max_bytes:
-        raise ConfigError(f"{shown} of at most {max_bytes} bytes (it has "
-                          f"{max(st.st_size, len(raw))})")
-    return raw
 
 
 MAX_DIGITS = 40  # a JSON integer's digits: 39 hold the 128-bit state of numpy's PCG64

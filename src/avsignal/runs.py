@@ -21,22 +21,17 @@ import avsignal
 from avsignal import metrics, network
 from avsignal.config import (
     ConfigError,
+    PathError,
     Scenario,
     check_seed,
+    path_error,
+    reason,
     run_blocks,
     scenario_from_dict,
     short,
 )
 from avsignal.controllers import check_policy_arg, make_controller
-from avsignal.files import (
-    PathError,
-    Staging,
-    check_out_dir,
-    file_sha256,
-    out_path,
-    path_error,
-    reason,
-)
+from avsignal.files import Staging, check_out_dir, file_sha256, out_path
 from avsignal.loop import ControlLoop, RunResult, run
 from avsignal.sumo import sumo_version
 

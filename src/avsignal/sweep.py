@@ -75,6 +75,7 @@ from avsignal.config import (
     NetFiles,
     Scenario,
     check_seed,
+    path_error,
     read_toml,
     run_blocks,
     scenario,
@@ -832,8 +833,6 @@ def run_sweep(sweep: Sweep, out: Path, jobs: int | None = None, address: str | N
         out.mkdir(parents=True, exist_ok=True)
         atomic_write(out / "sweep.json", json.dumps(sweep.to_dict(), indent=2) + "\n")
     except OSError as exc:
-        from avsignal.files import path_error
-
         raise path_error("--out", out, "a writable directory", exc) from None
 
     world = sweep.world
@@ -890,8 +889,6 @@ def run_sweep(sweep: Sweep, out: Path, jobs: int | None = None, address: str | N
     try:
         write_table(frame, out)
     except OSError as exc:
-        from avsignal.files import path_error
-
         raise path_error("--out", out, "a writable directory", exc) from None
     ran = sum(bool(o.ok and o.value) for o in outcomes)
     return {"ran": ran, "reused": reused + sum(bool(o.ok and not o.value) for o in outcomes),

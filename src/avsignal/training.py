@@ -28,9 +28,11 @@ import pandas as pd
 from avsignal.config import (
     Agent,
     ConfigError,
+    PathError,
     RewardKind,
     Scenario,
     check_seed,
+    reason,
     run_blocks,
     stored_scenario,
 )
@@ -44,13 +46,11 @@ from avsignal.controllers.qlearning import (
 )
 from avsignal.env import AVSignalEnv, episode_seed
 from avsignal.files import (
-    PathError,
     atomic_write,
     csv_prefix,
     newest_checkpoint,
     out_path,
     prepare_run_dir,
-    reason,
 )
 from avsignal.loop import rng_streams
 from avsignal.metrics import write_json
