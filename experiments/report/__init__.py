@@ -6,7 +6,8 @@ queue [veh] (sum of the four CZ counts), throughput [veh/h], u2_integral [m^2/s^
 fuel and CO2 [g per vehicle].
 
 The package: ``load`` (the run directories -> tables), ``stats`` (tests, curves, criteria),
-``figures`` (matplotlib), ``text`` (the Markdown, one function per section); this module
+``figures`` (matplotlib), ``tables`` (numbers, cells and tables in Markdown), ``text`` (the
+Markdown, one function per section), ``avs`` (the section "AVs in real queues"); this module
 puts them together (:func:`write_report`) and re-exports what the scripts use.
 """
 
@@ -34,14 +35,12 @@ from experiments.report.stats import (
     versus,
     waiting_test,
 )
+from experiments.report.tables import _cell, _fmt, _md_table
 from experiments.report.text import (
     BOTH,
     MAIN_COLS,
     WORLDS,
     Context,
-    _cell,
-    _fmt,
-    _md_table,
     claims,
     deviations,
     markdown,
@@ -62,7 +61,7 @@ def write_report(out: Path, proto, studies, scenarios, pipeline: dict | None,
                  av_cells=()) -> None:
     """REPORT.md, results.csv, claims.json and the figures under ``out``; ``pipeline``: what
     the pipeline just did (jobs run and reused, wall seconds), None for --report-only;
-    ``av_cells``: the "AVs in real queues" grid (experiments/avs_report.py), if any."""
+    ``av_cells``: the "AVs in real queues" grid (experiments/report/avs.py), if any."""
     out = Path(out)
     runs = load_runs(out, proto, studies)
     atomic_write(out / "results.csv", runs.drop(columns=["dir"]).to_csv(

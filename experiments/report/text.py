@@ -1,6 +1,6 @@
-"""The text of REPORT.md: number formats, the Markdown tables, the claims with their
-verdicts, one function per section of the report, and the deviations from the paper
-(their numbers formatted from the scenarios' configuration)."""
+"""The text of REPORT.md: the claims with their verdicts, one function per section of the
+report (the section "AVs in real queues" is :mod:`experiments.report.avs`'s), and the
+deviations from the paper (their numbers formatted from the scenarios' configuration)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,8 @@ import pandas as pd
 
 from avsignal.config import ARMS, Scenario
 from avsignal.files import atomic_write
-from avsignal.metrics import ci95, integral_complete
+from avsignal.metrics import integral_complete
+from experiments.report.avs import section as avs_section
 from experiments.report.load import METRICS, _num, vehicles
 from experiments.report.stats import (
     ALPHA,
@@ -34,28 +35,7 @@ from experiments.report.stats import (
     versus,
     waiting_test,
 )
-
-
-# --- number formats and Markdown tables ------------------------------------------------------
-def _fmt(x: float, digits: int) -> str:
-    if x is None or not math.isfinite(x):
-        return "-"
-    if abs(x) >= 1e5 or (0 < abs(x) < 1e-3):
-        return f"{x:.3g}"
-    return f"{x:.{digits}f}"
-
-
-def _cell(values, digits: int) -> str:
-    m, h = ci95(values)
-    if not math.isfinite(m):
-        return "-"
-    return _fmt(m, digits) + ("" if not math.isfinite(h) else f" ± {_fmt(h, digits)}")
-
-
-def _md_table(header: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
-    return "\n".join(lines)
+from experiments.report.tables import _cell, _fmt, _md_table
 
 
 def table_i(runs: pd.DataFrame, base: tuple[str, str], column: str = "u2_cz",
@@ -638,10 +618,8 @@ same budget:
 
 
 def _avs_in_real_queues(c: Context) -> str:
-    """The section "AVs in real queues" (experiments.avs_report), if the grid ran."""
-    from experiments.avs_report import section
-
-    return section(c.out, c.runs, c.av_cells, c.scenarios, c.proto) if c.av_cells else ""
+    """The section "AVs in real queues" (experiments.report.avs), if the grid ran."""
+    return avs_section(c.out, c.runs, c.av_cells, c.scenarios, c.proto) if c.av_cells else ""
 
 
 SECTIONS = (_intro, _two_worlds, _claims, _table_i, _training, _controllers,

@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from experiments import avs_report, paper
+from experiments import paper
+from experiments.report import avs
 
 from avsignal.config import NAME_PATTERN
 
@@ -36,46 +37,46 @@ def _vehicles(new_columns: bool = True) -> pd.DataFrame:
 
 def test_vehicle_means_count_only_complete_values_of_their_domain():
     v = _vehicles()
-    assert avs_report.vehicle_mean(v, "fuel", "av") == 40.0  # completed trips only
-    assert avs_report.vehicle_mean(v, "fuel", "hdv") == 55.0
-    assert avs_report.vehicle_mean(v, "fuel_cz", "av") == 21.0  # past the line
-    assert avs_report.vehicle_mean(v, "u2_cz", "hdv") == 15.0
-    assert avs_report.vehicle_mean(v, "stops") == pytest.approx(4 / 3)  # completed trips
-    assert avs_report.vehicle_mean(v, "stops", "hdv") == 2.0
-    assert avs_report.vehicle_mean(v, "fuel", "hdv", leader="av") == 50.0
-    assert avs_report.vehicle_mean(v, "u2_cz", "hdv", leader="hdv") == 20.0
+    assert avs.vehicle_mean(v, "fuel", "av") == 40.0  # completed trips only
+    assert avs.vehicle_mean(v, "fuel", "hdv") == 55.0
+    assert avs.vehicle_mean(v, "fuel_cz", "av") == 21.0  # past the line
+    assert avs.vehicle_mean(v, "u2_cz", "hdv") == 15.0
+    assert avs.vehicle_mean(v, "stops") == pytest.approx(4 / 3)  # completed trips
+    assert avs.vehicle_mean(v, "stops", "hdv") == 2.0
+    assert avs.vehicle_mean(v, "fuel", "hdv", leader="av") == 50.0
+    assert avs.vehicle_mean(v, "u2_cz", "hdv", leader="hdv") == 20.0
     old = _vehicles(new_columns=False)
-    assert math.isnan(avs_report.vehicle_mean(old, "fuel_cz", "av"))
-    assert math.isnan(avs_report.vehicle_mean(old, "fuel", "hdv", leader="av"))
-    assert math.isnan(avs_report.vehicle_mean(v[v["vtype"] == "hdv"], "fuel", "av"))
+    assert math.isnan(avs.vehicle_mean(old, "fuel_cz", "av"))
+    assert math.isnan(avs.vehicle_mean(old, "fuel", "hdv", leader="av"))
+    assert math.isnan(avs.vehicle_mean(v[v["vtype"] == "hdv"], "fuel", "av"))
 
 
 def test_saving_is_the_avs_percentage_below_the_hdvs():
-    assert avs_report.saving(45.0, 50.0) == pytest.approx(10.0)
-    assert avs_report.saving(55.0, 50.0) == pytest.approx(-10.0)
-    assert math.isnan(avs_report.saving(NAN, 50.0))  # no AVs
-    assert math.isnan(avs_report.saving(45.0, NAN))  # no HDVs (100 % AVs)
-    assert math.isnan(avs_report.saving(45.0, 0.0))
+    assert avs.saving(45.0, 50.0) == pytest.approx(10.0)
+    assert avs.saving(55.0, 50.0) == pytest.approx(-10.0)
+    assert math.isnan(avs.saving(NAN, 50.0))  # no AVs
+    assert math.isnan(avs.saving(45.0, NAN))  # no HDVs (100 % AVs)
+    assert math.isnan(avs.saving(45.0, 0.0))
 
 
 def test_run_stats_by_vtype_and_counts():
-    s = avs_report.run_stats(_vehicles())
+    s = avs.run_stats(_vehicles())
     assert s["saving"] == pytest.approx(100 * (1 - 40 / 55))
     assert s["saving_cz"] == pytest.approx(100 * (1 - 21 / 30))
     assert s["co2_av"] == 120.0 and s["co2_cz_hdv"] == 90.0
     assert (s["emergency_braking_av"], s["emergency_braking_hdv"]) == (1, 3)
     assert (s["red_entries_av"], s["red_entries_hdv"]) == (1, 0)
     assert s["fuel_hdv_behind_av"] == 50.0 and s["fuel_hdv_behind_hdv"] == 60.0
-    assert all(s[f"has_{c}"] for c in avs_report.NEW_COLUMNS)
-    old = avs_report.run_stats(_vehicles(new_columns=False))
-    assert not any(old[f"has_{c}"] for c in avs_report.NEW_COLUMNS)
+    assert all(s[f"has_{c}"] for c in avs.NEW_COLUMNS)
+    old = avs.run_stats(_vehicles(new_columns=False))
+    assert not any(old[f"has_{c}"] for c in avs.NEW_COLUMNS)
     assert math.isnan(old["saving_cz"]) and math.isnan(old["stops"])
     assert old["saving"] == s["saving"]
 
 
 def _seeds(saving_all, waiting_all, waiting_leaders, collisions=None) -> pd.DataFrame:
     """A seed frame for the decision's cell (DECISION) and one more SUMO-world cell."""
-    world, share = avs_report.DECISION
+    world, share = avs.DECISION
     rows = []
     for i, seed in enumerate((1003, 1001, 1002)):  # out of order: pairing is by seed
         for behaviour, waiting in (("all", waiting_all[i]), ("leaders", waiting_leaders[i])):
@@ -95,7 +96,7 @@ def _seeds(saving_all, waiting_all, waiting_leaders, collisions=None) -> pd.Data
 
 
 def test_decision_met_with_its_numbers():
-    d = avs_report.decision(_seeds([12.0, 11.0, 8.0], [101.5, 103.0, 99.0], [100.0] * 3),
+    d = avs.decision(_seeds([12.0, 11.0, 8.0], [101.5, 103.0, 99.0], [100.0] * 3),
                             ["tau1.5", "tau5"])
     assert d["fuel"]["mean"] == pytest.approx(31 / 3)
     assert d["fuel"]["half"] == pytest.approx(5.171145, abs=1e-5)  # t(0.975, 2) s / sqrt(3)
@@ -109,31 +110,31 @@ def test_decision_met_with_its_numbers():
 
 
 def test_decision_not_met_on_any_part():
-    fuel = avs_report.decision(_seeds([12.0, 9.0, 8.0], [100.0] * 3, [100.0] * 3),
+    fuel = avs.decision(_seeds([12.0, 9.0, 8.0], [100.0] * 3, [100.0] * 3),
                                ["tau1.5", "tau5"])
     assert fuel["fuel"]["mean"] == pytest.approx(29 / 3) and fuel["ok"] is False
-    wait = avs_report.decision(_seeds([12.0] * 3, [103.0, 102.5, 101.0], [100.0] * 3),
+    wait = avs.decision(_seeds([12.0] * 3, [103.0, 102.5, 101.0], [100.0] * 3),
                                ["tau1.5", "tau5"])
     assert wait["waiting"]["mean"] == pytest.approx(1.0216667) and wait["ok"] is False
     assert wait["waiting"]["n_met"] == 1
-    crash = avs_report.decision(_seeds([12.0] * 3, [100.0] * 3, [100.0] * 3, {1002: 1}),
+    crash = avs.decision(_seeds([12.0] * 3, [100.0] * 3, [100.0] * 3, {1002: 1}),
                                 ["tau1.5", "tau5"])
     assert crash["safety"]["ok"] is False and crash["ok"] is False
     assert int(crash["safety"]["counts"].loc[("tau5", 1.0), "collisions"]) == 1
-    text = avs_report.decision_text(crash, {"tau1.5": "T15", "tau5": "T5", "paper": "P"})
+    text = avs.decision_text(crash, {"tau1.5": "T15", "tau5": "T5", "paper": "P"})
     assert "T5 at 100 %: 0 AV emergency braking, 0 AV red entries, 1 collisions" in text
     assert text.count("**not met**") == 1 and text.count("**met**") == 2
 
 
 def test_decision_without_its_cell_is_undecided():
     seeds = _seeds([12.0] * 3, [100.0] * 3, [100.0] * 3)
-    d = avs_report.decision(seeds[seeds["world"] != avs_report.DECISION[0]], ["tau5"])
+    d = avs.decision(seeds[seeds["world"] != avs.DECISION[0]], ["tau5"])
     assert d["fuel"]["ok"] is None and d["waiting"]["ok"] is None and d["ok"] is None
 
 
 def test_paired_ratio_pairs_by_seed():
     seeds = _seeds([10.0] * 3, [110.0, 120.0, 130.0], [100.0, 100.0, 200.0])
-    r = avs_report.paired_ratio(seeds, *avs_report.DECISION, "all", "leaders", "waiting")
+    r = avs.paired_ratio(seeds, *avs.DECISION, "all", "leaders", "waiting")
     assert list(r["ratios"].index) == [1001, 1002, 1003]
     assert list(r["ratios"]) == pytest.approx([1.2, 0.65, 1.1])  # seeds 1001, 1002, 1003
     assert r["mean"] == pytest.approx(2.95 / 3) and r["n"] == 3
@@ -141,20 +142,20 @@ def test_paired_ratio_pairs_by_seed():
 
 def test_identical_arms():
     seeds = _seeds([10.0] * 3, [100.0] * 3, [100.0] * 3).assign(fuel_av=45.0, fuel_hdv=50.0)
-    assert avs_report.identical_arms(seeds, "all", "leaders")
+    assert avs.identical_arms(seeds, "all", "leaders")
     seeds.loc[(seeds["behaviour"] == "all") & (seeds["seed"] == 1002), "waiting"] = 100.5
-    assert not avs_report.identical_arms(seeds, "all", "leaders")
-    assert not avs_report.identical_arms(seeds, "glosa", "leaders")  # nothing shared
+    assert not avs.identical_arms(seeds, "all", "leaders")
+    assert not avs.identical_arms(seeds, "glosa", "leaders")  # nothing shared
 
 
 def test_cells_print_ci_sums_and_na_for_missing_columns():
     r = pd.DataFrame({"x": [1.0, 2.0, 3.0], "n": [0, 2, 1], "has_stops": [True, False, True]})
-    assert avs_report.cell_value(r, "x", 1, None) == "2.0 ± 2.5"  # t(0.975, 2) / sqrt(3)
-    assert avs_report.cell_value(r, "n", 0, None, total=True) == "3"
-    assert avs_report.cell_value(r, "x", 1, "stops") == "n/a"
+    assert avs.cell_value(r, "x", 1, None) == "2.0 ± 2.5"  # t(0.975, 2) / sqrt(3)
+    assert avs.cell_value(r, "n", 0, None, total=True) == "3"
+    assert avs.cell_value(r, "x", 1, "stops") == "n/a"
     seeds = pd.DataFrame({"world": ["w"] * 2, "share": [0.25] * 2, "behaviour": ["all"] * 2,
                           "x": [1.0, 3.0], "has_stops": [True, True]})
-    table = avs_report.grid_table(seeds, [("x", "X", 1, "stops")], {"w": "World"})
+    table = avs.grid_table(seeds, [("x", "X", 1, "stops")], {"w": "World"})
     assert table.splitlines()[2] == "| World | 25 % | all | 2.0 ± 12.7 |"
 
 
@@ -171,7 +172,7 @@ def test_seed_frame_reads_each_run_and_its_reference(tmp_path):
         rows.append({"study": study, "controller": "fixed", "seed": seed, "dir": str(d),
                      "waiting [s]": 10.0 * seed, "delay [s]": 1.0, "throughput [veh/h]": 2.0,
                      "collisions": 0, "HDV fuel [g]": 80.0 if seed == 1001 else 40.0})
-    s = avs_report.seed_frame(pd.DataFrame(rows), [cell])
+    s = avs.seed_frame(pd.DataFrame(rows), [cell])
     assert list(s["seed"]) == [1001, 1002] and list(s["waiting"]) == [10010.0, 10020.0]
     assert list(s["has_stops"]) == [True, False]  # the old run keeps its missing columns
     assert list(s["saving_reference"]) == pytest.approx([50.0, 0.0])  # AV fuel 40 g
@@ -181,7 +182,7 @@ def test_figure_is_a_png_written_atomically(tmp_path):
     seeds = pd.DataFrame({"world": ["a"] * 4 + ["b"] * 2, "behaviour": ["leaders", "all"] * 3,
                           "share": [0.5, 0.5, 0.5, 0.5, 1.0, 1.0],
                           "saving": [1.0, 12.0, 3.0, 14.0, NAN, NAN]})
-    name = avs_report.saving_figure(seeds, {"a": "A", "b": "B"}, tmp_path)
+    name = avs.saving_figure(seeds, {"a": "A", "b": "B"}, tmp_path)
     assert [p.name for p in tmp_path.iterdir()] == [name]  # no temporary file left
     assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 

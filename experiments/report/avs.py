@@ -21,7 +21,7 @@ from avsignal.files import atomic_write
 from avsignal.metrics import ci95, integral_complete
 from experiments.report.figures import _plt
 from experiments.report.load import vehicles
-from experiments.report.text import _cell, _fmt, _md_table
+from experiments.report.tables import _cell, _fmt, _md_table
 
 FUEL_SAVING_TARGET = 10.0  # [%] the issue: `all` AVs burn at least this much less than HDVs
 WAITING_MARGIN = 0.02  # [-] ... with the all-vehicle waiting at most this far above leaders'
