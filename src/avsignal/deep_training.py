@@ -38,7 +38,7 @@ from avsignal.config import (
     short,
     stored_scenario,
 )
-from avsignal.controllers.deep import DEEP_POLICY_SCHEMA, DEEP_POLICY_VERSION, MAX_JSON_BYTES
+from avsignal.controllers.deep import DEEP_POLICY_SCHEMA, DEEP_POLICY_VERSION, MAX_DEEP_JSON_BYTES
 from avsignal.deep import (
     OPTIMIZER_MEMBER,
     POLICY_MEMBER,
@@ -89,7 +89,7 @@ class _Run:
 def _make_callback(run: _Run):
     from stable_baselines3.common.callbacks import BaseCallback
 
-    class Recorder(BaseCallback):
+    class DeepTrainingCallback(BaseCallback):
         """One training.csv row per block; a checkpoint at each due rollout start (the
         last update done, the next rollout not begun)."""
 
@@ -116,7 +116,7 @@ def _make_callback(run: _Run):
             if b and b % run.sc.training.checkpoint_every == 0 and b != run.resumed_at:
                 _checkpoint(run, self.model)
 
-    return Recorder()
+    return DeepTrainingCallback()
 
 
 def _flush(run: _Run) -> None:
@@ -221,7 +221,7 @@ def restore_state(model, stem: Path, data: dict) -> None:
 
 
 def _load_checkpoint(out: Path, sc: Scenario, seed: int) -> tuple[Path, dict]:
-    newest, where, data = newest_checkpoint(out, MAX_JSON_BYTES)
+    newest, where, data = newest_checkpoint(out, MAX_DEEP_JSON_BYTES)
     if not isinstance(data, dict) or data.get("schema") != DEEP_CHECKPOINT_SCHEMA or \
             data.get("schema_version") != DEEP_VERSION:
         raise ConfigError(f"{where}: must be an avsignal deep-agent checkpoint, version "

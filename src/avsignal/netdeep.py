@@ -55,7 +55,8 @@ from avsignal.netspec import SignalSpec
 NET_DEEP_SCHEMA = "avsignal.net-deep-policy"
 NET_DEEP_VERSION = 1
 MODEL_FILE = "model.zip"
-MAX_JSON_BYTES = 4 << 20  # [bytes] a few hundred bytes a signal; ample for any net
+# [bytes] a net deep policy.json: a few hundred bytes a signal; ample for any net
+MAX_NET_DEEP_POLICY_BYTES = 4 << 20
 # the setup fields a network's inputs depend on: (NetSetup field, its configuration name)
 
 
@@ -270,7 +271,7 @@ def load_net_deep_policy(path: Path, setup: NetSetup, specs: tuple[SignalSpec, .
     ConfigError."""
     path = Path(path)
     where = f"--policy={str(path)!r}"
-    data = read_json(path, "--policy", MAX_JSON_BYTES, "a complete JSON policy file")
+    data = read_json(path, "--policy", MAX_NET_DEEP_POLICY_BYTES, "a complete JSON policy file")
     if not isinstance(data, dict) or data.get("schema") != NET_DEEP_SCHEMA:
         raise ConfigError(f"{where}: must be a net deep-agent policy (schema "
                           f"{NET_DEEP_SCHEMA!r}) of avsignal train --net --agent dqn|ppo")

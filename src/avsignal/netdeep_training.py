@@ -116,7 +116,7 @@ def _recorder(run: _NetRun):
     layout, scale = run.layout, run.sc.deep.reward_scale
     n, every = len(layout.signals), run.sc.training.checkpoint_every
 
-    class Recorder(BaseCallback):
+    class NetDeepTrainingCallback(BaseCallback):
         """A training.csv row per block and signal: the green run, its reward
         (unscaled), DQN's exploration rate (1 before learning starts; PPO: nan); a
         checkpoint at each due rollout start (the last update done, the next rollout not
@@ -140,7 +140,7 @@ def _recorder(run: _NetRun):
             if b and b % every == 0 and b != run.resumed_at:
                 run.checkpoint(self.model)
 
-    return Recorder()
+    return NetDeepTrainingCallback()
 
 
 def _checked(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int | None

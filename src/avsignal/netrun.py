@@ -61,7 +61,7 @@ TRIP_FIELDS = ["id", "depart", "departDelay", "arrival", "routeLength", "waiting
                "timeLoss", "vType"]
 
 
-def vehicles_frame(tripinfo: Path) -> pd.DataFrame:
+def tripinfo_frame(tripinfo: Path) -> pd.DataFrame:
     """A row per inserted vehicle from tripinfo (unfinished ones: arrival NaN), with SUMO's
     emissions device's fuel and CO2 over the trip so far [g] (NaN for a vehicle whose
     vType turned the device off)."""
@@ -91,7 +91,8 @@ def _statistics(path: Path) -> tuple[int, int, float]:
     return int(veh.loaded), int(veh.waiting), max(float(trips.departDelayWaiting), 0.0)
 
 
-def summary(loop: NetLoop, vehicles: pd.DataFrame, controller: str) -> dict:
+def net_summary(loop: NetLoop, vehicles: pd.DataFrame, controller: str) -> dict:
+    """summary.json of a run on a user's net, from its loop and :func:`tripinfo_frame`."""
     loaded, waiting, wait_delay = _statistics(loop.statistics_path)
     n_all = len(vehicles) + waiting
     # a vehicle never inserted has waited its depart delay so far, nothing else
@@ -184,12 +185,12 @@ def simulate_net(setup: NetSetup, controller: str, seed: int, duration: float, o
         loop = NetLoop(setup, signals, seed, duration, staging.path, program=program)
         run_net(loop, controllers)
         folder = staging.path
-        vehicles = vehicles_frame(loop.tripinfo_path)
+        vehicles = tripinfo_frame(loop.tripinfo_path)
         blocks = pd.DataFrame([{**asdict(b), "counts": " ".join(map(str, b.counts))}
                                for b in loop.blocks])
         metrics.write_csv(folder / "blocks.csv", blocks)
         metrics.write_csv(folder / "vehicles.csv", vehicles)
-        result = summary(loop, vehicles, controller)
+        result = net_summary(loop, vehicles, controller)
         metrics.write_json(folder / "summary.json", result)
         metrics.write_json(folder / "config.json", {
             "schema": "avsignal.net-run", "schema_version": 1, "controller": controller,
@@ -225,4 +226,4 @@ def replay_net(setup: NetSetup, controller: str, seed: int, duration: float,
                        gui=True, sumo_extra=extra)
         shot = None if screenshot is None else Path(screenshot).resolve()
         run_net(loop, controllers, screenshot=shot)
-        return summary(loop, vehicles_frame(loop.tripinfo_path), controller)
+        return net_summary(loop, tripinfo_frame(loop.tripinfo_path), controller)

@@ -32,7 +32,7 @@ HEADING: dict[int, tuple[int, int]] = {1: (1, 0), 2: (0, 1), 3: (-1, 0), 4: (0, 
 
 JUNCTION = "C"
 TL_ID = "C"
-PROGRAM_ID = "0"
+STATIC_PROGRAM_ID = "0"  # the programID of the net's own static program (its tlLogic)
 LANE_WIDTH = 3.2  # [m] SUMO's default lane width, written explicitly
 # The default static program, linkIndex j - 1 for arm j: the steady state of 15 s blocks
 # that alternate the pairs, each changing block opening with 3 s amber for the pair that
@@ -145,7 +145,7 @@ def _connections(g: Geometry) -> str:
 
 def _tllogic(g: Geometry) -> str:
     lines = _header("tlLogics", "tllogic_file.xsd", g)
-    lines.append(f'    <tlLogic id="{TL_ID}" type="static" programID="{PROGRAM_ID}" '
+    lines.append(f'    <tlLogic id="{TL_ID}" type="static" programID="{STATIC_PROGRAM_ID}" '
                  f'offset="{_num(PROGRAM_OFFSET)}">')
     for duration, state in DEFAULT_PHASES:
         lines.append(f'        <phase duration="{_num(duration)}" state="{state}"/>')
@@ -309,12 +309,12 @@ def read_net(path: Path) -> NetInfo:
                          f"{sorted(tl_ids)}")
     tl_id = tl_ids.pop()
     programs = net.getTLS(tl_id).getPrograms()
-    if PROGRAM_ID not in programs:
-        raise ValueError(f"{path}: traffic light {tl_id} has no program {PROGRAM_ID!r}")
+    if STATIC_PROGRAM_ID not in programs:
+        raise ValueError(f"{path}: traffic light {tl_id} has no program {STATIC_PROGRAM_ID!r}")
     return NetInfo(
         path=path,
         tl_id=tl_id,
-        program_id=PROGRAM_ID,
+        program_id=STATIC_PROGRAM_ID,
         cz_lane={j: lane.getID() for j, lane in cz_lanes.items()},
         ez_lane={j: lane.getID() for j, lane in ez_lanes.items()},
         box_lane={j: lane.getID() for j, lane in box_lanes.items()},
@@ -324,5 +324,5 @@ def read_net(path: Path) -> NetInfo:
         link_index={j: link.getTLLinkIndex() for j, link in links.items()},
         speed={j: lane.getSpeed() for j, lane in cz_lanes.items()},
         default_phases=tuple(
-            (float(p.duration), p.state) for p in programs[PROGRAM_ID].getPhases()),
+            (float(p.duration), p.state) for p in programs[STATIC_PROGRAM_ID].getPhases()),
     )

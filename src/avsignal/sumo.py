@@ -29,7 +29,8 @@ import numpy as np
 from avsignal.network import sumo_binary
 from avsignal.signal import Phase
 
-PROGRAM_ID = "avsignal"
+# the programID of the program install_program puts in SUMO at every block start
+INSTALLED_PROGRAM_ID = "avsignal"
 # Speed modes (bit 0 safe speed to the leader, 1 max accel, 2 max decel, 3 right of way,
 # 4 brake hard for a red light). SUMO's default, 31, keeps all. A planned AV gets 7: its
 # car-following model (IDM) still caps the speed to keep it off its leader, within its
@@ -423,10 +424,10 @@ class Sumo:
         device all see the true switch times.
         """
         tls = self._api.trafficlight
-        logic = tls.Logic(PROGRAM_ID, 0, 0,
+        logic = tls.Logic(INSTALLED_PROGRAM_ID, 0, 0,
                           [tls.Phase(ph.steps * self.run.step, ph.state) for ph in phases])
         tls.setProgramLogic(tl, logic)
-        tls.setProgram(tl, PROGRAM_ID)
+        tls.setProgram(tl, INSTALLED_PROGRAM_ID)
         tls.setPhase(tl, 0)
 
     # --- gui ------------------------------------------------------------------------------

@@ -544,11 +544,11 @@ def _deep_policy(out: Path, sc: Scenario) -> tuple[Scenario, dict] | None:
     """(scenario, training) of a deep agent's policy.json in ``out`` whose model.zip is
     there; None otherwise. Reads no network (no torch): loading it checks its weights'
     sha256 (``weights_sha256``)."""
-    from avsignal.controllers.deep import DEEP_POLICY_SCHEMA, MAX_JSON_BYTES
+    from avsignal.controllers.deep import DEEP_POLICY_SCHEMA, MAX_DEEP_JSON_BYTES
     from avsignal.files import read_json
 
     try:
-        data = read_json(out / "policy.json", "--policy", MAX_JSON_BYTES, "a policy")
+        data = read_json(out / "policy.json", "--policy", MAX_DEEP_JSON_BYTES, "a policy")
         if not isinstance(data, dict) or data.get("schema") != DEEP_POLICY_SCHEMA:
             return None
         made = scenario_from_dict(data.get("scenario"), base=Scenario())

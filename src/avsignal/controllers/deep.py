@@ -23,7 +23,9 @@ if TYPE_CHECKING:  # a type only: the network is loaded when a policy is
 
 DEEP_POLICY_SCHEMA = "avsignal.deep-policy"
 DEEP_POLICY_VERSION = 1
-MAX_JSON_BYTES = 1 << 20  # [bytes] a deep policy.json holds a few kB
+# [bytes] a deep agent's policy.json or training checkpoint JSON on the built-in net: a
+# few kB
+MAX_DEEP_JSON_BYTES = 1 << 20
 
 
 def load_deep_policy(path: str | Path, agent: Agent | None = None):
@@ -34,7 +36,7 @@ def load_deep_policy(path: str | Path, agent: Agent | None = None):
 
     path = Path(path)
     where = f"--policy={str(path)!r}"
-    data = read_json(path, "--policy", MAX_JSON_BYTES, "a complete JSON policy file")
+    data = read_json(path, "--policy", MAX_DEEP_JSON_BYTES, "a complete JSON policy file")
     if not isinstance(data, dict) or data.get("schema") != DEEP_POLICY_SCHEMA:
         raise ConfigError(f"{where}: must be an avsignal deep-agent policy (schema "
                           f"{DEEP_POLICY_SCHEMA!r}; `avsignal train --agent dqn|ppo` writes "
