@@ -1,68 +1,70 @@
-"""Scenario configuration (see :mod:`avsignal.config.scenarios`), re-exported: every
-``from avsignal.config import X`` of the one-module configuration works unchanged."""
+"""Scenario configuration: frozen, validated dataclasses, named scenarios and TOML loading.
 
-from avsignal.config.scenarios import (
+Every physical field carries its unit. Values the paper leaves open (see
+``../shared/paper/PAPER.md``) are marked "choice" with the reason in the field comment.
+
+A module per section, each named after its TOML table: ``geometry``, ``driver``,
+``demand``, ``timing``, ``reward``, ``fixed``, ``planner``, ``avs`` and ``learning``
+(``[qlearning]``, ``[deep]``, ``[training]``); ``scenarios`` puts them together
+(:class:`Scenario`, the named scenarios, run-level limits such as :func:`run_blocks`, TOML
+loading); ``base`` holds the one-line :class:`ConfigError`, the arms and pairs and the
+validators (its docstring says what is checked); ``reading`` the user's files (a
+:class:`PathError` for a path that cannot be read; :func:`read_limited`, here and in
+avsignal.files). Import the names from ``avsignal.config``, which re-exports them all.
+
+The bottom layer: no module here imports one of avsignal's others.
+"""
+
+from avsignal.config.avs import AfterLine, AVMode, AVs, Planning
+from avsignal.config.base import (
     ARMS,
-    EVALUATION_SEEDS,
-    MAX_ARRIVALS,
-    MAX_DURATION,
-    MAX_LANE_RATE,
-    MAX_PATTERN_BLOCKS,
-    MAX_PROFILE_KNOTS,
-    MAX_TOML_BYTES,
-    MAX_TRAINING_BLOCKS,
     N_ARMS,
     NAME_PATTERN,
     NAME_RULE,
     PAIR_ARMS,
-    SCENARIOS,
-    AfterLine,
-    Agent,
-    AVMode,
-    AVs,
     Bounds,
     ConfigError,
-    Deep,
-    DeltaV,
-    Demand,
-    Driver,
-    DriverModel,
-    FixedTime,
-    Geometry,
-    Insertion,
-    Integration,
-    NetFiles,
-    ObservationKind,
     Pair,
-    PathError,
-    PlannerConfig,
-    Planning,
-    QLearning,
-    QPSolver,
-    Reward,
-    RewardKind,
-    Scenario,
-    Timing,
-    Training,
     _check_number,
     _fail,
     bounded,
+    plain,
+    short,
+    whole_steps,
+)
+from avsignal.config.demand import MAX_LANE_RATE, MAX_PROFILE_KNOTS, Demand
+from avsignal.config.driver import DeltaV, Driver, DriverModel, Insertion, Integration
+from avsignal.config.fixed import MAX_PATTERN_BLOCKS, FixedTime
+from avsignal.config.geometry import Geometry
+from avsignal.config.learning import (
+    MAX_TRAINING_BLOCKS,
+    Agent,
+    Deep,
+    ObservationKind,
+    QLearning,
+    Training,
+)
+from avsignal.config.planner import PlannerConfig, QPSolver
+from avsignal.config.reading import PathError, path_error, quoted, read_limited, reason
+from avsignal.config.reward import Reward, RewardKind
+from avsignal.config.scenarios import (
+    EVALUATION_SEEDS,
+    MAX_ARRIVALS,
+    MAX_DURATION,
+    MAX_TOML_BYTES,
+    SCENARIOS,
+    NetFiles,
+    Scenario,
     check_seed,
     load_config,
     load_toml,
-    path_error,
-    plain,
-    quoted,
-    read_limited,
     read_toml,
-    reason,
     run_blocks,
     scenario,
     scenario_from_dict,
-    short,
     stored_scenario,
-    whole_steps,
 )
+from avsignal.config.timing import Timing
 
 __all__ = [
     "ARMS", "EVALUATION_SEEDS", "MAX_ARRIVALS", "MAX_DURATION", "MAX_LANE_RATE",
