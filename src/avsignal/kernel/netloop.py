@@ -33,10 +33,11 @@ from avsignal.config import (
     RewardKind,
     Training,
     check_longest_run,
+    quoted,
     run_length,
     short,
 )
-from avsignal.files import atomic_write, check_sumo_dir, quoted
+from avsignal.files import atomic_write, check_sumo_dir
 from avsignal.kernel.loop import rng_streams
 from avsignal.kernel.sumo import Sumo, SumoRun
 from avsignal.signals.netspec import RoutesDemand, SignalSpec, check_net_files, control_zone_lengths

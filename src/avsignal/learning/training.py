@@ -28,21 +28,21 @@ import pandas as pd
 from avsignal.config import (
     Agent,
     ConfigError,
+    PathError,
     RewardKind,
     Scenario,
     check_longest_run,
     check_seed,
+    reason,
     run_blocks,
     stored_scenario,
 )
 from avsignal.files import (
-    PathError,
     atomic_write,
     csv_prefix,
     newest_checkpoint,
     out_path,
     prepare_run_dir,
-    reason,
 )
 from avsignal.kernel.loop import rng_streams
 from avsignal.kernel.sumo import sumo_version

@@ -28,11 +28,13 @@ from avsignal.config import (
     Pair,
     Scenario,
     check_seed,
+    path_error,
+    quoted,
     run_blocks,
     scenario_from_dict,
     short,
 )
-from avsignal.files import check_out_dir, out_path, path_error, quoted, read_json
+from avsignal.files import check_out_dir, out_path, read_json
 from avsignal.kernel.sumo import sumo_version
 from avsignal.measures import metrics
 from avsignal.runs.rundir import run_is_complete, simulate

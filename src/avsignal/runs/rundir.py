@@ -18,21 +18,16 @@ from pathlib import Path
 import avsignal
 from avsignal.config import (
     ConfigError,
+    PathError,
     Scenario,
     check_seed,
+    path_error,
+    reason,
     run_blocks,
     scenario_from_dict,
 )
 from avsignal.controllers import check_policy_arg, make_controller
-from avsignal.files import (
-    PathError,
-    Staging,
-    check_out_dir,
-    file_sha256,
-    out_path,
-    path_error,
-    reason,
-)
+from avsignal.files import Staging, check_out_dir, file_sha256, out_path
 from avsignal.kernel.gui import LightPainter, check_display, check_gui_args, gui_options
 from avsignal.kernel.loop import ControlLoop, RunResult, run
 from avsignal.kernel.sumo import sumo_version

@@ -75,6 +75,7 @@ from avsignal.config import (
     NetFiles,
     Scenario,
     check_seed,
+    path_error,
     read_toml,
     run_blocks,
     scenario,
@@ -545,10 +546,13 @@ def _deep_policy(out: Path, sc: Scenario) -> tuple[Scenario, dict] | None:
     there; None otherwise. Reads no network (no torch): loading it checks its weights'
     sha256 (``weights_sha256``)."""
     from avsignal.files import read_json
-    from avsignal.learning.deep_controller import DEEP_POLICY_SCHEMA, MAX_JSON_BYTES
+    from avsignal.learning.deep_controller import (
+        DEEP_POLICY_SCHEMA,
+        MAX_DEEP_JSON_BYTES,
+    )
 
     try:
-        data = read_json(out / "policy.json", "--policy", MAX_JSON_BYTES, "a policy")
+        data = read_json(out / "policy.json", "--policy", MAX_DEEP_JSON_BYTES, "a policy")
         if not isinstance(data, dict) or data.get("schema") != DEEP_POLICY_SCHEMA:
             return None
         made = scenario_from_dict(data.get("scenario"), base=Scenario())
@@ -833,8 +837,6 @@ def run_sweep(sweep: Sweep, out: Path, jobs: int | None = None, address: str | N
         out.mkdir(parents=True, exist_ok=True)
         atomic_write(out / "sweep.json", json.dumps(sweep.to_dict(), indent=2) + "\n")
     except OSError as exc:
-        from avsignal.files import path_error
-
         raise path_error("--out", out, "a writable directory", exc) from None
 
     world = sweep.world
@@ -891,8 +893,6 @@ def run_sweep(sweep: Sweep, out: Path, jobs: int | None = None, address: str | N
     try:
         write_table(frame, out)
     except OSError as exc:
-        from avsignal.files import path_error
-
         raise path_error("--out", out, "a writable directory", exc) from None
     ran = sum(bool(o.ok and o.value) for o in outcomes)
     return {"ran": ran, "reused": reused + sum(bool(o.ok and not o.value) for o in outcomes),

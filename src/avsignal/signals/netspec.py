@@ -27,8 +27,7 @@ from typing import Any
 
 import sumolib
 
-from avsignal.config import ConfigError, short
-from avsignal.files import path_error, quoted, regular_file
+from avsignal.config import ConfigError, path_error, quoted, regular_file, short
 
 GREEN_CHARS = frozenset("Gg")  # 'G' green with priority, 'g' green that has to yield
 YELLOW_CHARS = frozenset("yY")
