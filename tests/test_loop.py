@@ -25,7 +25,7 @@ from avsignal.config import (
 )
 from avsignal.controllers.fixed import FixedTimeController
 from avsignal.demand import Arrival
-from avsignal.loop import ControlLoop, block_reward, run
+from avsignal.loop import ControlLoop, lane_readings, run
 from avsignal.metrics import BLOCK_COLUMNS, VEHICLE_COLUMNS, WALL_CLOCK_FIELDS, vehicles_frame
 from avsignal.protocol import Observation
 from avsignal.runs import RUN_FILES, simulate
@@ -341,16 +341,20 @@ def test_the_paper_reward_is_eq_12_whatever_the_weights(tmp_path):
     blocks, _ = _kind_run(tmp_path, "paper")
     x = _cols(blocks, "queue").sum(axis=1)
     assert (blocks["reward"].to_numpy()[:-1] == x[:-1] - x[1:]).all()
-    w = (1.0, 2.0, 0.5, 0.0)  # W weighs every kind lane by lane
-    before = Observation(0, 0.0, (4, 3, 2, 1), (2, 1, 1, 0), (), None, 0.0, (1, 1, 0, 5))
-    after = Observation(1, 15.0, (1, 2, 6, 9), (1, 2, 3, 4), (), None, 15.0, (2, 0, 1, 3))
-    assert block_reward(RewardKind.PAPER, w, before, after) == (4 + 6 + 1) - (1 + 4 + 3)
-    assert block_reward(RewardKind.QUEUE, w, before, after) == -(1 + 4 + 1.5)
-    late = dataclasses.replace(after, backlog=(0, 1, 0, 7))
-    assert block_reward(RewardKind.COUNT, w, before, late) == -(1 + 6 + 3 + 0)
-    assert block_reward(RewardKind.PRESSURE, w, before, after) == -abs(-1 + 4 + 2.5)
-    assert block_reward(RewardKind.WAITING, w, before, after,
-                        ((10.0, 1.0, 4.0, 7.0), (2.0, 3.0, 0.0, 1.0))) == 8.0 - 4.0 + 2.0
+    # the reward reads each arm's lane: its CZ count, halting, exit lane out{j} and backlog
+    obs = Observation(1, 15.0, (1, 2, 6, 9), (1, 2, 3, 4), (), None, 15.0, (2, 0, 1, 3),
+                      (0, 1, 0, 7))
+    r = lane_readings(obs, [2.0, 3.0, 0.0, 1.0])
+    assert (r.counts, r.halting, r.downstream, r.backlog, r.waiting) == (
+        obs.queues, obs.halting, obs.outgoing, obs.backlog, [2.0, 3.0, 0.0, 1.0])
+
+
+def test_lane_weights_are_refused_on_the_builtin_net(tmp_path):
+    sc = scenario_from_dict({"reward": {"lane_weights": {"in1_0": 2.0}}})
+    with pytest.raises(ConfigError, match=r"reward.lane_weights=\{'in1_0': 2.0\}: is read "
+                       "only on a user's net"):
+        ControlLoop(sc, 1, 15.0, tmp_path / "run")
+    assert not (tmp_path / "run").exists()
 
 
 def test_the_waiting_reward_is_the_drop_of_the_cz_halting_time_summed_step_by_step(tmp_path):

@@ -226,8 +226,8 @@ def test_training_refuses_the_tabular_agent_and_unfit_settings(nets, tmp_path):
         train_net_deep(setup, sc, 1, tmp_path / "x", blocks=4)
     dqn = scenario_from_dict({"training": {"agent": "dqn"}, "reward": {"kind": "queue"}},
                              base=sc)
-    with pytest.raises(ConfigError, match="reward.kind='queue': must be one of paper, count, "
-                       "waiting"):
+    with pytest.raises(ConfigError, match=r"reward=\{'kind': 'queue', .*\}: must be the "
+                       r"setup's, \{'kind': 'count', "):
         train_net_deep(setup, dqn, 1, tmp_path / "x", blocks=4)
     held = scenario_from_dict({"training": {"agent": "dqn"}}, base=sc)
     with pytest.raises(ConfigError, match="would run on evaluation seed 1001"):

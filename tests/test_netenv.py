@@ -50,10 +50,27 @@ def test_one_agent_per_signal_and_episodes_are_reproducible(net):
         assert ra == rb and all(np.array_equal(oa[k], ob[k]) for k in oa)
 
 
+def test_every_reward_kind_pays_each_agent_its_loops_reward(net):
+    for kind in RewardKind:
+        env = _env(net, episode_blocks=3, reward=kind)
+        try:
+            assert env.setup.reward.kind is kind and env.reward_kind is kind
+            env.reset(seed=3)
+            for _ in range(3):
+                loop = env.loop
+                _, rew, *_ = env.step({a: 0 for a in env.agents})
+                assert loop is not None and rew == loop.rewards and len(rew) == 2
+                # the levels (pressure, queue, count) are never positive
+                assert kind in (RewardKind.PAPER, RewardKind.WAITING) or all(
+                    r <= 0 for r in rew.values())
+        finally:
+            env.close()
+
+
 def test_a_bad_action_or_reward_is_a_config_error(net):
-    with pytest.raises(ConfigError, match="reward.kind='pressure': must be one of paper, "
-                       "count, waiting on a user's net"):
-        _env(net, reward=RewardKind.PRESSURE)
+    with pytest.raises(ConfigError, match="reward='pressure': must be None or a RewardKind "
+                       r"\(paper, waiting, pressure, queue, count\)"):
+        _env(net, reward="pressure")
     env = _env(net, episode_blocks=2)
     try:
         env.reset(seed=3)

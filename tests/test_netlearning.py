@@ -27,8 +27,8 @@ from nets import corridor, four_arm_protected_left, t_junction
 
 
 def _obs(counts, pending, last, held, previous=None):
-    return SignalObservation("C", 3, 45.0, counts, (), pending, previous, last, held, 0,
-                             None)
+    return SignalObservation("C", 3, 45.0, counts, (0,) * len(counts), (), pending, previous,
+                             last, held, (0,) * len(counts), None)
 
 
 def test_the_schema_2_state_bins_each_lane_and_keeps_the_pending_greens():
@@ -88,9 +88,10 @@ def test_a_training_on_the_t_junction_beats_its_program_on_held_out_seeds(tmp_pa
 def test_a_training_on_the_corridor_beats_its_programs(tmp_path):
     # measured (4 h, seeds 1001-1003; schema 3): 459.7 / 447.5 / 412.1 s against the
     # programs' 608.5 / 707.2 / 528.1 s; the untrained tables 702.8 / 552.7 / 545.6 s (per
-    # lane, schema 1, it did not beat them: 592 / 599 / 588 s)
+    # lane, schema 1, it did not beat them: 592 / 599 / 588 s); all with N_max 10000 (up
+    # to 327 vehicles run at once: the default 100 would hold them back)
     pairs = _beats_the_program(tmp_path, corridor(tmp_path / "net"), hours=4.0,
-                               seeds=EVALUATION_SEEDS[:3])
+                               seeds=EVALUATION_SEEDS[:3], config="[demand]\nn_max = 10000\n")
     assert all(q < f for q, f in pairs), pairs
 
 
@@ -141,6 +142,29 @@ def test_one_seed_gives_one_policy_and_a_foreign_policy_is_refused(tmp_path):
     with pytest.raises(ConfigError, match="must name the policy.json of avsignal train --net"):
         simulate_net(setup, "qlearning", 1001, 150.0, tmp_path / "x")
     assert not (tmp_path / "x").exists()
+
+
+def test_train_net_takes_every_reward_kind_and_lane_weights(tmp_path, capsys):
+    t = t_junction(tmp_path / "net")
+
+    def train(kind: str, weights: str) -> int:
+        toml = t.net.parent / f"{kind}.toml"
+        toml.write_text(f'base = "50av"\n[reward]\nkind = "{kind}"\n[reward.lane_weights]\n'
+                        f'{weights}\n[net]\nfile = "{t.net.name}"\n'
+                        f'routes = "{t.routes.name}"\n')
+        return main(["train", "--config", str(toml), "--blocks", "8",
+                     "--out", str(tmp_path / kind)])
+
+    for kind in ("pressure", "queue"):
+        assert train(kind, '"S_C_0" = 0.5') == 0
+        assert json.loads((tmp_path / kind / "policy.json").read_text())["reward"] == kind
+        rewards = pd.read_csv(tmp_path / kind / "training.csv")["reward"]
+        assert len(rewards) == 8 and (rewards <= 0).all()
+    capsys.readouterr()
+    assert train("count", '"C_S_0" = 2.0') == 2  # an outgoing lane, not an incoming one
+    err = capsys.readouterr().err
+    assert "reward.lane_weights['C_S_0']=2: must name an incoming lane" in err
+    assert err.count("\n") == 1 and not (tmp_path / "count").exists()
 
 
 def test_a_stopped_net_training_resumes_exactly(tmp_path, capsys):

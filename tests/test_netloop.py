@@ -2,43 +2,122 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 
-from avsignal.config import RewardKind, scenario
-from avsignal.netloop import NetLoop, net_reward
+from avsignal.config import ConfigError, RewardKind, scenario, scenario_from_dict
+from avsignal.netloop import NetLoop, signal_reward
 from avsignal.netrun import setup_of
 from avsignal.netspec import read_signals
 from nets import t_junction
 
+RED = "S_C_0"  # the T-junction's side approach: red in its green 0
+QUEUE_BUT_RED = {"reward": {"kind": "queue", "lane_weights": {RED: 0.0}}}
+
 
 @pytest.fixture(scope="module")
-def held_red(tmp_path_factory):
-    """The T-junction with its first green held for 30 blocks: the other approach's lane
-    fills, then its vehicles wait to be inserted. The observations of each block."""
-    t = t_junction(tmp_path_factory.mktemp("t"))
-    setup = setup_of(scenario("50av"), t.net, t.routes)
-    loop = NetLoop(setup, read_signals(t.net), 1001, 30 * 15.0,
+def t_net(tmp_path_factory):
+    return t_junction(tmp_path_factory.mktemp("t"))
+
+
+@pytest.fixture(scope="module")
+def held_red(t_net, tmp_path_factory):
+    """The T-junction with its first green held for 30 blocks: the side approach's lane
+    fills, then its vehicles wait to be inserted. The signal, and per block its
+    observation and the loop's reward (``queue`` with the red lane weighed 0)."""
+    sc = scenario_from_dict(QUEUE_BUT_RED)
+    setup = setup_of(sc, t_net.net, t_net.routes)
+    loop = NetLoop(setup, read_signals(t_net.net), 1001, 30 * 15.0,
                    tmp_path_factory.mktemp("run"), waiting=True)
     try:
-        trace = [loop.reset()["C"]]
+        trace = [(loop.reset()["C"], None)]
         for _ in range(30):
-            trace.append(loop.step_block({"C": 0})["C"])
+            trace.append((loop.step_block({"C": 0})["C"], loop.rewards["C"]))
     finally:
         loop.close()
-    return trace
+    assert [lane for lane in loop.signals[0].spec.incoming] == ["E_C_0", RED, "W_C_0"]
+    return loop.signals[0], [o for o, _ in trace], [r for _, r in trace[1:]]
 
 
-def test_a_starved_approach_shows_in_the_backlog_and_the_waiting(held_red):
-    assert held_red[0].backlog == 0 and held_red[0].cz_waiting == 0.0
-    assert held_red[-1].backlog > 0  # the red lane is full back to its start
-    waits = [o.cz_waiting for o in held_red]
-    # the red approach (S, lane 1) only queues: the waiting grows block on block by
-    # about its queue x 15 s
-    red = [o.counts[1] for o in held_red]
-    assert red[-1] >= 20 and waits[-1] - waits[-2] > 10.0 * red[-2]
+def test_a_starved_approach_shows_in_the_backlog_the_halting_and_the_waiting(held_red):
+    _, obs, _ = held_red
+    assert sum(obs[0].backlog) == 0 and sum(obs[0].cz_waiting) == 0.0
+    assert obs[-1].backlog[1] > 0  # the red lane's edge is full back to its start
+    red = [o.counts[1] for o in obs]
+    # the red approach only queues: all its CZ vehicles halt, and its waiting grows block
+    # on block by about its queue x 15 s
+    assert red[-1] >= 20 and obs[-1].halting[1] == red[-1]
+    assert obs[-1].cz_waiting[1] - obs[-2].cz_waiting[1] > 10.0 * red[-2]
+    assert all(h <= c for o in obs for h, c in zip(o.halting, o.counts))
 
-def test_the_count_prices_the_backlog_and_the_waiting_reward_its_drop(held_red):
-    a, b = held_red[-2], held_red[-1]
-    assert net_reward(RewardKind.COUNT, a, b) == -(sum(b.counts) + b.backlog)
-    assert net_reward(RewardKind.WAITING, a, b) == a.cz_waiting - b.cz_waiting < 0
-    assert net_reward(RewardKind.PAPER, a, b) == sum(a.counts) - sum(b.counts)
+
+def test_every_kind_reads_the_signals_own_lanes(held_red):
+    s, obs, _ = held_red
+    a, b = obs[-2], obs[-1]
+    ones = (1.0, 1.0, 1.0)
+
+    def g(kind):
+        return signal_reward(kind, ones, s, a, b)
+
+    assert g(RewardKind.PAPER) == sum(a.counts) - sum(b.counts)
+    assert g(RewardKind.COUNT) == -(sum(b.counts) + sum(b.backlog))
+    assert g(RewardKind.WAITING) == pytest.approx(sum(a.cz_waiting) - sum(b.cz_waiting))
+    assert g(RewardKind.WAITING) < 0
+    assert g(RewardKind.QUEUE) == -sum(b.halting) <= -b.counts[1]
+    # pressure: each outgoing lane's vehicles shared among the incoming lanes that feed it,
+    # by the signal's links (with unit weights: in minus out, each lane once)
+    feeders = {out: [k.from_lane for k in s.spec.links if k.to_lane == out]
+               for out in s.outgoing}
+    e = [sum(n / len(feeders[out]) for out, n in zip(s.outgoing, b.outgoing)
+             if lane in feeders[out]) for lane in s.spec.incoming]
+    assert sum(e) == pytest.approx(sum(b.outgoing))
+    w = (1.0, 2.0, 0.5)
+    assert signal_reward(RewardKind.PRESSURE, w, s, a, b) == pytest.approx(
+        -abs(sum(wj * (x - ej) for wj, x, ej in zip(w, b.counts, e))))
+    assert g(RewardKind.PRESSURE) == pytest.approx(-abs(sum(b.counts) - sum(b.outgoing)))
+
+
+def test_a_weight_of_zero_takes_a_lane_out_of_the_reward(held_red):
+    s, obs, rewards = held_red
+    assert s.weights(scenario_from_dict(QUEUE_BUT_RED).reward) == (1.0, 0.0, 1.0)
+    # the loop paid queue without the red lane: its halting queue counts for nothing
+    assert rewards == [-float(o.halting[0] + o.halting[2]) for o in obs[1:]]
+    assert obs[-1].halting[1] >= 20 and rewards[-1] > -obs[-1].halting[1]
+    for kind in RewardKind:  # and so in every kind
+        without = signal_reward(kind, (1.0, 0.0, 1.0), s, obs[-2], obs[-1])
+        blind = [replace(o, counts=(o.counts[0], 0, o.counts[2]),
+                         halting=(o.halting[0], 0, o.halting[2]),
+                         cz_waiting=(o.cz_waiting[0], 0.0, o.cz_waiting[2]),
+                         backlog=(o.backlog[0], 0, o.backlog[2])) for o in obs[-2:]]
+        if kind is not RewardKind.PRESSURE:  # (E_j of the others still share its exits)
+            assert without == signal_reward(kind, (1.0, 1.0, 1.0), s, *blind), kind
+
+
+def test_lane_weights_name_incoming_lanes_and_the_timing_and_n_max_are_the_scenarios(
+        t_net, tmp_path):
+    bad = scenario_from_dict({"reward": {"lane_weights": {"C_W_0": 2.0}}})
+    with pytest.raises(ConfigError, match=r"reward.lane_weights\['C_W_0'\]=2: must name an "
+                       r"incoming lane of a signal of t_junction\.net\.xml \(C: E_C_0, "
+                       r"S_C_0, W_C_0\)$"):
+        setup_of(bad, t_net.net, t_net.routes)
+    arms = scenario_from_dict({"reward": {"weights": [1, 2, 1, 1]}})
+    with pytest.raises(ConfigError, match=r"reward.weights=\[1.0, 2.0, 1.0, 1.0\]: must be "
+                       "left at 1 on a user's net"):
+        setup_of(arms, t_net.net, t_net.routes)
+    sc = scenario_from_dict({"timing": {"initial_pending": [24, 24]},
+                             "demand": {"n_max": 7}})
+    setup = setup_of(sc, t_net.net, t_net.routes)
+    assert (setup.initial_pending, setup.n_max) == ((1, 1), 7)
+    assert setup_of(scenario("50av"), t_net.net, t_net.routes).n_max == 100
+    loop = NetLoop(setup, read_signals(t_net.net), 1001, 60.0, tmp_path / "run")
+    try:
+        assert loop.reset()["C"].pending == (1, 1)  # blocks 0 and 1 run the second green
+        assert "--max-num-vehicles" in (cmd := loop.sumo_run.command())
+        assert cmd[cmd.index("--max-num-vehicles") + 1] == "7"
+        for _ in range(4):
+            loop.step_block({"C": 0})
+        assert [b.applied for b in loop.blocks] == [1, 1, 0, 0]
+        assert loop.sim is not None and loop.sim.running() <= 7
+    finally:
+        loop.close()

@@ -218,6 +218,28 @@ def _checked(where: str, value: Any, hint: Any, meta: typing.Mapping[str, Any]) 
     raise AssertionError(f"unhandled config type {hint!r} at {where}")
 
 
+MAX_KEYED = 10_000  # entries of a keyed table (a lane per entry: more than any net's signals)
+
+
+def _keyed(where: str, value: Any, b: Bounds) -> tuple[tuple[str, float], ...]:
+    """A table of ids to numbers in ``b`` (TOML's table, or config.json's [id, number]
+    pairs), as (id, number) pairs sorted by id: ids are SUMO's (any non-empty string)."""
+    rule = (f"a table of ids (non-empty strings) to finite numbers {b.text()}, at most "
+            f"{MAX_KEYED} entries")
+    items = list(value.items()) if isinstance(value, dict) else value
+    if not isinstance(items, (list, tuple)) or len(items) > MAX_KEYED or not all(
+            isinstance(kv, (list, tuple)) and len(kv) == 2 for kv in items):
+        _fail(where, value, rule)
+    out: dict[str, float] = {}
+    for key, x in items:
+        if not isinstance(key, str) or not key:
+            _fail(where, value, rule)
+        if key in out:
+            _fail(where, value, f"{rule}, each id once ({key!r} twice)")
+        out[key] = _finite_float(f"{where}[{key!r}]", x, b)
+    return tuple(sorted(out.items()))
+
+
 def _validate(obj: Any, section: str) -> None:
     """Every field of the config dataclass ``obj`` checked and stored in its canonical type."""
     hints = _hints(obj.__class__)
@@ -229,7 +251,9 @@ def _validate(obj: Any, section: str) -> None:
             if not isinstance(value, hint):
                 _fail(where, value, f"a {hint.__name__} (a table of its fields)")
             continue
-        object.__setattr__(obj, f.name, _checked(where, value, hint, f.metadata))
+        object.__setattr__(obj, f.name, _keyed(where, value, f.metadata["bounds"])
+                           if f.metadata.get("keyed") else
+                           _checked(where, value, hint, f.metadata))
 
 
 def _check_number(name: str, value: Any, *, positive: bool = True) -> None:
@@ -526,7 +550,9 @@ class Timing:
 
 class RewardKind(enum.Enum):
     """The reward of block k, g_k, computed by the loop at its start t_k and its end
-    t_{k+1} (``avsignal.loop.block_reward``). W = ``reward.weights`` weighs lane j."""
+    t_{k+1} (``avsignal.reward.block_reward``, on every net: per signal over its incoming
+    lanes j). W_j weighs lane j: ``reward.weights`` on the built-in net, ``reward.
+    lane_weights`` on a user's net."""
 
     # the paper's Eq. 12 [veh]: ||W X_k||_1 - ||W X_{k+1}||_1, X the CZ counts
     PAPER = "paper"
@@ -537,17 +563,19 @@ class RewardKind(enum.Enum):
     WAITING = "waiting"
     # minus the intersection's pressure at the block end [veh] (PressLight's, sumo-rl's
     # with the sign of its in-minus-out): -|sum_j W_j (X_j - E_j)| at t_{k+1}, E_j the
-    # vehicles on the exit zone lane j's movement feeds (out{j}: straight through)
+    # vehicles on the exit zone lane j's movement feeds (out{j}: straight through; on a
+    # user's net the lanes lane j's links lead to, each shared among the lanes feeding it)
     PRESSURE = "pressure"
     # minus the halting vehicles at the block end [veh] (sumo-rl's queue): -||W H_{k+1}||_1,
     # H_j the CZ vehicles of lane j slower than 0.1 m/s
     QUEUE = "queue"
     # minus the vehicles in the control zones and in SUMO's insertion queues at the block
     # end [veh]: -||W (X_{k+1} + B_{k+1})||_1, B_j the arrivals due on lane j not yet
-    # inserted. Summed over an episode it is minus the vehicle-time from the scheduled
-    # arrival to the CZ's end over T_RL (Little's law): the total delay plus a constant,
-    # the starved lane's included (the paper's difference telescopes to the last count;
-    # X alone saturates at the CZ's jam capacity while the lane's backlog grows)
+    # inserted (on a user's net: due on lane j's edge, shared among its lanes). Summed
+    # over an episode it is minus the vehicle-time from the scheduled arrival to the CZ's
+    # end over T_RL (Little's law): the total delay plus a constant, the starved lane's
+    # included (the paper's difference telescopes to the last count; X alone saturates
+    # at the CZ's jam capacity while the lane's backlog grows)
     COUNT = "count"
 
 
@@ -560,6 +588,11 @@ class Reward:
     # reward), bounded so that |g| <= 4 x 100 x N_max keeps Q-values far from overflow
     weights: tuple[float, float, float, float] = bounded((1.0, 1.0, 1.0, 1.0), 0.0, 100.0)
     kind: RewardKind = RewardKind.PAPER  # paper | waiting | pressure | queue | count
+    # [-] a user's net: W_j by incoming lane id (a table, ``[reward.lane_weights]``), 1 for
+    # a lane not named; [0, 100] each, as ``weights``. Read only on a user's net, where
+    # every id must be a signal's incoming lane (avsignal.netloop.NetSetup checks)
+    lane_weights: tuple[tuple[str, float], ...] = field(
+        default=(), metadata={"keyed": True, "bounds": Bounds(0.0, 100.0)})
 
     def __post_init__(self) -> None:
         _validate(self, "reward")

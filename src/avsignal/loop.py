@@ -16,6 +16,7 @@ from avsignal import demand as demand_mod
 from avsignal import frame as frame_mod
 from avsignal.avdriver import AVDriver
 from avsignal.config import (
+    ConfigError,
     Pair,
     Planning,
     RewardKind,
@@ -30,6 +31,7 @@ from avsignal.paper_driver import PaperWorld
 from avsignal.protocol import ARMS, AnyController, Observation, SumoProgram
 from avsignal.recorder import Recorder
 from avsignal.records import BlockRecord, RunResult
+from avsignal.reward import LaneReadings, block_reward
 from avsignal.signal import (
     Phase,
     SignalSchedule,
@@ -51,25 +53,10 @@ def rng_streams(seed: int) -> dict[str, np.random.Generator]:
             "v2i": np.random.default_rng(v2i_ss)}
 
 
-def block_reward(kind: RewardKind, weights: tuple[float, ...], before: Observation,
-                 after: Observation, waiting: tuple | None = None) -> float:
-    """The reward g_k of the block from ``before`` (t_k) to ``after`` (t_{k+1}), W =
-    ``weights`` (see :class:`~avsignal.config.RewardKind`); ``waiting``: (A(t_k),
-    A(t_{k+1})), each lane's accumulated CZ waiting [s], for ``RewardKind.WAITING``."""
-    w = weights
-    if kind is RewardKind.PAPER:
-        # Eq. 12: g = ||W X_k||_1 - ||W X_{k+1}||_1 (counts are >= 0, W diagonal >= 0).
-        return float(np.dot(w, before.queues) - np.dot(w, after.queues))
-    if kind is RewardKind.WAITING:
-        assert waiting is not None, "the waiting reward needs (A(t_k), A(t_{k+1}))"
-        return float(np.dot(w, waiting[0]) - np.dot(w, waiting[1]))
-    if kind is RewardKind.PRESSURE:  # (0.0 - x: no -0.0 in blocks.csv)
-        return 0.0 - abs(float(np.dot(w, np.subtract(after.queues, after.outgoing))))
-    if kind is RewardKind.QUEUE:
-        return 0.0 - float(np.dot(w, after.halting))
-    if kind is RewardKind.COUNT:
-        return 0.0 - float(np.dot(w, np.add(after.queues, after.backlog)))
-    raise AssertionError(f"unhandled reward kind {kind!r}")
+def lane_readings(obs: Observation, waiting: list[float] | None = None) -> LaneReadings:
+    """What the rewards read of the built-in net's ``obs``, per arm: lane j feeds its own
+    exit lane out{j} (E_j) and is its edge's one lane (B_j); ``waiting``: A_j [s]."""
+    return LaneReadings(obs.queues, obs.halting, obs.outgoing, obs.backlog, waiting)
 
 
 class ControlLoop:
@@ -90,6 +77,10 @@ class ControlLoop:
         announcement, and blocks.csv's ``decided`` is 0."""
         check_seed(seed)
         self.n_blocks = run_blocks(scenario, duration)  # whole blocks, bounded run and demand
+        if scenario.reward.lane_weights:
+            raise ConfigError(f"reward.lane_weights={dict(scenario.reward.lane_weights)}: is "
+                              "read only on a user's net (the built-in net's four arms are "
+                              "weighed by reward.weights)")
         self.scenario = scenario
         self.seed = seed
         self.duration = duration
@@ -217,11 +208,11 @@ class ControlLoop:
         outflow, blocked, waiting, amber = self._run_steps(expected)
         nxt = self._observe(self.block + 1)
         r = self.scenario.reward
-        cz_waiting = None
+        cz_before = self._cz_waiting  # A(t_k); A(t_{k+1}) now
         if self._waiting:
-            cz_waiting = (self._cz_waiting, self.sim.accumulated_waiting(self._cz_lanes))
-            self._cz_waiting = cz_waiting[1]
-        reward = block_reward(r.kind, r.weights, obs, nxt, cz_waiting)
+            self._cz_waiting = self.sim.accumulated_waiting(self._cz_lanes)
+        reward = block_reward(r.kind, r.weights, lane_readings(obs, cz_before),
+                              lane_readings(nxt, self._cz_waiting))
         self.blocks.append(BlockRecord(
             block=self.block, t_start=obs.time, decided=decided, applied=applied,
             amber=amber if self.program is not None else block.amber, queues=obs.queues,

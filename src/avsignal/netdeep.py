@@ -165,11 +165,11 @@ def _sb3_adapter():
 
 def make_net_vec_env(setup: NetSetup, sc: Scenario, seed: int, episode_blocks: int):
     """(the SB3 vector env of the module's docstring, the NetParallelEnv it steps, its
-    layout); one slot per signal of ``setup``'s net, episode e on episode_seed(seed, e)."""
+    layout); one slot per signal of ``setup``'s net, episode e on episode_seed(seed, e),
+    each paid ``setup.reward`` (the scenario's: :func:`avsignal.netrun.setup_of`)."""
     import supersuit as ss
 
-    raw = NetParallelEnv(setup, seed=seed, episode_blocks=episode_blocks,
-                         reward=sc.reward.kind)
+    raw = NetParallelEnv(setup, seed=seed, episode_blocks=episode_blocks)
     layout = NetDeepLayout.of(raw)
     scale = sc.deep.reward_scale
     try:

@@ -30,7 +30,6 @@ from avsignal.config import (
     EVALUATION_SEEDS,
     Agent,
     ConfigError,
-    Reward,
     Scenario,
     check_seed,
     scenario_from_dict,
@@ -53,7 +52,7 @@ from avsignal.netdeep import (
     require_supersuit,
 )
 from avsignal.netenv import NetParallelEnv
-from avsignal.netloop import NetSetup, check_net_reward
+from avsignal.netloop import NetSetup, check_setup_reward
 from avsignal.netpolicy import net_identity
 from avsignal.netspec import SignalSpec, read_signals
 from avsignal.sumo import sumo_version
@@ -155,10 +154,7 @@ def _checked(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int | 
     if agent is Agent.QLEARNING:
         raise ConfigError("training.agent='qlearning': must be dqn or ppo here "
                           "(avsignal.netlearning.train_net trains the tabular agent)")
-    check_net_reward(sc.reward.kind)
-    if sc.reward.weights != Reward().weights:
-        raise ConfigError(f"reward.weights={list(sc.reward.weights)}: must be left at 1 on a "
-                          "user's net (it weighs the built-in net's four arms)")
+    check_setup_reward(setup, sc.reward)
     if blocks is not None:
         sc = scenario_from_dict({"training": {"blocks": blocks}}, base=sc)
     episodes = -(-sc.training.blocks // sc.training.episode_blocks)

@@ -5,14 +5,15 @@ The multi-agent counterpart of :class:`avsignal.env.AVSignalEnv`, stepping the v
 information state as a ``MultiDiscrete``: the vehicles in each incoming lane's control
 zone (0 .. the most that fit in it, 5 m a vehicle), then its d_a pending greens; its
 action is ``Discrete(number of its green phases)``, the green of block k + d_a; its reward
-is its own lanes' (``reward.kind`` paper, count or waiting,
-:func:`avsignal.netloop.net_reward`).
+is its own lanes' (``setup.reward``: every kind, weights per lane,
+:func:`avsignal.netloop.signal_reward`).
 An episode lasts ``episode_blocks`` blocks from an empty net and is truncated there for
 every agent at once; episode e of a run seeded s runs SUMO on ``episode_seed(s, e)``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import tempfile
 from pathlib import Path
@@ -22,16 +23,9 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from avsignal.config import ConfigError, RewardKind, check_seed
+from avsignal.config import ConfigError, RewardKind, check_seed, short
 from avsignal.env import episode_seed
-from avsignal.netloop import (
-    NetLoop,
-    NetSetup,
-    NetSignal,
-    SignalObservation,
-    check_net_reward,
-    net_reward,
-)
+from avsignal.netloop import NetLoop, NetSetup, NetSignal, SignalObservation
 from avsignal.netspec import read_signals
 
 VEHICLE_SPACING = 5.0  # [m] at least a vehicle's length and gap: bounds a zone's count
@@ -44,13 +38,20 @@ class NetParallelEnv(ParallelEnv):
     render_mode = None  # it renders nothing (SuperSuit's vector env reads the attribute)
 
     def __init__(self, setup: NetSetup, seed: int = 1, episode_blocks: int = 240,
-                 reward: RewardKind = RewardKind.PAPER) -> None:
+                 reward: RewardKind | None = None) -> None:
+        """``reward``: the kind each agent is paid (None: ``setup.reward``'s; its lane
+        weights hold either way)."""
         check_seed(seed)
         if not isinstance(episode_blocks, int) or episode_blocks < 1:
             raise ConfigError(f"episode_blocks={episode_blocks!r}: must be an integer >= 1")
-        check_net_reward(reward)
+        if reward is not None:
+            if not isinstance(reward, RewardKind):
+                raise ConfigError(f"reward={short(reward)}: must be None or a RewardKind "
+                                  f"({', '.join(k.value for k in RewardKind)})")
+            setup = dataclasses.replace(
+                setup, reward=dataclasses.replace(setup.reward, kind=reward))
         self.setup, self.base_seed, self.episode_blocks = setup, seed, episode_blocks
-        self.reward_kind = reward
+        self.reward_kind = setup.reward.kind
         self.specs = read_signals(setup.net)
         self.possible_agents = [s.tl_id for s in self.specs]
         self.agents: list[str] = []
@@ -88,8 +89,7 @@ class NetParallelEnv(ParallelEnv):
         run_seed = episode_seed(self.base_seed, self._episode)
         block = self.setup.step * self.setup.block_steps
         self.loop = NetLoop(self.setup, self.specs, run_seed, self.episode_blocks * block,
-                            self._work / f"episode{self._episode}",
-                            waiting=self.reward_kind is RewardKind.WAITING)
+                            self._work / f"episode{self._episode}")
         self._obs = self.loop.reset()
         self.agents = list(self.possible_agents)
         return self._encode(self._obs), {tl: {"seed": run_seed} for tl in self.agents}
@@ -104,9 +104,8 @@ class NetParallelEnv(ParallelEnv):
                 raise ConfigError(f"actions[{tl!r}]={a!r}: must be a green phase index "
                                   f"0..{self._act_spaces[tl].n - 1}")
             decisions[tl] = int(a)
-        before, after = self._obs, loop.step_block(decisions)
-        self._obs = after
-        rewards = {tl: net_reward(self.reward_kind, before[tl], after[tl]) for tl in self.agents}
+        after = self._obs = loop.step_block(decisions)
+        rewards = {tl: loop.rewards[tl] for tl in self.agents}
         done = loop.done
         terminations = {tl: False for tl in self.agents}
         truncations = {tl: done for tl in self.agents}

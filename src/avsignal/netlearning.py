@@ -21,9 +21,10 @@ an unvisited state's greedy tie held one green until the lanes jammed). Choices 
 Schema-2 (per green phase, a green as the action) and schema-1 (per lane) policies still
 load. The learners share the simulation and nothing else (independent learners, as
 sumo-rl's and RESCO's IQL): each gets its own reward from its own lanes, ``reward.kind`` of
-the scenario (:func:`avsignal.netloop.net_reward`): ``paper``, the drop of its CZ count
-over the block (Eq. 12 on its lanes); ``count``, minus its CZ count and insertion backlog
-at the block's end; ``waiting``, the drop of its CZ vehicles' accumulated waiting.
+the scenario, every kind with ``reward.lane_weights`` (:func:`avsignal.netloop.
+signal_reward`): ``paper``, the drop of its CZ count over the block (Eq. 12 on its lanes);
+``count``, minus its CZ count and insertion backlog at the block's end; ``waiting``, the
+drop of its CZ vehicles' accumulated waiting; ``pressure`` and ``queue``.
 Episodes of ``training.episode_blocks`` run on seeds drawn from the training seed
 (``avsignal.env.episode_seed``). The policy is JSON (schema ``avsignal.net-policy``): per
 signal its table, with the net's and routes' sha256.
@@ -45,8 +46,6 @@ import avsignal
 from avsignal.config import (
     EVALUATION_SEEDS,
     ConfigError,
-    Reward,
-    RewardKind,
     Scenario,
     check_seed,
     plain,
@@ -68,13 +67,7 @@ from avsignal.files import (
     prepare_run_dir,
     read_json,
 )
-from avsignal.netloop import (
-    NetLoop,
-    NetSetup,
-    SignalObservation,
-    check_net_reward,
-    net_reward,
-)
+from avsignal.netloop import NetLoop, NetSetup, SignalObservation, check_setup_reward
 from avsignal.netpolicy import check_trained_for, net_identity, stored_signals
 from avsignal.netspec import SignalSpec, read_signals
 from avsignal.sumo import sumo_version
@@ -162,10 +155,7 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
     out = out_path(out)
     # a file, mount point or unwritable place; what it holds is prepare_run_dir's
     check_out_dir(out, overwrite=True)
-    check_net_reward(sc.reward.kind)
-    if sc.reward.weights != Reward().weights:
-        raise ConfigError(f"reward.weights={list(sc.reward.weights)}: must be left at 1 on a "
-                          "user's net (it weighs the built-in net's four arms)")
+    check_setup_reward(setup, sc.reward)
     total = sc.training.blocks if blocks is None else blocks
     per_episode = sc.training.episode_blocks or total
     if total < 1 or per_episode < 1:
@@ -212,8 +202,7 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
             n = min(per_episode, total - progress.done)
             ep_seed = episode_seeds[progress.episode]
             loop = NetLoop(setup, signals, ep_seed, n * setup.step * setup.block_steps,
-                           Path(work) / f"episode{progress.episode}",
-                           waiting=sc.reward.kind is RewardKind.WAITING)
+                           Path(work) / f"episode{progress.episode}")
             rows: list[dict[str, Any]] = []
             try:
                 obs = loop.reset()
@@ -224,7 +213,7 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
                               for tl, m in moves.items()}
                     nxt = loop.step_block(greens)
                     for tl, agent in agents.items():
-                        r = net_reward(sc.reward.kind, obs[tl], nxt[tl])
+                        r = loop.rewards[tl]
                         s2 = move_state(nxt[tl], edges, served[tl])
                         td = agent.learn(states[tl], moves[tl], r, s2)
                         rows.append({"block": progress.done + k, "signal": tl,

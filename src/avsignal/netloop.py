@@ -19,7 +19,8 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+from functools import cached_property
 from pathlib import Path
 
 from avsignal.config import (
@@ -27,14 +28,17 @@ from avsignal.config import (
     AVs,
     ConfigError,
     PlannerConfig,
+    Reward,
     RewardKind,
+    plain,
     short,
 )
 from avsignal.files import atomic_write, check_sumo_dir
 from avsignal.netavs import Approach, NetAVs, check_net_avs
-from avsignal.netspec import SignalSpec, control_zone_lengths
+from avsignal.netspec import SignalSpec, control_zone_lengths, read_signals
 from avsignal.phase_plan import PhaseBlock, PhaseSchedule
 from avsignal.protocol import SumoProgram
+from avsignal.reward import LaneReadings, block_reward, shares
 from avsignal.signal import Phase
 from avsignal.sumo import Sumo, SumoRun
 
@@ -53,7 +57,13 @@ class NetSetup:
     delay_blocks: int = 2  # d_a
     control_zone: float = 400.0  # [m] counted before each stop line (or the whole lane)
     yellow: float = 3.0  # [s] a yellow where the program has no transition between greens
-    n_max: int = 10_000  # [veh] SUMO's --max-num-vehicles
+    # [veh] N_max, SUMO's --max-num-vehicles: the scenario's demand.n_max (setup_of)
+    n_max: int = 100
+    # the greens of blocks 0..d_a-1 on every signal, as indices of its greens (empty: its
+    # greens in program order, cyclically); the scenario's timing.initial_pending (setup_of)
+    initial_pending: tuple[int, ...] = ()
+    # each signal's block reward over its incoming lanes (kind, weights per lane id)
+    reward: Reward = Reward()
     # the vTypes whose vehicles are AVs: they hear their signal's plan and plan their
     # approach (:mod:`avsignal.netavs`); none: every vehicle drives as SUMO drives it
     av_types: tuple[str, ...] = ()
@@ -86,6 +96,44 @@ class NetSetup:
             raise ConfigError(f"avs={short(self.avs)}, planner={short(self.planner)}: must "
                               "be an AVs and a PlannerConfig")
         check_net_avs(self.avs)
+        pending = self.initial_pending
+        if not isinstance(pending, tuple) or len(pending) not in (0, self.delay_blocks) or \
+                not all(isinstance(g, int) and not isinstance(g, bool) and g >= 0
+                        for g in pending):
+            bad("initial_pending", f"empty or {self.delay_blocks} (delay_blocks) green "
+                "phase indices")
+        self._check_reward()
+
+    def _check_reward(self) -> None:
+        """``reward.weights`` left at 1 (the built-in net's arms) and every lane of
+        ``reward.lane_weights`` an incoming lane of one of the net's signals."""
+        r = self.reward
+        if not isinstance(r, Reward):
+            raise ConfigError(f"reward={short(r)}: must be a Reward")
+        if r.weights != Reward().weights:
+            raise ConfigError(f"reward.weights={list(r.weights)}: must be left at 1 on a "
+                              "user's net (it weighs the built-in net's four arms; "
+                              "reward.lane_weights weighs a user's lanes by id)")
+        if not r.lane_weights:
+            return
+        specs = read_signals(self.net)
+        known = {lane for s in specs for lane in s.incoming}
+        unknown = [(lane, w) for lane, w in r.lane_weights if lane not in known]
+        if unknown:
+            lanes = "; ".join(f"{s.tl_id}: {', '.join(s.incoming)}" for s in specs)
+            lanes = lanes if len(lanes) <= 200 else lanes[:200] + " ..."
+            raise ConfigError(f"reward.lane_weights[{unknown[0][0]!r}]={unknown[0][1]:g}: must "
+                              f"name an incoming lane of a signal of {Path(self.net).name} "
+                              f"({lanes})")
+
+
+def check_setup_reward(setup: NetSetup, reward: Reward) -> None:
+    """A ConfigError unless ``reward`` (a training's scenario's) is the one ``setup`` pays
+    (:func:`avsignal.netrun.setup_of` takes the scenario's)."""
+    if reward != setup.reward:
+        raise ConfigError(f"reward={short(plain(asdict(reward)))}: must be the setup's, "
+                          f"{short(plain(asdict(setup.reward)))} (netrun.setup_of takes it "
+                          "from the scenario)")
 
 
 @dataclass(frozen=True)
@@ -96,44 +144,17 @@ class SignalObservation:
     block: int
     time: float  # [s]
     counts: tuple[int, ...]  # [veh] per incoming lane (SignalSpec.incoming), within its CZ
+    halting: tuple[int, ...]  # [veh] of those, slower than 0.1 m/s (SUMO's halting)
     outgoing: tuple[int, ...]  # [veh] per outgoing lane of its links (NetSignal.outgoing)
     pending: tuple[int, ...]  # greens decided for blocks k .. k + d_a - 1
     previous: int | None  # the green of the block before (None at block 0)
     last: int | None  # the green of block k + d_a - 1, the latest decided (None: none yet)
     held: int  # [blocks] how many in a row, up to k + d_a - 1, run ``last``
-    backlog: int  # [veh] due to depart on its incoming edges, not inserted yet
-    # [s] SUMO's accumulated waiting of the vehicles in its CZs (None: not measured, the
-    # loop's ``waiting`` off)
-    cz_waiting: float | None
-
-
-NET_REWARDS = (RewardKind.PAPER, RewardKind.COUNT, RewardKind.WAITING)
-
-
-def check_net_reward(kind: RewardKind) -> None:
-    """A ConfigError unless ``kind`` is a reward a user's net can give (NET_REWARDS)."""
-    if kind not in NET_REWARDS:
-        raise ConfigError(f"reward.kind={kind.value!r}: must be one of "
-                          f"{', '.join(k.value for k in NET_REWARDS)} on a user's net")
-
-
-def net_reward(kind: RewardKind, before: SignalObservation, after: SignalObservation) -> float:
-    """One signal's reward of the block just run, from its own lanes: ``paper``, the drop
-    of its CZ count (Eq. 12 on its lanes); ``count``, minus its CZ count and the insertion
-    backlog of its incoming edges at the block's end (as the built-in net's ``count``: the
-    CZ count alone saturates at the lanes' jam while the queue grows behind); ``waiting``,
-    sumo-rl's diff-waiting-time, the drop of its CZ vehicles' accumulated waiting [s] (a
-    vehicle that crosses takes its waiting with it, so serving the long-waiting pays)."""
-    if kind is RewardKind.PAPER:
-        return float(sum(before.counts) - sum(after.counts))
-    if kind is RewardKind.COUNT:
-        return -float(sum(after.counts) + after.backlog)
-    if kind is RewardKind.WAITING:
-        assert before.cz_waiting is not None and after.cz_waiting is not None, \
-            "the loop measures the CZ waiting (NetLoop waiting=True)"
-        return before.cz_waiting - after.cz_waiting
-    check_net_reward(kind)
-    raise AssertionError(kind)
+    # [veh] per incoming edge (NetSignal.edges): due to depart on it, not inserted yet
+    backlog: tuple[int, ...]
+    # [s] per incoming lane, SUMO's accumulated waiting of the vehicles in its CZ (None: not
+    # measured, the loop's ``waiting`` off)
+    cz_waiting: tuple[float, ...] | None
 
 
 @dataclass(frozen=True)
@@ -153,6 +174,41 @@ class NetSignal:
         return cls(spec, zones, tuple(dict.fromkeys(link.to_lane for link in spec.links)),
                    tuple(dict.fromkeys(lane.rsplit("_", 1)[0] for lane in spec.incoming)),
                    tuple(length - zone for length, zone in zip(spec.lane_lengths, zones)))
+
+    @cached_property
+    def _shares(self):
+        """(outgoing, backlog) lane shares (:func:`avsignal.reward.shares`): each outgoing
+        lane among the incoming lanes whose links lead to it, each incoming edge's backlog
+        among its incoming lanes."""
+        lane = {name: j for j, name in enumerate(self.spec.incoming)}
+        n = len(lane)
+        feeders = [[lane[k.from_lane] for k in self.spec.links if k.to_lane == out]
+                   for out in self.outgoing]
+        on_edge = [[j for name, j in lane.items() if name.rsplit("_", 1)[0] == e]
+                   for e in self.edges]
+        return shares(feeders, n), shares(on_edge, n)
+
+    def readings(self, obs: SignalObservation) -> LaneReadings:
+        """What the rewards read of ``obs``, per incoming lane: E_j, the vehicles on the
+        lanes lane j's links lead to, each lane's shared among the incoming lanes feeding
+        it (so with unit weights sum_j E_j is the vehicles on its outgoing lanes, each
+        once); B_j, lane j's share of its edge's insertion backlog. On the built-in net
+        (one link and one lane per edge each) E_j is out{j}'s count and B_j its lane's."""
+        out, edge = self._shares
+        return LaneReadings(obs.counts, obs.halting, out @ obs.outgoing, edge @ obs.backlog,
+                            obs.cz_waiting)
+
+    def weights(self, reward: Reward) -> tuple[float, ...]:
+        """W_j per incoming lane: ``reward.lane_weights``' for a lane it names, else 1."""
+        named = dict(reward.lane_weights)
+        return tuple(named.get(lane, 1.0) for lane in self.spec.incoming)
+
+
+def signal_reward(kind: RewardKind, weights: tuple[float, ...], signal: NetSignal,
+                  before: SignalObservation, after: SignalObservation) -> float:
+    """Signal ``signal``'s reward of ``kind`` for the block from ``before`` to ``after``
+    over its incoming lanes, W_j = ``weights`` (:func:`avsignal.reward.block_reward`)."""
+    return block_reward(kind, weights, signal.readings(before), signal.readings(after))
 
 
 @dataclass(frozen=True)
@@ -243,17 +299,21 @@ class NetLoop:
         ``xml``, one ``<tlLogic>`` per signal, is loaded as an additional file; empty,
         :data:`NET_PROGRAMS`: the net's own). ``gui``: sumo-gui, with ``sumo_extra``
         options (the replay's view). ``waiting``: each observation has its CZs'
-        accumulated waiting (SUMO's memory of it set to the run's duration), for
-        ``reward.kind = waiting``."""
+        accumulated waiting (SUMO's memory of it set to the run's duration), as for
+        ``reward.kind = waiting``. After each block ``rewards`` holds each signal's reward
+        of ``setup.reward``."""
         self.setup = setup
         self.signals = tuple(NetSignal.of(s, setup.control_zone) for s in signals)
+        self._weights = {s.spec.tl_id: s.weights(setup.reward) for s in self.signals}
+        self.rewards: dict[str, float] = {}
         self.seed = seed
         self.n_blocks = round(duration / (setup.step * setup.block_steps))
         self.duration = duration
         self.work_dir = Path(work_dir)
         check_sumo_dir(self.work_dir.resolve(), "work_dir")
         self.program = program
-        self.gui, self.sumo_extra, self.waiting = gui, tuple(sumo_extra), waiting
+        self.gui, self.sumo_extra = gui, tuple(sumo_extra)
+        self.waiting = waiting or setup.reward.kind is RewardKind.WAITING
         self.sim: Sumo | None = None
 
     def reset(self) -> dict[str, SignalObservation]:
@@ -276,7 +336,9 @@ class NetLoop:
                      if self.waiting else ()),
                    *self.sumo_extra))
         self.schedules = {s.spec.tl_id: PhaseSchedule(s.spec, su.step, su.block_steps,
-                                                      su.delay_blocks, yellow=su.yellow)
+                                                      su.delay_blocks,
+                                                      su.initial_pending or None,
+                                                      yellow=su.yellow)
                           for s in self.signals}
         self.blocks: list[NetBlock] = []
         self._block = 0
@@ -310,22 +372,16 @@ class NetLoop:
         out = {}
         for s in self.signals:
             spec = s.spec
-            counts = tuple(sum(1 for x in pos if x >= x0)  # within the CZ of the line
-                           for pos, x0 in zip(sim.lane_positions(spec.incoming), s.starts))
+            counts, halting = sim.zone_counts(spec.incoming, s.starts)  # within the CZs
             outgoing, _ = sim.lane_counts(s.outgoing)
             sched = self.schedules[spec.tl_id]
-            out[spec.tl_id] = SignalObservation(spec.tl_id, block, now, counts,
-                                                tuple(outgoing), sched.pending, sched.previous,
-                                                sched.last, sched.held,
-                                                sum(sim.pending_on(s.edges)),
-                                                self._cz_waiting(s))
+            waiting = (tuple(sim.accumulated_waiting(spec.incoming, s.starts))
+                       if self.waiting else None)
+            out[spec.tl_id] = SignalObservation(spec.tl_id, block, now, tuple(counts),
+                                                tuple(halting), tuple(outgoing), sched.pending,
+                                                sched.previous, sched.last, sched.held,
+                                                tuple(sim.pending_on(s.edges)), waiting)
         return out
-
-    def _cz_waiting(self, s: NetSignal) -> float | None:
-        if not self.waiting:
-            return None
-        assert self.sim is not None, "reset() first"
-        return float(sum(self.sim.accumulated_waiting(s.spec.incoming, s.starts)))
 
     def step_block(self, decisions: Mapping[str, int] | None) -> dict[str, SignalObservation]:
         """Commit each signal's decision for block k + d_a, run block k, observe k + 1
@@ -359,6 +415,10 @@ class NetLoop:
                 self.avs.forget(sim.arrived())
         self._block += 1
         self._obs = self._observe(self._block)
+        kind = self.setup.reward.kind
+        self.rewards = {s.spec.tl_id: signal_reward(kind, self._weights[s.spec.tl_id], s,
+                                                    obs[s.spec.tl_id], self._obs[s.spec.tl_id])
+                        for s in self.signals}
         return self._obs
 
     def close(self) -> None:

@@ -34,7 +34,7 @@ from avsignal.netcontrollers import (
 )
 from avsignal.netloop import NetLoop, NetSetup, NetSignal
 from avsignal.netspec import SignalSpec, read_signals
-from avsignal.protocol import SumoProgram
+from avsignal.protocol import SumoProgram, action_of
 from avsignal.sumo import sumo_version
 
 
@@ -134,8 +134,11 @@ def summary(loop: NetLoop, vehicles: pd.DataFrame, controller: str) -> dict:
 def setup_of(sc: Scenario, net: Path, routes: Path,
              av_types: tuple[str, ...] = ()) -> NetSetup:
     """A user's net run with a scenario's timing (T_S, T_RL, d_a, T_alert as the yellow
-    where the program has none), control-zone length, and its AVs' and planner's settings
-    for the vehicles of ``av_types``. The vehicles drive as their vTypes say (SUMO's
+    where the program has none, the pending decisions at the start), N_max, control-zone
+    length, reward, and its AVs' and planner's settings for the vehicles of ``av_types``.
+    ``timing.initial_pending`` names the built-in net's greens by their pairs, 13 its first
+    and 24 its second: on a user's net they are each signal's first and second green
+    (empty: its greens in program order). The vehicles drive as their vTypes say (SUMO's
     world): the paper's commanded drivers are refused."""
     if sc.driver.paper:
         raise ConfigError(f"driver.model={sc.driver.model.value!r}: must be sumo on a user's "
@@ -144,7 +147,9 @@ def setup_of(sc: Scenario, net: Path, routes: Path,
     return NetSetup(net=Path(net), routes=Path(routes), step=t.step,
                     block_steps=t.block_steps, delay_blocks=t.delay_blocks,
                     control_zone=sc.geometry.control_zone, yellow=t.amber,
-                    av_types=tuple(av_types), avs=sc.avs, planner=sc.planner)
+                    n_max=sc.demand.n_max,
+                    initial_pending=tuple(action_of(p) for p in t.initial_pending),
+                    reward=sc.reward, av_types=tuple(av_types), avs=sc.avs, planner=sc.planner)
 
 
 # --- the commands ------------------------------------------------------------------------

@@ -28,6 +28,7 @@ import numpy as np
 
 from avsignal.network import sumo_binary
 from avsignal.signal import Phase
+from avsignal.tally import HALT
 
 PROGRAM_ID = "avsignal"
 # Speed modes (bit 0 safe speed to the leader, 1 max accel, 2 max decel, 3 right of way,
@@ -364,11 +365,19 @@ class Sumo:
         pending = self._api.edge.getPendingVehicles
         return [len(pending(e)) for e in edges]
 
-    def lane_positions(self, lanes: Sequence[str]) -> list[list[float]]:
-        """[m] per lane, the positions along it of the vehicles on it after the last step
-        (back to front). One getter per vehicle: for block boundaries, not every step."""
-        pos, ids = self._pos, self._lane_ids
-        return [list(map(pos, ids(ln))) for ln in lanes]
+    def zone_counts(self, lanes: Sequence[str], starts: Sequence[float]
+                    ) -> tuple[list[int], list[int]]:
+        """Per lane, the vehicles on it at or past ``starts`` [m] along it after the last
+        step, and of those the halting ones (speed < 0.1 m/s, SUMO's threshold for
+        getLastStepHaltingNumber). One or two getters per vehicle: for block boundaries,
+        not every step."""
+        pos, speed, ids = self._pos, self._speed, self._lane_ids
+        counts, halting = [], []
+        for ln, x0 in zip(lanes, starts):
+            inside = [v for v in ids(ln) if pos(v) >= x0]
+            counts.append(len(inside))
+            halting.append(sum(1 for v in inside if speed(v) < HALT))
+        return counts, halting
 
     def accumulated_waiting(self, lanes: Sequence[str],
                             starts: Sequence[float] | None = None) -> list[float]:
