@@ -123,6 +123,10 @@ def _bad_values(cls, f):
     annotation and its declared bounds (a number field without bounds fails here)."""
     hint = typing.get_type_hints(cls)[f.name]
     meta, nan, inf = f.metadata, math.nan, math.inf
+    if meta.get("keyed"):  # a table of ids to numbers (reward.lane_weights)
+        return {"wrong type": [5, "a_0", [["a_0"]], {"": 1.0}, {"a_0": "1"}, {"a_0": True}],
+                "non-finite": [{"a_0": nan}, {"a_0": inf}],
+                "out of range": [{"a_0": meta["bounds"].hi + 1}, {"a_0": meta["bounds"].lo - 1}]}
     if hint in (float, int) or typing.get_origin(hint) is tuple and typing.get_args(hint)[0] in (
             float, int):
         b = meta["bounds"]  # KeyError: the field declares no range

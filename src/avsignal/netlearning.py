@@ -20,11 +20,12 @@ an unvisited state's greedy tie held one green until the lanes jammed). Choices 
 
 Schema-2 (per green phase, a green as the action) and schema-1 (per lane) policies still
 load. The learners share the simulation and nothing else (independent learners, as
-sumo-rl's and RESCO's IQL): each gets its own reward from its own lanes, ``reward.kind`` of
-the scenario, every kind with ``reward.lane_weights`` (:func:`avsignal.netloop.
-signal_reward`): ``paper``, the drop of its CZ count over the block (Eq. 12 on its lanes);
-``count``, minus its CZ count and insertion backlog at the block's end; ``waiting``, the
-drop of its CZ vehicles' accumulated waiting; ``pressure`` and ``queue``.
+sumo-rl's and RESCO's IQL): each gets its own reward from its own lanes, the scenario's
+``reward`` (every kind, weighed by ``reward.lane_weights``; the loop's ``rewards``,
+:func:`avsignal.netloop.signal_reward`): ``paper``, the drop of its CZ count over the
+block (Eq. 12 on its lanes); ``count``, minus its CZ count and insertion backlog at the
+block's end; ``waiting``, the drop of its CZ vehicles' accumulated waiting; ``pressure``
+and ``queue``, minus its in-minus-out and its halting vehicles at the block's end.
 Episodes of ``training.episode_blocks`` run on seeds drawn from the training seed
 (``avsignal.env.episode_seed``). The policy is JSON (schema ``avsignal.net-policy``): per
 signal its table, with the net's and routes' sha256.
