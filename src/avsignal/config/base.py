@@ -213,6 +213,28 @@ def _checked(where: str, value: Any, hint: Any, meta: typing.Mapping[str, Any]) 
     raise AssertionError(f"unhandled config type {hint!r} at {where}")
 
 
+MAX_KEYED = 10_000  # entries of a keyed table (a lane per entry: more than any net's signals)
+
+
+def _keyed(where: str, value: Any, b: Bounds) -> tuple[tuple[str, float], ...]:
+    """A table of ids to numbers in ``b`` (TOML's table, or config.json's [id, number]
+    pairs), as (id, number) pairs sorted by id: ids are SUMO's (any non-empty string)."""
+    rule = (f"a table of ids (non-empty strings) to finite numbers {b.text()}, at most "
+            f"{MAX_KEYED} entries")
+    items = list(value.items()) if isinstance(value, dict) else value
+    if not isinstance(items, (list, tuple)) or len(items) > MAX_KEYED or not all(
+            isinstance(kv, (list, tuple)) and len(kv) == 2 for kv in items):
+        _fail(where, value, rule)
+    out: dict[str, float] = {}
+    for key, x in items:
+        if not isinstance(key, str) or not key:
+            _fail(where, value, rule)
+        if key in out:
+            _fail(where, value, f"{rule}, each id once ({key!r} twice)")
+        out[key] = _finite_float(f"{where}[{key!r}]", x, b)
+    return tuple(sorted(out.items()))
+
+
 def _validate(obj: Any, section: str) -> None:
     """Every field of the config dataclass ``obj`` checked and stored in its canonical type."""
     hints = _hints(obj.__class__)
@@ -224,7 +246,9 @@ def _validate(obj: Any, section: str) -> None:
             if not isinstance(value, hint):
                 _fail(where, value, f"a {hint.__name__} (a table of its fields)")
             continue
-        object.__setattr__(obj, f.name, _checked(where, value, hint, f.metadata))
+        object.__setattr__(obj, f.name, _keyed(where, value, f.metadata["bounds"])
+                           if f.metadata.get("keyed") else
+                           _checked(where, value, hint, f.metadata))
 
 
 def _check_number(name: str, value: Any, *, positive: bool = True) -> None:

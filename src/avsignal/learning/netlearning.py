@@ -20,10 +20,12 @@ an unvisited state's greedy tie held one green until the lanes jammed). Choices 
 
 Schema-2 (per green phase, a green as the action) and schema-1 (per lane) policies still
 load. The learners share the simulation and nothing else (independent learners, as
-sumo-rl's and RESCO's IQL): each gets its own reward from its own lanes, ``reward.kind`` of
-the scenario (:func:`avsignal.kernel.netloop.net_reward`): ``paper``, the drop of its CZ count
-over the block (Eq. 12 on its lanes); ``count``, minus its CZ count and insertion backlog
-at the block's end; ``waiting``, the drop of its CZ vehicles' accumulated waiting.
+sumo-rl's and RESCO's IQL): each gets its own reward from its own lanes, the scenario's
+``reward`` (every kind, weighed by ``reward.lane_weights``; the loop's ``rewards``,
+:func:`avsignal.kernel.netloop.signal_reward`): ``paper``, the drop of its CZ count over the
+block (Eq. 12 on its lanes); ``count``, minus its CZ count and insertion backlog at the
+block's end; ``waiting``, the drop of its CZ vehicles' accumulated waiting; ``pressure``
+and ``queue``, minus its in-minus-out and its halting vehicles at the block's end.
 Episodes of ``training.episode_blocks`` run on seeds drawn from the training seed
 (``avsignal.learning.env.episode_seed``). The policy is JSON (schema ``avsignal.net-policy``): per
 signal its table, with the net's and routes' sha256.
@@ -45,8 +47,6 @@ import avsignal
 from avsignal.config import (
     EVALUATION_SEEDS,
     ConfigError,
-    Reward,
-    RewardKind,
     Scenario,
     check_seed,
     plain,
@@ -65,8 +65,7 @@ from avsignal.kernel.netloop import (
     NetLoop,
     NetSetup,
     SignalObservation,
-    check_net_reward,
-    net_reward,
+    check_setup_reward,
 )
 from avsignal.kernel.sumo import sumo_version
 from avsignal.learning.env import episode_seed
@@ -163,10 +162,7 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
     out = out_path(out)
     # a file, mount point or unwritable place; what it holds is prepare_run_dir's
     check_out_dir(out, overwrite=True)
-    check_net_reward(sc.reward.kind)
-    if sc.reward.weights != Reward().weights:
-        raise ConfigError(f"reward.weights={list(sc.reward.weights)}: must be left at 1 on a "
-                          "user's net (it weighs the built-in net's four arms)")
+    check_setup_reward(setup, sc.reward)
     if blocks is not None:
         sc = scenario_from_dict({"training": {"blocks": blocks}}, base=sc)
     setup.check_training(sc.training)
@@ -214,8 +210,7 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
             n = min(per_episode, total - progress.done)
             ep_seed = episode_seeds[progress.episode]
             loop = NetLoop(setup, signals, ep_seed, n * setup.step * setup.block_steps,
-                           Path(work) / f"episode{progress.episode}",
-                           waiting=sc.reward.kind is RewardKind.WAITING)
+                           Path(work) / f"episode{progress.episode}")
             rows: list[dict[str, Any]] = []
             try:
                 obs = loop.reset()
@@ -226,7 +221,7 @@ def train_net(setup: NetSetup, sc: Scenario, seed: int, out: Path, blocks: int |
                               for tl, m in moves.items()}
                     nxt = loop.step_block(greens)
                     for tl, agent in agents.items():
-                        r = net_reward(sc.reward.kind, obs[tl], nxt[tl])
+                        r = loop.rewards[tl]
                         s2 = move_state(nxt[tl], edges, served[tl])
                         td = agent.learn(states[tl], moves[tl], r, s2)
                         rows.append({"block": progress.done + k, "signal": tl,
