@@ -91,45 +91,77 @@ def test_vectorised_matches_one_by_one():
 
 def test_amber_rule_latches_who_goes_at_onset():
     rule = AmberRule(d_follow=5.0)
-    ids, arms = ["near", "far", "other"], [1, 1, 2]
-    green = {1: "G", 2: "r", 3: "G", 4: "r"}
-    assert list(rule.stop_mask(green, ids, arms, [4.0, 6.0, 3.0])) == [False, False, True]
-    amber = {1: "y", 2: "r", 3: "y", 4: "r"}
-    assert list(rule.stop_mask(amber, ids, arms, [4.0, 6.0, 3.0])) == [False, True, True]
+    # links 0..3; "near" and "far" take link 0, "other" link 1, "past" none (-1)
+    ids, links = ["near", "far", "other", "past"], [0, 0, 1, -1]
+    assert list(rule.stop_mask("GrGr", ids, links, [4.0, 6.0, 3.0, INF])) == [
+        False, False, True, False]
+    assert list(rule.stop_mask("yryr", ids, links, [4.0, 6.0, 3.0, INF])) == [
+        False, True, True, False]
     # "far" comes within d_follow during the amber: it still treats the amber as red
-    assert list(rule.stop_mask(amber, ids, arms, [0.5, 4.5, 3.0])) == [False, True, True]
-    red = {1: "r", 2: "G", 3: "r", 4: "G"}
-    assert list(rule.stop_mask(red, ids, arms, [0.5, 4.5, 3.0])) == [True, True, False]
+    assert list(rule.stop_mask("yryr", ids, links, [0.5, 4.5, 3.0, INF])) == [
+        False, True, True, False]
+    assert list(rule.stop_mask("rGrG", ids, links, [0.5, 4.5, 3.0, INF])) == [
+        True, True, False, False]
+    # the latch is per link: link 2's amber, starting while link 0's runs, latches its own
+    rule = AmberRule(d_follow=5.0)
+    ids, links = ["a", "b"], [0, 2]
+    rule.stop_mask("GrGr", ids, links, [3.0, 9.0])
+    assert list(rule.stop_mask("yrGr", ids, links, [3.0, 9.0])) == [False, False]
+    assert list(rule.stop_mask("yryr", ids, links, [2.0, 6.0])) == [False, True]
+    assert list(rule.stop_mask("yryr", ids, links, [1.0, 4.0])) == [False, True]
+    # a vehicle within d_follow when its own link's amber starts goes on
+    rule = AmberRule(d_follow=5.0)
+    rule.stop_mask("GrGr", ids, links, [3.0, 9.0])
+    rule.stop_mask("yrGr", ids, links, [3.0, 4.0])
+    assert list(rule.stop_mask("yryr", ids, links, [2.0, 4.0])) == [False, False]
+    # SUMO's red-yellow 'u' is red; minor green 'g' and 'o' let go
+    assert list(AmberRule(5.0).stop_mask("ug", ["a", "b"], [0, 1], [1.0, 1.0])) == [
+        True, False]
 
 
 def test_amber_rule_matches_the_rule_vehicle_by_vehicle():
     """The vectorised mask (and its reuse while nothing changes) against the rule written
     out for one vehicle at a time, over random lights, vehicles and distances."""
     rng = np.random.default_rng(5)
-    rule, go, previous = AmberRule(d_follow=5.0), {}, {}
-    ids, arms = [f"v{i}" for i in range(12)], np.array(rng.integers(1, 5, 12))
+    rule, go, previous = AmberRule(d_follow=5.0), {}, ""
+    n_links = 6
+    ids, links = [f"v{i}" for i in range(12)], np.array(rng.integers(-1, n_links, 12))
     for _ in range(300):
         if rng.random() < 0.2:  # vehicles come and go: new objects
-            ids, arms = [f"v{i}" for i in rng.permutation(12)], np.array(rng.integers(1, 5, 12))
+            ids = [f"v{i}" for i in rng.permutation(12)]
+            links = np.array(rng.integers(-1, n_links, 12))
         if rng.random() < 0.3:
-            chars = rng.choice(["G", "y", "r"], 4)
-            light = {j: str(c) for j, c in zip(range(1, 5), chars)}
+            light = "".join(rng.choice(["G", "g", "y", "r"], n_links))
         else:
-            light = dict(previous) or {1: "G", 2: "r", 3: "G", 4: "r"}
+            light = previous or "GGrrGG"
         to_line = rng.uniform(0, 10, 12)
-        for arm, ch in light.items():
-            if ch == "y" and previous.get(arm) != "y":
-                go[arm] = {v for v, a, d in zip(ids, arms, to_line) if a == arm and d <= 5.0}
-        expected = [light[a] == "r" or (light[a] == "y" and v not in go[a])
-                    for v, a in zip(ids, arms)]
-        assert list(rule.stop_mask(light, ids, arms, to_line)) == expected
-        previous = dict(light)
+        for k, ch in enumerate(light):
+            if ch == "y" and (previous[k] if previous else "") != "y":
+                go[k] = {v for v, a, d in zip(ids, links, to_line) if a == k and d <= 5.0}
+        expected = [a >= 0 and (light[a] == "r" or (light[a] == "y" and v not in go[a]))
+                    for v, a in zip(ids, links)]
+        assert list(rule.stop_mask(light, ids, links, to_line)) == expected
+        previous = light
 
 
-def test_a_crossing_vehicle_in_the_box_holds_the_other_pair():
-    from avsignal.world.paper_driver import crossing_in_box
+def test_a_vehicle_inside_on_a_foe_link_holds_the_link():
+    from avsignal.world.paper_driver import foe_in_box
 
-    arm = np.array([1, 2, 3, 4, 2])
-    in_box = np.array([False, True, False, False, False])  # a vehicle of arm 2 is inside
-    assert list(crossing_in_box(arm, in_box)) == [True, False, True, False, False]
-    assert not crossing_in_box(arm, np.zeros(5, dtype=bool)).any()
+    # the built-in net's crossing pairs: link k's foes are the two of the other parity
+    crossing = np.array([[(a - b) % 2 == 1 for b in range(4)] for a in range(4)])
+    link = np.array([0, -1, 2, 3, 1])  # the second vehicle is inside on link 1
+    inside = np.array([-1, 1, -1, -1, -1])
+    assert list(foe_in_box(link, inside, crossing)) == [True, False, True, False, False]
+    assert not foe_in_box(link, np.full(5, -1), crossing).any()
+    # a T-junction's left turn (link 1) conflicts with the straight ahead (0) and the
+    # merge (3); a right turn (2) with nothing: one vehicle turning left inside holds
+    # exactly its foes' approaches, not its own link's next vehicle nor the right turn
+    foes = np.zeros((4, 4), dtype=bool)
+    for a, b in ((1, 0), (1, 3)):
+        foes[a, b] = foes[b, a] = True
+    link = np.array([0, 1, 2, 3, -1])
+    inside = np.array([-1, -1, -1, -1, 1])
+    assert list(foe_in_box(link, inside, foes)) == [True, False, False, True, False]
+    # two internal lanes of one link (a left turn split at an internal junction) are one
+    # link: a vehicle on either holds the foes alike
+    assert list(foe_in_box([0], [1], foes)) == [True]

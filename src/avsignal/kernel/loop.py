@@ -31,6 +31,7 @@ from avsignal.kernel.sumo import (
 )
 from avsignal.measures.recorder import Recorder
 from avsignal.measures.records import BlockRecord, RunResult
+from avsignal.signals.links import read_links
 from avsignal.signals.protocol import ARMS, AnyController, Observation, SumoProgram
 from avsignal.signals.signal import (
     Phase,
@@ -120,8 +121,10 @@ class ControlLoop:
         self.recorder = Recorder(self.arrivals, t.step, d, sc.demand.n_max,
                                  sc.geometry.free_flow_to_box_exit, t.amber_steps)
         self.vehicles = self.recorder.vehicles
+        # the box rule's foes: the crossing pair's links, read from the net's junction
         self.paper = (PaperWorld(d, sc.geometry.v_max, t.step,
-                                 protect_planned=sc.avs.planning is Planning.ALL)
+                                 protect_planned=sc.avs.planning is Planning.ALL,
+                                 foes=read_links(self.sumo_run.net, (self.net.tl_id,)).foes)
                       if d.paper else None)
         # the planning AVs; their V2I is lossy or late (avsignal.avs.v2i) with a channel only
         self.avs = AVDriver.of(sc, self.arrivals, self.program is not None, rngs["v2i"])

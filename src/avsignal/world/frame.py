@@ -90,6 +90,17 @@ class Layout:
         """Vehicle -> its row."""
         return {vid: i for i, vid in enumerate(self.ids)}
 
+    @cached_property
+    def link(self) -> np.ndarray:
+        """The signal link each vehicle takes next: link j - 1 serves arm j (the net's
+        linkIndex, :mod:`avsignal.world.network`), in the CZ; -1 past the line."""
+        return np.where(self.zone == CZ, self.arm - 1, -1)
+
+    @cached_property
+    def inside(self) -> np.ndarray:
+        """The link whose internal lane (the box) each vehicle is on; -1 elsewhere."""
+        return np.where(self.zone == BOX, self.arm - 1, -1)
+
     def frame(self, snapshot, length: float) -> Frame:
         """The frame of ``snapshot`` (of this layout's vehicles); ``length`` [m] as in
         :func:`build`."""
@@ -137,6 +148,18 @@ class Frame:
     def index(self) -> dict[str, int]:
         """Vehicle -> its row (made once per layout)."""
         return self.layout.index
+
+    # what the paper's world reads (:class:`~avsignal.world.paper_driver.Traffic`): the
+    # links of the layout, made once per layout; every vehicle wants the geometry's v_max
+    v_max = None
+
+    @property
+    def link(self) -> np.ndarray:
+        return self.layout.link
+
+    @property
+    def inside(self) -> np.ndarray:
+        return self.layout.inside
 
 
 def build(snapshot, lanes: LaneMap, length: float) -> Frame:

@@ -14,8 +14,10 @@ The model (Eqs. 1, 3 and 4 of the paper):
   interaction term is dropped (s = infinity).
 - A red light is a standing vehicle at the stop line (Delta v from v_TL = 0), sensed only
   when the line is within ``d_follow``.
-- Amber (:class:`AmberRule`): a vehicle within ``d_follow`` of the line when the amber
-  comes on goes on; every other vehicle treats that amber as red.
+- The light a vehicle sees is its signal link's: the state character of the link its
+  route takes next (on the built-in net link j - 1 serves arm j).
+- Amber (:class:`AmberRule`): a vehicle within ``d_follow`` of the line when its link's
+  amber comes on goes on; every other vehicle treats that amber as red.
 - When both the leader and a red line are sensed, the nearer obstacle governs: the larger
   of the two interaction terms (the paper describes one at a time; in its world they
   coincide only when a leader stands at the line).
@@ -35,11 +37,31 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
 from avsignal.config import DeltaV, Driver
-from avsignal.world.frame import BOX, Frame
+
+
+class Traffic(Protocol):
+    """What the paper's world reads of one step's traffic, arrays aligned with ``ids``:
+    the built-in net's :class:`~avsignal.world.frame.Frame` and a user's net's
+    :class:`~avsignal.world.net_traffic.NetTraffic`."""
+
+    ids: list[str]
+    speed: np.ndarray  # [m/s]
+    gap: np.ndarray  # [m] bumper gap to the vehicle ahead (inf: none sensed)
+    v_leader: np.ndarray  # [m/s] its speed
+    to_line: np.ndarray  # [m] front bumper to the stop line of ``link`` (inf: none)
+    link: np.ndarray  # the signal link its route takes next (-1: none ahead, or past)
+    inside: np.ndarray  # the link whose internal lane it is on (-1: not in a junction)
+    v_max: np.ndarray | None  # [m/s] its desired speed (None: the world's v_max)
+
+    def __len__(self) -> int: ...
+
+    @property
+    def index(self) -> dict[str, int]: ...
 
 
 @dataclass(frozen=True)
@@ -71,18 +93,19 @@ class PaperIDM:
         s_star = self.s0 + dynamic
         return s_star * s_star / (s * s + self.epsilon ** 2)
 
-    def accelerations(self, v, gap, v_leader, to_line, stop) -> np.ndarray:
+    def accelerations(self, v, gap, v_leader, to_line, stop, v_bar=None) -> np.ndarray:
         """[m/s^2] each vehicle's acceleration.
 
         ``v`` speed [m/s]; ``gap`` bumper gap to the vehicle ahead [m] (inf: none);
         ``v_leader`` its speed [m/s]; ``to_line`` distance from the front bumper to the stop
         line [m] (inf: past it or not approaching one); ``stop``: the light is red for this
-        vehicle (red, or an amber it treats as red).
+        vehicle (red, or an amber it treats as red); ``v_bar`` [m/s] each vehicle's
+        desired speed (None: :attr:`v_bar`).
         """
         v = np.asarray(v, dtype=float)
         gap = np.asarray(gap, dtype=float)
         to_line = np.asarray(to_line, dtype=float)
-        free = 1.0 - (v / self.v_bar) ** self.delta
+        free = 1.0 - (v / (self.v_bar if v_bar is None else v_bar)) ** self.delta
         # Who senses a leader, who a red line (a standing obstacle), both within d_follow:
         # the terms of the few that do are computed together, for the leaders and then
         # the lines; where both are sensed the nearer obstacle, the larger term, governs.
@@ -97,65 +120,82 @@ class PaperIDM:
             interaction[line] = np.maximum(interaction[line], term[len(lead):])
         return self.u_max * (free - interaction)
 
-    def speeds(self, v, gap, v_leader, to_line, stop, dt: float) -> np.ndarray:
+    def speeds(self, v, gap, v_leader, to_line, stop, dt: float, v_bar=None) -> np.ndarray:
         """[m/s] the speeds to command for the next step of ``dt`` [s]: v + a dt, >= 0."""
-        a = self.accelerations(v, gap, v_leader, to_line, stop)
+        a = self.accelerations(v, gap, v_leader, to_line, stop, v_bar)
         return np.maximum(0.0, np.asarray(v, dtype=float) + a * dt)
 
 
-def crossing_in_box(arm, in_box) -> np.ndarray:
-    """Per vehicle: a vehicle of the crossing pair is inside the box now. Arms 1, 3 and
-    2, 4 are the two pairs that share a green (``arm % 2`` tells them apart).
+def foe_in_box(link, inside, foes) -> np.ndarray:
+    """Per vehicle: a vehicle of a foe of the link it takes next (``link``, -1: none) is
+    inside the junction on that foe's internal lane(s) (``inside``: per vehicle the link
+    whose internal lane it is on, -1: none). ``foes``: the conflict matrix of the links
+    (:class:`~avsignal.signals.links.SignalLinks`). On the built-in net a link's foes are
+    the crossing pair's two: the box holds the other pair.
 
     Not in the paper, whose point vehicles clear the box within the amber: in SUMO a
     vehicle that the amber rule lets go from a standstill at the line needs ~5 s to clear
     the 30 m box (from rest at u_max = 2.6 m/s^2), longer than the 3 s amber, and one that
     enters the conflicting green at speed hits it (measured: 1 collision in 25 paper-world
     hours of Q-learning without this rule)."""
-    pair = np.asarray(arm) % 2
-    busy = np.zeros(2, dtype=bool)
-    busy[pair[np.asarray(in_box, dtype=bool)]] = True
-    return busy[1 - pair]
+    link, inside = np.asarray(link), np.asarray(inside)
+    busy = np.zeros(len(foes), dtype=bool)
+    busy[inside[inside >= 0]] = True
+    held = np.asarray(foes)[:, busy].any(axis=1)  # per link: a foe's vehicle is inside
+    return (link >= 0) & held[np.maximum(link, 0)]
+
+
+# SUMO's light characters as the paper's driver reads them: 'r' and 'u' (red-yellow, the
+# end of a red) are red, 'y' / 'Y' amber, every other ('G', 'g', 's', 'o', 'O') lets go
+GO, AMBER, RED = 0, 1, 2
+_LIGHT = np.zeros(256, dtype=np.int8)
+_LIGHT[[ord("r"), ord("u")]] = RED
+_LIGHT[[ord("y"), ord("Y")]] = AMBER
 
 
 class AmberRule:
     """Which vehicles may go through an amber: those within ``d_follow`` of the line at
-    its onset. Every other vehicle treats the amber as red (Section II-B, last paragraph).
+    its onset, latched per link. Every other vehicle treats the amber as red (Section
+    II-B, last paragraph).
     """
 
     def __init__(self, d_follow: float) -> None:
         self.d_follow = d_follow
-        self._previous: dict[int, str] = {}
+        self._previous = ""  # the last call's light, a character per link
+        self._was = np.zeros(0, dtype=np.int8)  # its GO / AMBER / RED per link
         self._go: dict[int, frozenset[str]] = {}
-        self._last: tuple = (None, None, None)  # the last call's vehicles, arms and mask
+        self._last: tuple = (None, None, None)  # the last call's vehicles, links and mask
 
-    def stop_mask(self, state: dict[int, str], vehicles, arms, to_line) -> np.ndarray:
-        """For each vehicle (ids, arm of its approach, distance to the line): True if its
-        light is red to it now. ``state`` maps each arm to its light: 'G'/'g', 'y' or 'r'
-        (an arm it does not list is green). Called again with the same light and the very
-        same ``vehicles`` and ``arms`` objects (no light changed, no vehicle came or left),
+    def stop_mask(self, state: str, vehicles, links, to_line) -> np.ndarray:
+        """For each vehicle (ids, the link it takes next, -1: none, and its distance to
+        that link's stop line): True if its light is red to it now. ``state``: a
+        character per link (SUMO's). Called again with the same light and the very same
+        ``vehicles`` and ``links`` objects (no light changed, no vehicle came or left),
         the mask is the last one: no amber starts, and who goes through one is latched."""
-        last_vehicles, last_arms, last_stop = self._last
-        if state == self._previous and vehicles is last_vehicles and arms is last_arms:
+        last_vehicles, last_links, last_stop = self._last
+        if state == self._previous and vehicles is last_vehicles and links is last_links:
             return last_stop.copy()
-        given = arms
-        arms = np.asarray(arms)
+        given = links
+        links = np.asarray(links, dtype=np.int64)
         to_line = np.asarray(to_line, dtype=float)
-        for arm, ch in state.items():
-            if ch == "y" and self._previous.get(arm) != "y":  # amber onset: latch who goes
-                near = (arms == arm) & (to_line <= self.d_follow)
-                self._go[arm] = frozenset(v for v, n in zip(vehicles, near) if n)
-            elif ch != "y":
-                self._go.pop(arm, None)
-        self._previous = dict(state)
+        light = _LIGHT[np.frombuffer(state.encode("ascii"), dtype=np.uint8)]
+        was = np.zeros(len(light), dtype=np.int8)
+        was[:min(len(was), len(self._was))] = self._was[:len(was)]
+        for k in np.flatnonzero((light == AMBER) & (was != AMBER)).tolist():
+            # amber onset: latch who goes
+            near = (links == k) & (to_line <= self.d_follow)
+            self._go[k] = frozenset(v for v, n in zip(vehicles, near) if n)
+        for k in [k for k in self._go if k >= len(light) or light[k] != AMBER]:
+            del self._go[k]
+        self._previous, self._was = state, light
         stop = np.zeros(len(vehicles), dtype=bool)
-        for arm, ch in state.items():
-            if ch == "r":
-                stop |= arms == arm
-            elif ch == "y":
-                mine = np.flatnonzero(arms == arm)
-                go = self._go.get(arm, frozenset())
-                stop[[i for i in mine.tolist() if vehicles[i] not in go]] = True
+        if len(light):
+            on = links >= 0
+            seen = np.where(on, light[np.maximum(links, 0)], GO)
+            stop = seen == RED
+            for i in np.flatnonzero(seen == AMBER).tolist():
+                if vehicles[i] not in self._go.get(int(links[i]), frozenset()):
+                    stop[i] = True
         self._last = (vehicles, given, stop.copy())
         return stop
 
@@ -163,36 +203,40 @@ class AmberRule:
 class PaperWorld:
     """The paper's world for one run: every vehicle's speed for the coming step from the
     paper's IDM (Section II-B), unless the fleet drives it (an AV on its plan). Fed the
-    loop's frame of the last step; it counts the vehicle-steps the box rule held."""
+    loop's traffic of the last step (:class:`Traffic`); it counts the vehicle-steps the
+    box rule held."""
 
     def __init__(self, driver: Driver, v_max: float, step: float,
-                 protect_planned: bool) -> None:
-        """``protect_planned``: a planned AV's speed is capped by the paper's IDM (every
-        AV planning, where SUMO's safe speed is off); else only a box yield caps it."""
+                 protect_planned: bool, foes: np.ndarray) -> None:
+        """``v_max`` [m/s]: the desired speed where the traffic gives none per vehicle;
+        ``foes``: the links' conflict matrix (the box rule). ``protect_planned``: a planned
+        AV's speed is capped by the paper's IDM (every AV planning, where SUMO's safe
+        speed is off); else only a box yield caps it."""
         self.driver, self.step, self.protect_planned = driver, step, protect_planned
+        self.foes = np.asarray(foes, dtype=bool)
         self._idm = PaperIDM.from_driver(driver, v_max)
         self._amber = AmberRule(driver.d_follow)
-        self.box_yields = 0  # vehicle-steps held at the line by a crossing vehicle in the box
+        self.box_yields = 0  # vehicle-steps held at the line by a foe's vehicle in the box
 
-    def speeds(self, frame: Frame, state: str, commands: dict[str, float]
+    def speeds(self, traffic: Traffic, state: str, commands: dict[str, float]
                ) -> np.ndarray | None:
-        """Per vehicle of ``frame`` its speed [m/s] for the coming step under the light
-        ``state`` (a character per arm, arm j at j - 1); None for an empty frame."""
-        f = frame
+        """Per vehicle of ``traffic`` its speed [m/s] for the coming step under the light
+        ``state`` (a character per link); None for no vehicle."""
+        f = traffic
         if not len(f):
             return None
-        light = {j: state[j - 1] for j in range(1, len(state) + 1)}
-        stop = self._amber.stop_mask(light, f.ids, f.arm, f.to_line)
+        stop = self._amber.stop_mask(state, f.ids, f.link, f.to_line)
         yielding = None
-        if self.driver.box_yield and (f.zone == BOX).any():
-            # a crossing vehicle still in the box is a standing obstacle at the line
-            yielding = (crossing_in_box(f.arm, f.zone == BOX)
+        if self.driver.box_yield and (f.inside >= 0).any():
+            # a foe's vehicle still in the box is a standing obstacle at the line
+            yielding = (foe_in_box(f.link, f.inside, self.foes)
                         & (f.to_line <= self.driver.d_follow) & ~stop)
             if yielding.any():
                 stop = stop | yielding
             else:
                 yielding = None
-        v = self._idm.speeds(f.speed, f.gap, f.v_leader, f.to_line, stop, self.step)
+        v = self._idm.speeds(f.speed, f.gap, f.v_leader, f.to_line, stop, self.step,
+                             v_bar=f.v_max)
         if yielding is not None:
             self.box_yields += int(yielding.sum())
         if commands:
@@ -200,7 +244,7 @@ class PaperWorld:
             for vid, cmd in commands.items():
                 if cmd >= 0.0 and vid in row:
                     i = row[vid]
-                    # a planned AV yields to a crossing vehicle in the box as well; with
+                    # a planned AV yields to a foe's vehicle in the box as well; with
                     # every AV planning the paper's IDM is its safe speed (SUMO's is off)
                     v[i] = (min(cmd, v[i]) if self.protect_planned or (
                         yielding is not None and yielding[i]) else cmd)
