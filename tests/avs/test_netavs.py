@@ -145,7 +145,6 @@ def test_avs_plan_on_a_users_net_and_the_run_repeats(t_net, tmp_path):
 @pytest.mark.parametrize("change, message", [
     ({"avs": {"planning": "all"}}, "avs.planning='all': must be leaders on a user's net"),
     ({"avs": {"v2i_loss": 0.1}}, "avs.v2i_loss=0.1: must be 0 on a user's net"),
-    ({"driver": {"model": "paper"}}, "driver.model='paper': must be sumo on a user's net"),
 ])
 def test_what_a_users_net_does_not_run_is_refused(t_net, change, message):
     from avsignal.runs.netrun import setup_of

@@ -399,7 +399,10 @@ def test_a_sweep_runs_on_a_users_net_and_reuses_what_is_complete(ray_local, tmp_
     with pytest.raises(ConfigError, match="controllers='cyclic': must be one of actuated, "
                        "dqn, fixed, maxpressure, ppo, qlearning"):
         load_sweep(_file(tmp_path, bad, "bad"))
+    every = NET.replace("[grid]", '[scenario.avs]\nplanning = "all"\n[grid]')
+    with pytest.raises(ConfigError, match="grid cell delay_blocks=1: avs.planning='all': "
+                       "must be leaders on a user's net"):
+        load_sweep(_file(tmp_path, every, "every"))
+    # the paper's driver world runs on a user's net as on the built-in one
     paper = NET.replace("[grid]", '[scenario.driver]\nmodel = "paper"\n[grid]')
-    with pytest.raises(ConfigError, match="grid cell delay_blocks=1: driver.model='paper': "
-                       "must be sumo on a user's net"):
-        load_sweep(_file(tmp_path, paper, "paper"))
+    assert load_sweep(_file(tmp_path, paper, "paper")).base.driver.paper

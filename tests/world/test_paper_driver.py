@@ -1,6 +1,7 @@
 """The paper's IDM (Section II-B) on hand cases, without SUMO."""
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -165,3 +166,61 @@ def test_a_vehicle_inside_on_a_foe_link_holds_the_link():
     # two internal lanes of one link (a left turn split at an internal junction) are one
     # link: a vehicle on either holds the foes alike
     assert list(foe_in_box([0], [1], foes)) == [True]
+
+
+def test_a_permissive_turn_yields_to_a_foe_about_to_enter_on_its_major_green():
+    from avsignal.world.paper_driver import minor_yield
+
+    # link 1 (a left turn, minor green 'g') crosses link 0 (the straight ahead, 'G')
+    foes = np.zeros((3, 3), dtype=bool)
+    foes[0, 1] = foes[1, 0] = True
+    state = "Ggr"
+    link = np.array([1, 0, 2])
+    # the straight vehicle within d_follow of its line holds the left turner, not the
+    # other way round, and a red link's vehicle holds nobody
+    assert list(minor_yield(link, [1.0, 4.0, 1.0], state, foes, 5.0)) == [True, False, False]
+    assert not minor_yield(link, [1.0, 6.0, 1.0], state, foes, 5.0).any()  # not yet near
+    assert not minor_yield(link, [1.0, 4.0, 1.0], "GGr", foes, 5.0).any()  # no 'g' shown
+    assert not minor_yield([1, -1], [1.0, 1.0], state, foes, 5.0).any()  # none ahead
+
+
+@dataclass
+class HandTraffic:
+    """Hand-made traffic (paper_driver.Traffic): per vehicle its link, line and inside."""
+
+    ids: list
+    speed: np.ndarray
+    to_line: np.ndarray
+    link: np.ndarray
+    inside: np.ndarray
+    v_max: np.ndarray | None = None
+
+    def __post_init__(self):
+        self.gap, self.v_leader = np.full(len(self.ids), INF), np.zeros(len(self.ids))
+
+    def __len__(self):
+        return len(self.ids)
+
+    @property
+    def index(self):
+        return {v: i for i, v in enumerate(self.ids)}
+
+
+def test_the_world_holds_a_vehicle_at_its_line_for_a_foe_inside():
+    """PaperWorld on hand-made links: the vehicle at link 1's line stops for a vehicle
+    inside on its foe link 0 (and the count says so); link 2's, no foe of 0, drives on,
+    and so does a planned AV's command where no foe holds it."""
+    from avsignal.world.paper_driver import PaperWorld
+
+    foes = np.zeros((3, 3), dtype=bool)
+    foes[0, 1] = foes[1, 0] = True
+    world = PaperWorld(Driver(model=DriverModel.PAPER), 13.0, 0.1, False, foes)
+    traffic = HandTraffic(["in", "held", "free"], np.array([5.0, 8.0, 8.0]),
+                          np.array([INF, 3.0, 3.0]), np.array([-1, 1, 2]),
+                          np.array([0, -1, -1]))
+    v = world.speeds(traffic, "GGG", {"held": 9.0, "free": 7.5})
+    assert v[1] == 0.0 and v[2] == 7.5 and world.box_yields == 1
+    # per-vehicle desired speeds (a user's net: each lane's limit)
+    slow = HandTraffic(["a"], np.array([10.0]), np.array([INF]), np.array([-1]),
+                       np.array([-1]), v_max=np.array([10.0]))
+    assert world.speeds(slow, "", {})[0] == pytest.approx(10.0)

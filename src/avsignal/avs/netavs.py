@@ -27,7 +27,8 @@ Choices where the paper has one approach per arm (README, "Bring your own net"):
 - SUMO's checks stay on (its default speed mode): a plan is a target that SUMO caps at a
   safe speed behind a leader and at a red light; the fleet's red guard reads the committed
   light (red in a transition and beyond the horizon) and hands an AV back to SUMO while it
-  can still stop. The paper's world (commanded drivers) does not run on a user's net.
+  can still stop. In the paper's world (``driver.model = "paper"``, every vehicle commanded
+  in speed mode 0: :mod:`avsignal.kernel.netpaper`) the paper's IDM caps the plan instead.
 """
 
 from __future__ import annotations

@@ -27,11 +27,14 @@ from avsignal.config import (
     AVMode,
     AVs,
     ConfigError,
+    Driver,
+    Integration,
     PlannerConfig,
     RewardKind,
     short,
 )
 from avsignal.files import atomic_write, check_sumo_dir
+from avsignal.kernel.netpaper import NetPaperDriver, PaperNet
 from avsignal.kernel.sumo import Sumo, SumoRun
 from avsignal.signals.netspec import SignalSpec, control_zone_lengths
 from avsignal.signals.protocol import SumoProgram
@@ -59,6 +62,9 @@ class NetSetup:
     av_types: tuple[str, ...] = ()
     avs: AVs = AVs()  # how AVs plan (mode planner or idm, the paper's leaders, ideal V2I)
     planner: PlannerConfig = PlannerConfig()  # the P1 / P2 planner's settings
+    # the drivers' world: SUMO's (the vTypes' own car following) or, driver.model = paper,
+    # the paper's IDM commanding every vehicle (:mod:`avsignal.kernel.netpaper`)
+    driver: Driver = Driver()
 
     def __post_init__(self) -> None:
         def bad(field: str, allowed: str) -> None:
@@ -82,9 +88,11 @@ class NetSetup:
         if not isinstance(self.av_types, tuple) or not all(
                 isinstance(t, str) and t for t in self.av_types):
             bad("av_types", "a tuple of vType ids (non-empty strings)")
-        if not isinstance(self.avs, AVs) or not isinstance(self.planner, PlannerConfig):
-            raise ConfigError(f"avs={short(self.avs)}, planner={short(self.planner)}: must "
-                              "be an AVs and a PlannerConfig")
+        if not isinstance(self.avs, AVs) or not isinstance(self.planner, PlannerConfig) \
+                or not isinstance(self.driver, Driver):
+            raise ConfigError(f"avs={short(self.avs)}, planner={short(self.planner)}, "
+                              f"driver={short(self.driver)}: must be an AVs, a PlannerConfig "
+                              "and a Driver")
         check_net_avs(self.avs)
 
 
@@ -210,18 +218,23 @@ class NetAVDriver:
         self.fleets.announce(s.spec.tl_id, t_k, committed, before,
                              self.approaching(s).values())
 
-    def drive(self) -> None:
-        """Command the speeds of the AVs each signal drives, for the next step. SUMO's
-        default speed mode stays: its safe speed, right of way and red lights cap every
-        command (measured on the T-junction, seed 1001: modes 7, 15 and 31 give the same
-        delay to 0.1 s)."""
+    def commands(self) -> dict[str, float]:
+        """The speeds [m/s] of the AVs each signal drives, for the next step (-1: handed
+        back to their driver)."""
         t = round((self.sim.steps + 1) * self.step, 3)  # the step ending at t
         running = self._is_av  # every vehicle seen on an approach that has not arrived
+        out = {}
         for s in self.signals:
             speeds = self.fleets.speeds(s.spec.tl_id, t, self.approaching(s), self.step)
-            for vid, v in speeds.items():
-                if vid in running:
-                    self.sim.set_speed(vid, v)
+            out.update((vid, v) for vid, v in speeds.items() if vid in running)
+        return out
+
+    def drive(self) -> None:
+        """Command the :meth:`commands` in SUMO's world. SUMO's default speed mode stays:
+        its safe speed, right of way and red lights cap every command (measured on the
+        T-junction, seed 1001: modes 7, 15 and 31 give the same delay to 0.1 s)."""
+        for vid, v in self.commands().items():
+            self.sim.set_speed(vid, v)
 
     def forget(self, arrived) -> None:
         """Vehicles that left the net."""
@@ -255,6 +268,9 @@ class NetLoop:
         self.program = program
         self.gui, self.sumo_extra, self.waiting = gui, tuple(sumo_extra), waiting
         self.sim: Sumo | None = None
+        self.paper: NetPaperDriver | None = None
+        # the paper's world reads the net once (its lights' links and lanes)
+        self._paper_net = PaperNet.of(setup.net, setup.driver) if setup.driver.paper else None
 
     def reset(self) -> dict[str, SignalObservation]:
         """Start SUMO on the user's net and routes; observe block 0."""
@@ -267,9 +283,16 @@ class NetLoop:
         if self.program is not None and self.program.xml:
             own = (self.work_dir / "program.add.xml",)
             atomic_write(own[0], f"<additional>\n{self.program.xml}</additional>\n")
+        d = su.driver
         self.sumo_run = SumoRun(
             net=su.net.resolve(), routes=su.routes.resolve(), step=su.step, seed=self.seed,
             n_max=su.n_max, tripinfo=self.tripinfo_path.resolve(),
+            # the driver's world as on the built-in net: the paper's inserts with an
+            # overlap check only, and its queues rest closer than minGap (a collision is
+            # a physical overlap there)
+            insertion_checks=d.insertion_checks,
+            ballistic=d.integration is Integration.BALLISTIC,
+            collision_mingap_factor=0.0 if d.paper else None,
             additional=tuple(p.resolve() for p in own), gui=self.gui,
             extra=("--statistic-output", str(self.statistics_path.resolve()),
                    *(("--waiting-time-memory", repr(float(self.duration)))
@@ -284,6 +307,8 @@ class NetLoop:
         self._wall0 = time.perf_counter()
         self.sim = Sumo(self.sumo_run)
         self.avs = NetAVDriver.of(self.setup, self.signals, self.sim, self.program)
+        self.paper = (None if self._paper_net is None
+                      else NetPaperDriver(d, self._paper_net, su.step, self.sim))
         if own:
             assert self.program is not None, "own: the program's file"
             for s in self.signals:
@@ -350,13 +375,20 @@ class NetLoop:
                 decided, applied = block.decided, block.applied
             self.blocks.append(NetBlock(tl, self.block, obs[tl].time, decided, applied,
                                         obs[tl].counts))
+        avs, paper = self.avs, self.paper
         for _ in range(self.setup.block_steps):
-            if self.avs is not None:
-                self.avs.drive()
+            if paper is not None:  # the planning AVs' speeds, every other by the paper
+                paper.drive(avs.commands() if avs is not None else {})
+            elif avs is not None:
+                avs.drive()
             sim.step()
             self.collisions.update(sim.collisions())
-            if self.avs is not None:
-                self.avs.forget(sim.arrived())
+            arrived = sim.arrived()
+            if paper is not None:
+                paper.departed(sim.departed())
+                paper.arrived(arrived)
+            if avs is not None:
+                avs.forget(arrived)
         self._block += 1
         self._obs = self._observe(self._block)
         return self._obs
@@ -366,6 +398,12 @@ class NetLoop:
         if self.sim is not None:
             self.sim.close()
             self.sim = None
+
+    @property
+    def box_yields(self) -> int:
+        """The paper's world: vehicle-steps held at a line by a foe's vehicle inside the
+        junction (0 in SUMO's)."""
+        return 0 if self.paper is None else self.paper.box_yields
 
     @property
     def wall_seconds(self) -> float:

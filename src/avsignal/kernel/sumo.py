@@ -403,6 +403,34 @@ class Sumo:
                else float(leader[1]) + veh.getMinGap(vid))
         return int(nxt[1]), float(nxt[2]), float(self._speed(vid)), gap
 
+    def vehicle_constants(self, vids: Sequence[str]) -> list[tuple[float, float, float]]:
+        """Per vehicle (length [m], minGap [m], maxSpeed [m/s]) of its vType: read once,
+        when it departs."""
+        veh = self._api.vehicle
+        return [(veh.getLength(v), veh.getMinGap(v), veh.getMaxSpeed(v)) for v in vids]
+
+    def leaders(self, vids: Sequence[str], dist: float) -> list[tuple[str, float]]:
+        """Per vehicle, SUMO's leader on its route at least ``dist`` [m] ahead: (its id,
+        the distance from the follower's front bumper plus minGap to its back, as SUMO
+        gives it), or ("", inf) with none."""
+        get = self._api.vehicle.getLeader
+        out = []
+        for vid in vids:
+            leader = get(vid, dist)
+            out.append(("", math.inf) if not leader or leader[0] == ""
+                       else (leader[0], float(leader[1])))
+        return out
+
+    def next_links(self, vids: Sequence[str]) -> list[tuple[str, int] | None]:
+        """Per vehicle, the next traffic light on its route and the link index it takes
+        there (None: none ahead)."""
+        nxt = self._api.vehicle.getNextTLS
+        return [(n[0][0], int(n[0][1])) if (n := nxt(v)) else None for v in vids]
+
+    def speed(self, vid: str) -> float:
+        """[m/s] the vehicle's speed after the last step."""
+        return float(self._speed(vid))
+
     # --- traffic light --------------------------------------------------------------------
     def tls_state(self, tl: str) -> str:
         """The light's state string in the last step."""

@@ -32,6 +32,7 @@ from avsignal.controllers.netcontrollers import (
 )
 from avsignal.files import Staging, check_out_dir, file_sha256, out_path
 from avsignal.kernel.netloop import NetLoop, NetSetup, NetSignal
+from avsignal.kernel.netpaper import PaperNet
 from avsignal.kernel.sumo import sumo_version
 from avsignal.measures import metrics
 from avsignal.signals.netspec import SignalSpec, read_signals
@@ -120,7 +121,10 @@ def summary(loop: NetLoop, vehicles: pd.DataFrame, controller: str) -> dict:
         "mean_fuel": {k: float(part["fuel"].mean()) if len(part) else math.nan
                       for k, part in (("av", done[done["vtype"].isin(avs)]),
                                       ("other", done[~done["vtype"].isin(avs)]))},
+        "driver_model": loop.setup.driver.model.value,
         "collisions": len(loop.collisions),
+        # the paper's world: vehicle-steps held at a line by a foe's vehicle in the junction
+        "box_yield_steps": loop.box_yields,
         "av_types": list(loop.setup.av_types),
         **(loop.avs.summary() if loop.avs is not None else {}),
         # per signal, blocks whose green differs from the block before (None: the program)
@@ -135,16 +139,15 @@ def setup_of(sc: Scenario, net: Path, routes: Path,
              av_types: tuple[str, ...] = ()) -> NetSetup:
     """A user's net run with a scenario's timing (T_S, T_RL, d_a, T_alert as the yellow
     where the program has none), control-zone length, and its AVs' and planner's settings
-    for the vehicles of ``av_types``. The vehicles drive as their vTypes say (SUMO's
-    world): the paper's commanded drivers are refused."""
-    if sc.driver.paper:
-        raise ConfigError(f"driver.model={sc.driver.model.value!r}: must be sumo on a user's "
-                          "net (its vTypes' own car following drives every vehicle)")
+    for the vehicles of ``av_types``, and its driver: with ``driver.model = "sumo"`` the
+    vehicles drive as their vTypes say, with ``"paper"`` the paper's IDM commands every
+    one (:mod:`avsignal.kernel.netpaper`)."""
     t = sc.timing
     return NetSetup(net=Path(net), routes=Path(routes), step=t.step,
                     block_steps=t.block_steps, delay_blocks=t.delay_blocks,
                     control_zone=sc.geometry.control_zone, yellow=t.amber,
-                    av_types=tuple(av_types), avs=sc.avs, planner=sc.planner)
+                    av_types=tuple(av_types), avs=sc.avs, planner=sc.planner,
+                    driver=sc.driver)
 
 
 # --- the commands ------------------------------------------------------------------------
@@ -163,6 +166,8 @@ def _checked(setup: NetSetup, controller: str, seed: int, duration: float,
         raise ConfigError(f"--duration={duration!r}: must be a whole positive multiple of "
                           f"the block ({block:g} s)")
     specs = read_signals(setup.net, tl_ids)
+    if setup.driver.paper:
+        PaperNet.of(setup.net, setup.driver)  # the net can carry the paper's world
     signals = tuple(NetSignal.of(s, setup.control_zone) for s in specs)
     controllers = make_net_controllers(controller, setup, signals, seed, policy)
     return specs, controllers, net_program(controller, signals)

@@ -18,6 +18,10 @@ The model (Eqs. 1, 3 and 4 of the paper):
   route takes next (on the built-in net link j - 1 serves arm j).
 - Amber (:class:`AmberRule`): a vehicle within ``d_follow`` of the line when its link's
   amber comes on goes on; every other vehicle treats that amber as red.
+- Not in the paper (``driver.box_yield``): a vehicle of a foe link inside the junction is
+  a standing obstacle at the line (:func:`foe_in_box`), and so, on a minor green 'g', is
+  one about to enter on a major green 'G' (:func:`minor_yield`; the built-in net shows
+  no 'g').
 - When both the leader and a red line are sensed, the nearer obstacle governs: the larger
   of the two interaction terms (the paper describes one at a time; in its world they
   coincide only when a leader stands at the line).
@@ -145,6 +149,25 @@ def foe_in_box(link, inside, foes) -> np.ndarray:
     return (link >= 0) & held[np.maximum(link, 0)]
 
 
+def minor_yield(link, to_line, state: str, foes, d_follow: float) -> np.ndarray:
+    """Per vehicle: its link shows a minor green ('g': SUMO's "green, yield") and a
+    vehicle on a foe link showing a major green ('G') is within ``d_follow`` of that
+    link's line, about to enter. Not in the paper, whose greens never conflict: on a
+    user's net a permissive turn and the straight ahead it crosses start together at a
+    green's onset, and with the box rule alone both would enter at once."""
+    link, to_line = np.asarray(link), np.asarray(to_line, dtype=float)
+    code = np.frombuffer(state.encode("ascii"), dtype=np.uint8)
+    on = link >= 0
+    shown = np.where(on, code[np.maximum(link, 0)] if len(code) else 0, 0)
+    minor = shown == ord("g")
+    if not minor.any():
+        return minor
+    busy = np.zeros(len(foes), dtype=bool)
+    busy[link[(shown == ord("G")) & (to_line <= d_follow)]] = True
+    held = np.asarray(foes)[:, busy].any(axis=1)
+    return minor & held[np.maximum(link, 0)]
+
+
 # SUMO's light characters as the paper's driver reads them: 'r' and 'u' (red-yellow, the
 # end of a red) are red, 'y' / 'Y' amber, every other ('G', 'g', 's', 'o', 'O') lets go
 GO, AMBER, RED = 0, 1, 2
@@ -227,10 +250,14 @@ class PaperWorld:
             return None
         stop = self._amber.stop_mask(state, f.ids, f.link, f.to_line)
         yielding = None
-        if self.driver.box_yield and (f.inside >= 0).any():
-            # a foe's vehicle still in the box is a standing obstacle at the line
-            yielding = (foe_in_box(f.link, f.inside, self.foes)
-                        & (f.to_line <= self.driver.d_follow) & ~stop)
+        d = self.driver.d_follow
+        if self.driver.box_yield and ((f.inside >= 0).any() or "g" in state):
+            # a foe's vehicle still in the box is a standing obstacle at the line; so is,
+            # on a minor green, one about to enter on its major green
+            held = foe_in_box(f.link, f.inside, self.foes)
+            if "g" in state:
+                held |= minor_yield(f.link, f.to_line, state, self.foes, d)
+            yielding = held & (f.to_line <= d) & ~stop
             if yielding.any():
                 stop = stop | yielding
             else:
