@@ -68,7 +68,8 @@ class NetPaperDriver:
         self._offset = dict(zip(self.links.lights, self.links.offsets))
         self._constants: dict[str, tuple[float, float, float]] = {}
         self._longest = 0.0  # [m] the longest vehicle seen
-        self._layout: tuple = (None, None)  # the snapshot's ids and its vehicles' constants
+        self._layout: net_traffic.NetLayout | None = None
+        self._min_gap = np.zeros(0)  # [m] per vehicle of the layout
 
     @property
     def box_yields(self) -> int:
@@ -88,33 +89,34 @@ class NetPaperDriver:
 
     def traffic(self) -> net_traffic.NetTraffic:
         """Every vehicle's reading after the last step."""
-        sim, lanes = self.sim, self.lanes
-        snap = sim.snapshot(lanes.lanes)
+        sim = self.sim
+        snap = sim.snapshot(self.lanes.lanes)
         ids = snap.ids
-        if self._layout[0] is not ids:  # a vehicle came, left or changed lanes
+        layout = self._layout
+        if layout is None or not layout.is_of(snap):  # a vehicle came, left or changed lanes
             c = np.array([self._constants[v] for v in ids], dtype=float).reshape(-1, 3)
-            self._layout = (ids, c)
-        c = self._layout[1]
-        r = net_traffic.read(snap, lanes, c[:, 0], self.d_follow, self._longest)
-        gap, v_leader, link = r.gap, r.v_leader, r.link  # new arrays: completed in place
+            layout = self._layout = net_traffic.NetLayout(snap, self.lanes, c[:, 0], c[:, 2])
+            self._min_gap = c[:, 1]
+        r = layout.read(snap, self.d_follow, self._longest)
+        gap, v_leader = r.gap, r.v_leader  # new arrays: completed in place
         row = None
         fronts = r.fronts.tolist()
         for i, (leader, dist) in zip(fronts, sim.leaders([ids[i] for i in fronts],
                                                          self.d_follow)):
             # SUMO's distance is net of the follower's minGap; the nearer leader governs
-            if leader and dist + c[i, 1] < gap[i]:
+            if leader and dist + self._min_gap[i] < gap[i]:
                 if row is None:
                     row = {vid: j for j, vid in enumerate(ids)}
                 j = row.get(leader)
-                gap[i] = dist + c[i, 1]
+                gap[i] = dist + self._min_gap[i]
                 v_leader[i] = snap.speed[j] if j is not None else sim.speed(leader)
         asked = r.ask_link.tolist()
-        for i, nxt in zip(asked, sim.next_links([ids[i] for i in asked])):
-            link[i] = self._offset[nxt[0]] + nxt[1] if nxt else net_traffic.NO_LINK
-        link = np.where(link == net_traffic.SEVERAL, net_traffic.NO_LINK, link)
-        return net_traffic.NetTraffic(ids, snap.speed, gap, v_leader, r.to_line, link,
-                                      lanes.inside[snap.lane],
-                                      np.minimum(lanes.speed[snap.lane], c[:, 2]))
+        if asked:  # the same link array until then: the amber rule reuses its mask
+            layout.resolve(asked, [self._offset[nxt[0]] + nxt[1] if nxt else
+                                   net_traffic.NO_LINK
+                                   for nxt in sim.next_links([ids[i] for i in asked])])
+        return net_traffic.NetTraffic(ids, snap.speed, gap, v_leader, r.to_line, layout.link,
+                                      layout.inside, layout.v_max)
 
     def drive(self, commands: Mapping[str, float]) -> None:
         """Command every vehicle's speed for the next step under the lights as the last

@@ -96,50 +96,84 @@ class NetTraffic:
 class Reading:
     """The per-step rows of a snapshot before SUMO is asked about a few of them."""
 
-    gap: np.ndarray  # [m] to the leader on the same lane (inf: front of its lane)
+    gap: np.ndarray  # [m] to the leader on the same lane, or the back of one just ahead
     v_leader: np.ndarray  # [m/s]
     to_line: np.ndarray  # [m]
-    link: np.ndarray  # the lane's link (SEVERAL: ask SUMO)
     fronts: np.ndarray  # rows whose leader may be on the next lane within d_follow
-    ask_link: np.ndarray  # rows on a lane of several links, within d_follow of its line
+    ask_link: np.ndarray  # rows on a lane of several links, within d_follow of its line,
+    # their link not yet known
 
 
-def read(snapshot, lanes: NetLanes, length: np.ndarray, d_follow: float,
-         longest: float) -> Reading:
-    """What ``snapshot`` (taken on ``lanes.lanes``) gives without SUMO: gaps on each
-    lane and to the back of a vehicle just ahead on the next (``length`` [m]: each
-    vehicle's), distances to the lines, the lanes' links, and which rows SUMO must
-    complete (their leader farther on their route; their link). A leader on the next
-    lane can be within ``d_follow`` only while the lane's end is within ``d_follow`` +
-    ``longest`` (the longest vehicle: the leader's back may still be on this lane)."""
-    k, pos, speed = snapshot.lane, snapshot.pos, snapshot.speed
-    n = len(k)
-    same = np.zeros(n, dtype=bool)
-    same[:-1] = k[:-1] == k[1:]
-    follower = np.flatnonzero(same)
-    gap = np.full(n, math.inf)
-    gap[follower] = pos[follower + 1] - length[follower + 1] - pos[follower]
-    v_leader = np.zeros(n)
-    v_leader[follower] = speed[follower + 1]
-    ahead = lanes.length[k] - pos  # [m] to the lane's end
-    to_line = np.where(lanes.line[k], ahead, math.inf)
-    link = lanes.link[k]
-    fronts = np.flatnonzero(~same & (ahead <= d_follow + longest))
-    if len(fronts):
-        # the front vehicle's leader on its own lane is also the last vehicle on any lane
-        # its lane leads to while that one's back is still on it (a vehicle ahead that
-        # turned off at the line, whose internal lane is not on this one's route, yet
-        # still stands across its line)
+class NetLayout:
+    """What a snapshot's vehicle list fixes (made again only when a vehicle came, left or
+    changed lanes, one step in several): each vehicle's lane data, who follows whom on a
+    lane, and which vehicles may be just ahead of a lane's front one."""
+
+    def __init__(self, snapshot, lanes: NetLanes, length: np.ndarray,
+                 max_speed: np.ndarray) -> None:
+        """``length`` [m] and ``max_speed`` [m/s]: each vehicle's (its vType's)."""
+        self.ids, self.lane, self.length = snapshot.ids, snapshot.lane, length
+        k = snapshot.lane
+        n = len(k)
+        same = np.zeros(n, dtype=bool)
+        same[:-1] = k[:-1] == k[1:]
+        self.follower, self.front = np.flatnonzero(same), np.flatnonzero(~same)
+        self.lane_length = lanes.length[k]
+        self.line = lanes.line[k]
+        link = lanes.link[k]
+        self.several = np.flatnonzero(link == SEVERAL)  # their link: asked near the line
+        self.link = np.where(link == SEVERAL, NO_LINK, link)
+        self._known = np.zeros(n, dtype=bool)  # a vehicle of ``several`` whose link is set
+        self.inside = lanes.inside[k]
+        self.v_max = np.minimum(lanes.speed[k], max_speed)
+        # per front vehicle, the last vehicle (back-most) on each lane its lane leads to
         first = np.full(len(lanes.lanes), -1, dtype=np.int64)
         occupied, rows = np.unique(k, return_index=True)
-        first[occupied] = rows  # each lane's last vehicle (its first row: back-most)
-        succ = lanes.successors[k[fronts]]
-        r = np.where(succ >= 0, first[np.maximum(succ, 0)], -1)
-        back = np.where(r >= 0, pos[r] - length[r], math.inf)  # [m] its back on its lane
-        best = np.argmin(back, axis=1)
-        j = r[np.arange(len(fronts)), best]
-        near = j >= 0
-        gap[fronts[near]] = ahead[fronts[near]] + back[near, best[near]]
-        v_leader[fronts[near]] = speed[j[near]]
-    ask_link = np.flatnonzero((link == SEVERAL) & (to_line <= d_follow))
-    return Reading(gap, v_leader, to_line, link, fronts, ask_link)
+        first[occupied] = rows
+        succ = lanes.successors[k[self.front]]
+        self.next_last = np.where(succ >= 0, first[np.maximum(succ, 0)], -1)
+
+    def is_of(self, snapshot) -> bool:
+        return snapshot.ids is self.ids and snapshot.lane is self.lane
+
+    def resolve(self, rows: list[int], links: list[int]) -> None:
+        """The links SUMO gave for ``rows`` (they hold while the layout does: on the same
+        lane, the same next link). ``link`` becomes a new array: one who reads it may keep
+        what it derived while it is the same object."""
+        link = self.link.copy()
+        link[rows] = links
+        self.link = link
+        self._known[rows] = True
+
+    def read(self, snapshot, d_follow: float, longest: float) -> Reading:
+        """What ``snapshot`` (of this layout's vehicles) gives without SUMO: gaps on each
+        lane and to the back of a vehicle just ahead on the next, distances to the lines,
+        and which rows SUMO must complete (their leader farther on their route; their
+        link). A leader on the next lane can be within ``d_follow`` only while the lane's
+        end is within ``d_follow`` + ``longest`` (the longest vehicle: the leader's back
+        may still be on this lane)."""
+        pos, speed, length = snapshot.pos, snapshot.speed, self.length
+        n, f = len(pos), self.follower
+        gap = np.full(n, math.inf)
+        gap[f] = pos[f + 1] - length[f + 1] - pos[f]
+        v_leader = np.zeros(n)
+        v_leader[f] = speed[f + 1]
+        ahead = self.lane_length - pos  # [m] to the lane's end
+        to_line = np.where(self.line, ahead, math.inf)
+        near = ahead[self.front] <= d_follow + longest
+        fronts = self.front[near]
+        if len(fronts):
+            # the front vehicle's leader on its own lane is also the last vehicle on any
+            # lane its lane leads to while that one's back is still on it (a vehicle ahead
+            # that turned off at the line, whose internal lane is not on this one's route,
+            # yet still stands across its line)
+            r = self.next_last[near]
+            back = np.where(r >= 0, pos[r] - length[r], math.inf)  # [m] its back on its lane
+            best = np.argmin(back, axis=1)
+            j = r[np.arange(len(fronts)), best]
+            has = j >= 0
+            gap[fronts[has]] = ahead[fronts[has]] + back[has, best[has]]
+            v_leader[fronts[has]] = speed[j[has]]
+        several = self.several
+        ask = several[(to_line[several] <= d_follow) & ~self._known[several]]
+        return Reading(gap, v_leader, to_line, fronts, ask)
