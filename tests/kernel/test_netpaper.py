@@ -165,4 +165,10 @@ def test_the_world_is_the_setups_driver(nets):
     with pytest.raises(ConfigError, match="driver=1: must be an AVs, a PlannerConfig and a "
                                           "Driver"):
         dataclasses.replace(setup, driver=1)
-    assert not dataclasses.replace(setup, driver=Driver(model=DriverModel.SUMO)).driver.paper
+    from avsignal.learning.netpolicy import net_identity
+
+    # a training's checkpoint knows its world; SUMO's as SUMO runs it adds nothing, so the
+    # checkpoints of before the driver was part of the setup still resume
+    sumo = dataclasses.replace(setup, driver=Driver(model=DriverModel.SUMO))
+    assert "driver" not in net_identity(sumo)["setup"]
+    assert net_identity(setup)["setup"]["driver"]["model"] == "paper"

@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import asdict
 from typing import Any
 
-from avsignal.config import ConfigError, plain, short
+from avsignal.config import ConfigError, Integration, plain, short
 from avsignal.files import file_sha256
 from avsignal.kernel.netloop import NetSetup
 from avsignal.signals.netspec import SignalSpec
@@ -22,10 +22,15 @@ SETUP_FIELDS = (("delay_blocks", "timing.delay_blocks"), ("step", "timing.step")
 def net_identity(setup: NetSetup) -> dict:
     """The net and routes (by sha256) and the setup a training's checkpoint must share with
     the run resuming it (JSON-ready)."""
+    kept = {k: v for k, v in plain(asdict(setup)).items() if k not in ("net", "routes")}
+    d = setup.driver
+    if not d.paper and d.insertion_checks == "all" and d.integration is Integration.EULER:
+        # SUMO's world as SUMO runs it: the vTypes drive and the driver's fields change
+        # nothing (so the checkpoints of before the driver was part of the setup resume)
+        del kept["driver"]
     return {"net_sha256": file_sha256(setup.net, "net", "a readable SUMO net"),
             "routes_sha256": file_sha256(setup.routes, "routes", "a readable routes file"),
-            "setup": {k: v for k, v in plain(asdict(setup)).items()
-                      if k not in ("net", "routes")}}
+            "setup": kept}
 
 
 def check_trained_for(data: dict, where: str, setup: NetSetup, seed: int | None) -> None:
