@@ -10,7 +10,8 @@ set to speed mode 0 when it departs, so SUMO's car following, safe speed, right 
 and red lights never intervene; SUMO still inserts, routes, changes lanes and detects
 collisions.
 
-``driver`` fields where the built-in geometry's are: ``v_max`` (the paper's desired speed)
+The IDM's parameters are ``driver``'s (the vTypes' car-following parameters are not
+read). Where the built-in geometry's are: ``v_max`` (the paper's desired speed)
 is per vehicle the speed limit of the lane it is on, capped by its vType's maxSpeed (the
 vType's speedFactor is not applied: every paper driver wants the limit); ``length`` is
 each vehicle's vType's length. Every traffic light of the net is seen, the ones the run
@@ -123,6 +124,7 @@ class NetPaperDriver:
         step left them; ``commands``: the planning AVs' speeds (-1: not planned)."""
         sim = self.sim
         state = "".join(sim.tls_state(tl) for tl in self.links.lights)
+        assert len(state) == len(self.links), "a character per link of every light"
         f = self.traffic()
         v = self.world.speeds(f, state, dict(commands))
         if v is not None:
