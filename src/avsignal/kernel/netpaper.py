@@ -28,7 +28,7 @@ import numpy as np
 
 from avsignal.config import ConfigError, Driver
 from avsignal.kernel.sumo import COMMANDED_SPEED_MODE, Sumo
-from avsignal.signals.links import SignalLinks, read_links
+from avsignal.signals.links import SignalLinks, links_of, read_net
 from avsignal.world import net_traffic
 from avsignal.world.paper_driver import PaperWorld
 
@@ -43,8 +43,9 @@ class PaperNet:
     @classmethod
     def of(cls, net: Path, driver: Driver) -> PaperNet:
         """The net read for ``driver`` (a ConfigError if the net cannot carry it)."""
-        links = read_links(net)
-        lanes = net_traffic.NetLanes.from_net(net, links)
+        read = read_net(net)  # once, for both
+        links = links_of(read, None, Path(net).name)
+        lanes = net_traffic.NetLanes.from_net(read, links)
         short = [ln for ln, length, line in zip(lanes.lanes, lanes.length, lanes.line)
                  if line and length < driver.d_follow]
         if short:

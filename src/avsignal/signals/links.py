@@ -46,18 +46,28 @@ def _are_foes(node, a: int, b: int) -> bool:
         return False
 
 
-def read_links(net_path: str | Path, lights: tuple[str, ...] | None = None) -> SignalLinks:
-    """The links of the traffic lights ``lights`` of the net (None: all of them)."""
+def read_net(net_path: str | Path) -> sumolib.net.Net:
+    """The net with its internal lanes and programs, as :func:`links_of` reads it."""
     path = Path(net_path)
     try:
-        net = sumolib.net.readNet(str(path), withInternal=True, withPrograms=True)
+        return sumolib.net.readNet(str(path), withInternal=True, withPrograms=True)
     except Exception as e:  # sumolib raises whatever its XML parser does
         raise ConfigError(f"net={short(str(path))}: sumolib cannot read it ({e})") from e
+
+
+def read_links(net_path: str | Path, lights: tuple[str, ...] | None = None) -> SignalLinks:
+    """The links of the traffic lights ``lights`` of the net (None: all of them)."""
+    return links_of(read_net(net_path), lights, Path(net_path).name)
+
+
+def links_of(net: sumolib.net.Net, lights: tuple[str, ...] | None = None,
+             name: str = "the net") -> SignalLinks:
+    """:func:`read_links` of a net :func:`read_net` read (``name``: for the errors)."""
     by_id = {tls.getID(): tls for tls in net.getTrafficLights()}
     ids = tuple(sorted(by_id if lights is None else lights))
     unknown = [i for i in ids if i not in by_id]
     if unknown:
-        raise ConfigError(f"lights: {short(unknown)} not in {path.name}")
+        raise ConfigError(f"lights: {short(unknown)} not in {name}")
     offsets, conns = [], []
     n = 0
     for k, tl in enumerate(ids):

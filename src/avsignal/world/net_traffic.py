@@ -19,7 +19,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
-from pathlib import Path
 
 import numpy as np
 import sumolib
@@ -45,8 +44,8 @@ class NetLanes:
     successors: np.ndarray = field(repr=False)
 
     @classmethod
-    def from_net(cls, net_path: str | Path, links: SignalLinks) -> NetLanes:
-        net = sumolib.net.readNet(str(net_path), withInternal=True)
+    def from_net(cls, net: sumolib.net.Net, links: SignalLinks) -> NetLanes:
+        """The lanes of ``net`` (read with its internal lanes) and its lights' ``links``."""
         lanes = [lane for edge in net.getEdges(withInternal=True)
                  if edge.getFunction() not in ("walkingarea", "crossing")
                  for lane in edge.getLanes()]
