@@ -32,7 +32,8 @@ def _setup(built, av_types=()):
 def _traced_run(built, work, av_types=()):
     """A max-pressure run of the paper's world, traced step by step: per step the light
     the drivers drove by (all lights' states joined, read right before the step) and the
-    vehicles that entered each link's internal lanes in it; and each planned AV's command
+    vehicles that entered each link's internal lanes in it and those within d_follow of
+    their link's line before it (vehicle, link); and each planned AV's command
     with the speed sent to it in the same step."""
     setup = _setup(built, av_types)
     specs = read_signals(built.net)
@@ -52,6 +53,9 @@ def _traced_run(built, work, av_types=()):
 
         def traced_step():
             light = "".join(sim.tls_state(tl) for tl in links.lights)
+            f = loop.paper.traffic()  # what the drivers read for this step (no SUMO change)
+            near = {(v, int(k)) for v, k, d in zip(f.ids, f.link, f.to_line)
+                    if k >= 0 and d <= setup.driver.d_follow}
             step()
             now: dict[int, set[str]] = {}
             for ln, vids in zip(internal, sim.lane_vehicles(internal)):
@@ -61,7 +65,7 @@ def _traced_run(built, work, av_types=()):
             inside.clear()
             inside.update(now)
             snap = sim.snapshot(loop.paper.lanes.lanes)
-            trace.append((light, entered, len(snap.ids) == sim.running()))
+            trace.append((light, entered, len(snap.ids) == sim.running(), near))
 
         def recorded(vids, speeds):
             vids, speeds = list(vids), list(speeds)
@@ -90,13 +94,18 @@ def _traced_run(built, work, av_types=()):
 @pytest.mark.parametrize("name", sorted(BUILD))
 def test_the_papers_drivers_move_stop_at_red_and_do_not_collide(nets, name, tmp_path):
     loop, trace, _ = _traced_run(nets[name], tmp_path / "run")
-    assert all(complete for _, _, complete in trace)  # every running vehicle was read
-    entries = [(t, v, k) for t, (_, entered, _) in enumerate(trace) for v, k in entered]
+    assert all(complete for _, _, complete, _ in trace)  # every running vehicle was read
+    entries = [(t, v, k) for t, (_, entered, _, _) in enumerate(trace) for v, k in entered]
     assert len(entries) > 50
     # a vehicle never enters a link's junction while the light it drove by is red (the
     # amber rule lets go only on amber: a red after it is seen a step later)
     on_red = [(t, v, k, trace[t][0][k]) for t, v, k in entries if trace[t][0][k] in "ru"]
     assert on_red == []
+    # one that entered on amber was within d_follow of the line when that amber came on
+    for t, v, k in entries:
+        if trace[t][0][k] in "yY":
+            onset = next(u for u in range(t, -1, -1) if trace[u - 1][0][k] not in "yY")
+            assert (v, k) in trace[onset][3], (t, v, k, onset)
     assert loop.collisions == set()
     import sumolib
 
