@@ -32,6 +32,7 @@ from avsignal.controllers.netcontrollers import (
 )
 from avsignal.files import Staging, check_out_dir, file_sha256, out_path
 from avsignal.kernel.netloop import NetLoop, NetSetup, NetSignal
+from avsignal.kernel.netpaper import PaperNet
 from avsignal.kernel.sumo import sumo_version
 from avsignal.measures import metrics
 from avsignal.signals.netspec import SignalSpec, read_net, read_signals
@@ -121,7 +122,10 @@ def net_summary(loop: NetLoop, vehicles: pd.DataFrame, controller: str) -> dict:
         "mean_fuel": {k: float(part["fuel"].mean()) if len(part) else math.nan
                       for k, part in (("av", done[done["vtype"].isin(avs)]),
                                       ("other", done[~done["vtype"].isin(avs)]))},
+        "driver_model": loop.setup.driver.model.value,
         "collisions": len(loop.collisions),
+        # the paper's world: vehicle-steps held at a line by a foe's vehicle in the junction
+        "box_yield_steps": loop.box_yields,
         "av_types": list(loop.setup.av_types),
         **(loop.avs.summary() if loop.avs is not None else {}),
         # per signal, blocks whose green differs from the block before (None: the program)
@@ -136,21 +140,20 @@ def setup_of(sc: Scenario, net: Path, routes: Path,
              av_types: tuple[str, ...] = ()) -> NetSetup:
     """A user's net run with a scenario's timing (T_S, T_RL, d_a, T_alert as the yellow
     where the program has none, the pending decisions at the start), N_max, control-zone
-    length, reward, and its AVs' and planner's settings for the vehicles of ``av_types``.
-    ``timing.initial_pending`` names the built-in net's greens by their pairs, 13 its first
-    and 24 its second: on a user's net they are each signal's first and second green
-    (empty: its greens in program order). The vehicles drive as their vTypes say (SUMO's
-    world): the paper's commanded drivers are refused."""
-    if sc.driver.paper:
-        raise ConfigError(f"driver.model={sc.driver.model.value!r}: must be sumo on a user's "
-                          "net (its vTypes' own car following drives every vehicle)")
+    length, reward, and its AVs' and planner's settings for the vehicles of ``av_types``,
+    and its driver: with ``driver.model = "sumo"`` the vehicles drive as their vTypes
+    say, with ``"paper"`` the paper's IDM commands every one
+    (:mod:`avsignal.kernel.netpaper`). ``timing.initial_pending`` names the built-in
+    net's greens by their pairs, 13 its first and 24 its second: on a user's net they are
+    each signal's first and second green (empty: its greens in program order)."""
     t = sc.timing
     return NetSetup(net=Path(net), routes=Path(routes), step=t.step,
                     block_steps=t.block_steps, delay_blocks=t.delay_blocks,
                     control_zone=sc.geometry.control_zone, yellow=t.amber,
                     n_max=sc.demand.n_max,
                     initial_pending=tuple(action_of(p) for p in t.initial_pending),
-                    reward=sc.reward, av_types=tuple(av_types), avs=sc.avs, planner=sc.planner)
+                    reward=sc.reward, av_types=tuple(av_types), avs=sc.avs, planner=sc.planner,
+                    driver=sc.driver)
 
 
 # --- the commands ------------------------------------------------------------------------
@@ -166,6 +169,8 @@ def _checked(setup: NetSetup, controller: str, seed: int, duration: float,
                           f"{', '.join(NET_CONTROLLERS)} on a user's net")
     setup.run_blocks(duration)
     specs = read_signals(setup.net, tl_ids)
+    if setup.driver.paper:
+        PaperNet.of(setup.net, setup.driver)  # the net can carry the paper's world
     signals = tuple(NetSignal.of(s, setup.control_zone) for s in specs)
     controllers = make_net_controllers(controller, setup, signals, seed, policy)
     return specs, controllers, net_program(controller, signals)
