@@ -26,6 +26,21 @@ def test_simulate_runs_headless_and_writes_the_run_directory(tmp_path):
     assert summary["vtypes"]["av"]["u2_integral"]["count"] == 0
 
 
+def test_controller_program_runs_on_the_builtin_net_and_on_a_users_net(tmp_path, capsys):
+    from nets import t_junction
+
+    assert main(["simulate", "--scenario", "50av", "--controller", "program", "--duration",
+                 "60", "--out", str(tmp_path / "builtin")]) == 0
+    summary = json.loads((tmp_path / "builtin" / "summary.json").read_text())
+    assert summary["controller"] == "program" and summary["planner"] is None
+    t = t_junction(tmp_path / "net")
+    assert main(["simulate", "--net", str(t.net), "--routes", str(t.routes), "--controller",
+                 "program", "--duration", "60", "--out", str(tmp_path / "mine")]) == 0
+    summary = json.loads((tmp_path / "mine" / "summary.json").read_text())
+    assert summary["controller"] == "program" and summary["switches"] == {"C": None}
+    assert "1 signals, waiting " in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("args,message", [
     (["--duration", "100"], "--duration=100.0: must be a whole positive multiple"),
     (["--seed", "-3"], "--seed=-3: must be an integer in [0, 2^32 - 1]"),

@@ -138,8 +138,20 @@ def test_avs_plan_on_a_users_net_and_the_run_repeats(t_net, tmp_path):
     assert (tmp_path / "c" / "vehicles.csv").read_bytes() != (
         tmp_path / "a" / "vehicles.csv").read_bytes()
     # under a program SUMO runs nothing is announced: the AVs drive as SUMO drives them
-    fixed = simulate_net(setup, "fixed", 1001, 150.0, tmp_path / "f")
-    assert "av_plans" not in fixed
+    program = simulate_net(setup, "program", 1001, 150.0, tmp_path / "p")
+    assert "av_plans" not in program
+
+
+def test_fixed_is_announced_to_the_avs_on_a_users_net(t_net, tmp_path):
+    from avsignal.netrun import setup_of, simulate_net
+
+    setup = setup_of(scenario("50av"), t_net.net, t_net.routes, ("av",))
+    fixed = simulate_net(setup, "fixed", 1001, 600.0, tmp_path / "f")
+    # its decisions reach the AV fleet, which plans on them as on any decided plan
+    assert fixed["av_approaches"] > 10 and 0 < fixed["av_planned"] <= fixed["av_approaches"]
+    assert fixed["av_solver_failed"] == 0 and fixed["collisions"] == 0
+    program = simulate_net(setup, "program", 1001, 600.0, tmp_path / "p")
+    assert "av_planned" not in program
 
 
 @pytest.mark.parametrize("change, message", [

@@ -45,19 +45,45 @@ def test_every_signal_decides_its_green_phases_and_the_run_is_written(nets, name
     assert cfg["setup"]["delay_blocks"] == 2 and cfg["controller"] == "maxpressure"
 
 
-def test_a_net_run_is_reproducible_and_its_own_program_is_the_fixed_baseline(nets, tmp_path):
+def test_a_net_run_is_reproducible_and_program_runs_the_nets_own(nets, tmp_path):
     setup = _setup(nets["t"])
-    a = simulate_net(setup, "fixed", 1002, 900.0, tmp_path / "a")
-    b = simulate_net(setup, "fixed", 1002, 900.0, tmp_path / "b")
+    a = simulate_net(setup, "program", 1002, 900.0, tmp_path / "a")
+    b = simulate_net(setup, "program", 1002, 900.0, tmp_path / "b")
     assert {k: v for k, v in a.items() if k != "wall_seconds"} == {
         k: v for k, v in b.items() if k != "wall_seconds"}
     for f in ("blocks.csv", "vehicles.csv"):
         assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()
     assert a["switches"] == {"C": None}  # SUMO ran the net's program: nothing decided
+    assert not (tmp_path / "a" / "program.add.xml").exists()  # nothing loaded beside it
     # the T-junction's program gives its 42 s greens whatever the traffic; delayed
     # max-pressure serves what is there (seed 1001, 1800 s: 42.3 against 125.7 s delay)
     m = simulate_net(setup, "maxpressure", 1002, 900.0, tmp_path / "m")
     assert m["mean_total_delay"] < a["mean_total_delay"]
+
+
+def test_fixed_holds_each_green_for_its_program_duration_rounded_to_blocks(nets, tmp_path):
+    from dataclasses import replace
+
+    from avsignal.netspec import read_signals
+
+    built = nets["four"]
+    specs = {s.tl_id: s for s in read_signals(built.net)}
+    for m in (1, 2):
+        sc = scenario("50av")
+        sc = replace(sc, fixed=replace(sc.fixed, period_blocks=m))
+        s = simulate_net(setup_of(sc, built.net, built.routes), "fixed", 1001, 600.0,
+                         tmp_path / f"m{m}")
+        assert s["collisions"] == 0 and s["vehicles_inserted"] > 50
+        blocks = pd.read_csv(tmp_path / f"m{m}" / "blocks.csv")
+        d = sc.timing.delay_blocks
+        for tl, g in blocks.groupby("signal"):
+            # the greens in program order, green i held m x round(duration / 15 s) blocks
+            cycle = [i for i, green in enumerate(specs[tl].greens)
+                     for _ in range(m * max(1, int(green.duration / 15.0 + 0.5)))]
+            assert len(set(cycle)) == len(specs[tl].greens) > 2 and len(cycle) > len(
+                specs[tl].greens)  # some green of the program lasts more than a block
+            assert list(g["decided"]) == [cycle[(k + d) % len(cycle)] for k in range(40)]
+            assert list(g["applied"])[d:] == list(g["decided"])[:-d]
 
 
 def test_the_cli_runs_a_users_net_and_refuses_what_it_cannot_read(nets, tmp_path, capsys):
@@ -67,7 +93,8 @@ def test_the_cli_runs_a_users_net_and_refuses_what_it_cannot_read(nets, tmp_path
     assert "1 signals, waiting " in capsys.readouterr().out
     for args, message in (
             (["--controller", "cyclic"], "--controller='cyclic': must be one of actuated, "
-                                         "dqn, fixed, maxpressure, ppo, qlearning on a "
+                                         "dqn, fixed, maxpressure, ppo, program, qlearning "
+                                         "on a "
                                          "user's net"),
             (["--controller", "qlearning"], "--policy='None': must name the policy.json of "
                                             "avsignal train --net"),
@@ -86,7 +113,7 @@ def test_the_cli_runs_a_users_net_and_refuses_what_it_cannot_read(nets, tmp_path
 
 def test_the_never_inserted_count_in_the_waiting_and_the_delay(nets, tmp_path):
     # the corridor's flows oversaturate it: vehicles wait for insertion at the run's end
-    s = simulate_net(_setup(nets["corridor"]), "fixed", 1001, 900.0, tmp_path / "run")
+    s = simulate_net(_setup(nets["corridor"]), "program", 1001, 900.0, tmp_path / "run")
     v = pd.read_csv(tmp_path / "run" / "vehicles.csv")
     waiting = s["vehicles_never_inserted"]
     assert waiting > 0 and s["vehicles_scheduled"] == len(v) + waiting
@@ -132,29 +159,30 @@ def test_a_config_toml_names_the_net_in_its_net_table(nets, tmp_path, capsys):
 def test_sumos_actuated_logic_runs_over_the_nets_own_program(nets, tmp_path):
     import xml.etree.ElementTree as ET
 
-    from avsignal.netcontrollers import actuated_program
+    from avsignal.netcontrollers import actuated_program, vtype_taus
     from avsignal.netspec import read_signals
 
     built = nets["four"]
     specs = read_signals(built.net)
-    program = actuated_program(specs)
+    program = actuated_program(specs, vtype_taus(built.routes))
     logics = ET.fromstring(f"<additional>{program.xml}</additional>").findall("tlLogic")
     assert [t.get("id") for t in logics] == [s.tl_id for s in specs]
     for spec, logic in zip(specs, logics):
         assert logic.get("type") == "actuated"
         phases = logic.findall("phase")
-        # the program's phases in its order; its greens extended 5..50 s, its
-        # transitions kept
+        # the program's phases in its order; its greens extended 5..45 s, its
+        # transitions kept; the routes' tau = 1 s: SUMO's own 3 s max-gap
         assert [p.get("state") for p in phases] == [p.state for p in spec.phases]
+        assert logic.find("param").attrib == {"key": "max-gap", "value": "3"}
         greens = {g.index for g in spec.greens}
         for i, (p, own) in enumerate(zip(phases, spec.phases)):
             if i in greens:
-                assert (p.get("minDur"), p.get("maxDur")) == ("5", "50")
+                assert (p.get("minDur"), p.get("maxDur")) == ("5", "45")
             else:
                 assert p.get("minDur") is None and float(p.get("duration")) == own.duration
     setup = _setup(built)
     a = simulate_net(setup, "actuated", 1001, 900.0, tmp_path / "a")
-    f = simulate_net(setup, "fixed", 1001, 900.0, tmp_path / "f")
+    f = simulate_net(setup, "program", 1001, 900.0, tmp_path / "f")
     assert a["switches"] == {tl: None for tl in built.tl_ids} and a["collisions"] == 0
     # SUMO ran its actuated logic, not the net's fixed times: the lights differ
     assert (tmp_path / "a" / "vehicles.csv").read_bytes() != (

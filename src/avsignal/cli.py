@@ -56,8 +56,9 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--cyclic-best", type=Path,
                      help="best.json of search-cyclic: its pattern for --controller cyclic")
     _net_arguments(sim, "every traffic light decided d_a blocks ahead; --controller fixed "
-                   "(the net's programs), actuated, maxpressure, or qlearning | dqn | ppo "
-                   "(--policy of train --net)")
+                   "(its program's greens in turn), maxpressure, actuated, program (the "
+                   "net's own, run by SUMO), or qlearning | dqn | ppo (--policy of train "
+                   "--net)")
 
     tr = sub.add_parser("train", help="train the Q-learning agent or, with --agent, a "
                         "stable-baselines3 one (runs/<scenario>/seed<N>)")

@@ -66,7 +66,7 @@ def stage_inputs(sc: Scenario, seed: int, duration: float, work_dir: Path,
         f'dest="{tls_path.name}"/>\n'
         "</additional>\n")
     own: tuple[Path, ...] = ()
-    if program is not None:
+    if program is not None and program.xml:  # (no xml: the net's own program)
         own = (work_dir / "program.add.xml",)
         atomic_write(own[0], f"<additional>\n{program.xml}</additional>\n")
     tripinfo: Path | None = work_dir / "tripinfo.xml"

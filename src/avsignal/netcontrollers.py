@@ -1,14 +1,16 @@
 """The controllers of a user's net, one per signal.
 
 A controller sees one signal's :class:`~avsignal.netloop.SignalObservation` and returns the
-index of the green phase for block k + d_a (``decide(obs) -> int``). Baselines on any net:
-``fixed``, the net's own programs run by SUMO (its fixed time, or its actuated logic where
-the net has one); ``actuated``, SUMO's actuated logic over the net's own program (what
-netconvert's ``--tls.default-type actuated`` gives, loaded beside the net); and
-``maxpressure``, delayed max-pressure over the program's green phases. ``qlearning`` is
-the paper's agent per signal, trained by ``avsignal train --net``; ``dqn`` and ``ppo``, one
-stable-baselines3 network shared by the signals (``train --net --agent dqn|ppo``,
-:mod:`avsignal.netdeep`).
+index of the green phase for block k + d_a (``decide(obs) -> int``). The baselines mean
+what they mean on the built-in net (one definition each, in :mod:`avsignal.controllers`):
+``fixed``, the program's greens in program order, each held for the blocks its duration
+rounds to (times ``fixed.period_blocks``), decided d_a blocks ahead and announced;
+``maxpressure``, delayed max-pressure over the greens (in minus out, ties kept);
+``actuated``, SUMO's actuated logic over the net's own program; ``program``, the net's own
+programs run by SUMO (its fixed time, or its actuated logic where the net has one),
+nothing announced. ``qlearning`` is the paper's agent per signal, trained by ``avsignal
+train --net``; ``dqn`` and ``ppo``, one stable-baselines3 network shared by the signals
+(``train --net --agent dqn|ppo``, :mod:`avsignal.netdeep`).
 """
 
 from __future__ import annotations
@@ -16,23 +18,23 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
-from xml.sax.saxutils import quoteattr
+from xml.etree.ElementTree import ParseError
+
+import sumolib
 
 from avsignal.config import ConfigError
+from avsignal.controllers.actuated import ACTUATED_ID, actuated_max_gap, actuated_xml
+from avsignal.controllers.fixed import GreenCycle, fixed_pattern
+from avsignal.controllers.maxpressure import Moves, max_pressure
 from avsignal.netloop import NET_PROGRAMS, NetSetup, NetSignal, SignalObservation
-from avsignal.netspec import SignalSpec, is_green_state
+from avsignal.netspec import SignalSpec
 from avsignal.protocol import SumoProgram
 
-# fixed, actuated: programs SUMO runs; qlearning, dqn, ppo: avsignal train --net's policy
-NET_CONTROLLERS = ("actuated", "dqn", "fixed", "maxpressure", "ppo", "qlearning")
+# actuated, program: programs SUMO runs; qlearning, dqn, ppo: avsignal train --net's policy
+NET_CONTROLLERS = ("actuated", "dqn", "fixed", "maxpressure", "ppo", "program", "qlearning")
 NET_POLICY_CONTROLLERS = ("dqn", "ppo", "qlearning")  # the ones that read --policy
-PROGRAM_CONTROLLERS = ("actuated", "fixed")
-
-# netconvert's defaults for an actuated light (--tls.min-dur, --tls.max-dur): the users'
-# vTypes are theirs, so SUMO's own gap rule (max-gap 3 s) is kept too
-ACTUATED_MIN_GREEN = 5.0  # [s]
-ACTUATED_MAX_GREEN = 50.0  # [s]
-ACTUATED_ID = "avsignal-actuated"
+PROGRAM_CONTROLLERS = ("actuated", "program")
+SUMO_TAU = 1.0  # [s] SUMO's default desired headway of a vType that sets none
 
 
 class NetController(Protocol):
@@ -45,8 +47,9 @@ class NetController(Protocol):
 
 @dataclass
 class NetMaxPressure:
-    """Delayed max-pressure over green phases: the green whose green links carry the most
-    vehicles in the control zones minus on their outgoing lanes (ties: the first)."""
+    """Delayed max-pressure over green phases (:func:`~avsignal.controllers.maxpressure.
+    max_pressure`): the green whose green links carry the most vehicles in the control
+    zones minus on their outgoing lanes; ties keep the green last decided."""
 
     signal: NetSignal
     name: str = "maxpressure"
@@ -56,19 +59,26 @@ class NetMaxPressure:
         lane_in = {lane: i for i, lane in enumerate(spec.incoming)}
         lane_out = {lane: i for i, lane in enumerate(self.signal.outgoing)}
         # per green, the (incoming, outgoing) lane indices of its green links
-        self._moves = [[(lane_in[k.from_lane], lane_out[k.to_lane]) for k in spec.links
-                        if g.state[k.index] in "Gg"] for g in spec.greens]
+        self._moves: Moves = tuple(
+            tuple((lane_in[k.from_lane], lane_out[k.to_lane]) for k in spec.links
+                  if g.state[k.index] in "Gg") for g in spec.greens)
 
     def decide(self, obs: SignalObservation) -> int:
-        pressure = [sum(obs.counts[i] - obs.outgoing[o] for i, o in moves)
-                    for moves in self._moves]
-        return max(range(len(pressure)), key=lambda g: (pressure[g], -g))
+        return max_pressure(self._moves, obs.counts, obs.outgoing, obs.last)
+
+
+def net_fixed(signal: NetSignal, setup: NetSetup) -> GreenCycle:
+    """``fixed`` of one signal: its greens in program order, each held for the blocks its
+    program duration rounds to, times ``fixed.period_blocks``."""
+    return GreenCycle(setup.delay_blocks, fixed_pattern(
+        [g.duration for g in signal.spec.greens], setup.step * setup.block_steps,
+        setup.fixed.period_blocks))
 
 
 def make_net_controllers(name: str, setup: NetSetup, signals: tuple[NetSignal, ...],
                          seed: int, policy: Path | None = None
                          ) -> dict[str, NetController] | None:
-    """One controller per signal (None: ``fixed`` or ``actuated``, a program SUMO runs,
+    """One controller per signal (None: ``program`` or ``actuated``, a program SUMO runs,
     :func:`net_program`);
     ``qlearning`` reads each signal's table from ``policy`` (avsignal train --net), ``dqn``
     and ``ppo`` the shared network (train --net --agent dqn|ppo); it must not have
@@ -82,6 +92,8 @@ def make_net_controllers(name: str, setup: NetSetup, signals: tuple[NetSignal, .
         return None
     if name == "maxpressure":
         return {s.spec.tl_id: NetMaxPressure(s) for s in signals}
+    if name == "fixed":
+        return {s.spec.tl_id: net_fixed(s, setup) for s in signals}
     if name == "qlearning":
         from avsignal.netlearning import load_net_policy
 
@@ -118,33 +130,31 @@ def net_policy_kind(policy: Path) -> str:
                       f"{schema!r}")
 
 
-def net_program(name: str, signals: tuple[NetSignal, ...]) -> SumoProgram | None:
+def net_program(name: str, setup: NetSetup,
+                signals: tuple[NetSignal, ...]) -> SumoProgram | None:
     """The program SUMO runs for controller ``name`` (None: the controllers decide)."""
-    if name == "fixed":
+    if name == "program":
         return NET_PROGRAMS
     if name == "actuated":
-        return actuated_program(tuple(s.spec for s in signals))
+        return actuated_program(tuple(s.spec for s in signals), vtype_taus(setup.routes))
     return None
 
 
-def actuated_program(specs: tuple[SignalSpec, ...], min_green: float = ACTUATED_MIN_GREEN,
-                     max_green: float = ACTUATED_MAX_GREEN) -> SumoProgram:
-    """SUMO's actuated logic over each signal's own program: its phases in its order and
-    with its transitions, each green extended by traffic between ``min_green`` and
-    ``max_green`` [s] (SUMO places the detectors of an actuated light itself)."""
-    if not 0 < min_green <= max_green:
-        raise ConfigError(f"actuated min_green={min_green!r}, max_green={max_green!r}: "
-                          "must be 0 < min_green <= max_green [s]")
-    logics = []
-    for spec in specs:
-        phases = []
-        for p in spec.phases:
-            nxt = f' next="{" ".join(map(str, p.next))}"' if p.next else ""
-            timing = (f'duration="{min_green:g}" minDur="{min_green:g}" '
-                      f'maxDur="{max_green:g}"' if is_green_state(p.state)
-                      else f'duration="{p.duration:g}"')
-            phases.append(f'        <phase {timing} state="{p.state}"{nxt}/>\n')
-        logics.append(f'    <tlLogic id={quoteattr(spec.tl_id)} type="actuated" '
-                      f'programID="{ACTUATED_ID}" offset="0">\n{"".join(phases)}'
-                      "    </tlLogic>\n")
-    return SumoProgram(ACTUATED_ID, "".join(logics))
+def vtype_taus(routes: Path) -> tuple[float, ...]:
+    """[s] the desired headway tau of every vType of ``routes`` (SUMO's 1 s where unset)."""
+    try:
+        return tuple(float(v.getAttributeSecure("tau", SUMO_TAU))
+                     for v in sumolib.xml.parse(str(routes), "vType"))
+    except (OSError, ParseError, ValueError) as exc:
+        raise ConfigError(f"routes={str(routes)!r}: must be a readable SUMO routes file "
+                          f"whose vTypes' tau are numbers ({exc})") from None
+
+
+def actuated_program(specs: tuple[SignalSpec, ...],
+                     taus: tuple[float, ...] = ()) -> SumoProgram:
+    """SUMO's actuated logic over each signal's own program (:func:`~avsignal.controllers.
+    actuated.actuated_xml`: its phases in its order and with its transitions, each green
+    extended by traffic), the max-gap from the routes' headways ``taus`` [s]."""
+    gap = actuated_max_gap(taus)
+    return SumoProgram(ACTUATED_ID, "".join(actuated_xml(s.tl_id, s.phases, gap)
+                                             for s in specs))

@@ -8,7 +8,7 @@ each signal's controller sees at a block's start (:class:`SignalObservation`) is
 information state of the paper on its approaches: the vehicles on each incoming lane
 within the control zone of its stop line, and the d_a decisions pending. With
 a ``program`` SUMO runs programs by itself and nothing is decided: the net's own
-(:data:`NET_PROGRAMS`, the fixed-time baseline) or ones loaded beside it (SUMO's actuated
+(:data:`NET_PROGRAMS`, the ``program`` baseline) or ones loaded beside it (SUMO's actuated
 logic). The routes are the user's; the vehicles of the vTypes named in
 ``NetSetup.av_types`` hear their signal's committed plan and plan their approach
 (:class:`NetAVDriver`, :mod:`avsignal.netavs`).
@@ -26,6 +26,7 @@ from avsignal.config import (
     AVMode,
     AVs,
     ConfigError,
+    FixedTime,
     PlannerConfig,
     RewardKind,
     short,
@@ -59,6 +60,7 @@ class NetSetup:
     av_types: tuple[str, ...] = ()
     avs: AVs = AVs()  # how AVs plan (mode planner or idm, the paper's leaders, ideal V2I)
     planner: PlannerConfig = PlannerConfig()  # the P1 / P2 planner's settings
+    fixed: FixedTime = FixedTime()  # --controller fixed: period_blocks scales its greens
 
     def __post_init__(self) -> None:
         def bad(field: str, allowed: str) -> None:
@@ -82,9 +84,11 @@ class NetSetup:
         if not isinstance(self.av_types, tuple) or not all(
                 isinstance(t, str) and t for t in self.av_types):
             bad("av_types", "a tuple of vType ids (non-empty strings)")
-        if not isinstance(self.avs, AVs) or not isinstance(self.planner, PlannerConfig):
-            raise ConfigError(f"avs={short(self.avs)}, planner={short(self.planner)}: must "
-                              "be an AVs and a PlannerConfig")
+        if not isinstance(self.avs, AVs) or not isinstance(self.planner, PlannerConfig) \
+                or not isinstance(self.fixed, FixedTime):
+            raise ConfigError(f"avs={short(self.avs)}, planner={short(self.planner)}, fixed="
+                              f"{short(self.fixed)}: must be an AVs, a PlannerConfig and a "
+                              "FixedTime")
         check_net_avs(self.avs)
 
 

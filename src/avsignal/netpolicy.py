@@ -19,13 +19,19 @@ SETUP_FIELDS = (("delay_blocks", "timing.delay_blocks"), ("step", "timing.step")
                 ("control_zone", "geometry.control_zone"))
 
 
+def trained_setup(setup: NetSetup) -> dict:
+    """The setup a training stores and shares (JSON-ready): all but the files (their
+    sha256 instead) and ``fixed`` (a baseline's settings)."""
+    return {k: v for k, v in plain(asdict(setup)).items()
+            if k not in ("net", "routes", "fixed")}
+
+
 def net_identity(setup: NetSetup) -> dict:
     """The net and routes (by sha256) and the setup a training's checkpoint must share with
     the run resuming it (JSON-ready)."""
     return {"net_sha256": file_sha256(setup.net, "net", "a readable SUMO net"),
             "routes_sha256": file_sha256(setup.routes, "routes", "a readable routes file"),
-            "setup": {k: v for k, v in plain(asdict(setup)).items()
-                      if k not in ("net", "routes")}}
+            "setup": trained_setup(setup)}
 
 
 def check_trained_for(data: dict, where: str, setup: NetSetup, seed: int | None) -> None:

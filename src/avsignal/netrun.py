@@ -134,9 +134,9 @@ def summary(loop: NetLoop, vehicles: pd.DataFrame, controller: str) -> dict:
 def setup_of(sc: Scenario, net: Path, routes: Path,
              av_types: tuple[str, ...] = ()) -> NetSetup:
     """A user's net run with a scenario's timing (T_S, T_RL, d_a, T_alert as the yellow
-    where the program has none), control-zone length, and its AVs' and planner's settings
-    for the vehicles of ``av_types``. The vehicles drive as their vTypes say (SUMO's
-    world): the paper's commanded drivers are refused."""
+    where the program has none), control-zone length, its AVs' and planner's settings
+    for the vehicles of ``av_types``, and its fixed-time settings. The vehicles drive as
+    their vTypes say (SUMO's world): the paper's commanded drivers are refused."""
     if sc.driver.paper:
         raise ConfigError(f"driver.model={sc.driver.model.value!r}: must be sumo on a user's "
                           "net (its vTypes' own car following drives every vehicle)")
@@ -144,7 +144,8 @@ def setup_of(sc: Scenario, net: Path, routes: Path,
     return NetSetup(net=Path(net), routes=Path(routes), step=t.step,
                     block_steps=t.block_steps, delay_blocks=t.delay_blocks,
                     control_zone=sc.geometry.control_zone, yellow=t.amber,
-                    av_types=tuple(av_types), avs=sc.avs, planner=sc.planner)
+                    av_types=tuple(av_types), avs=sc.avs, planner=sc.planner,
+                    fixed=sc.fixed)
 
 
 # --- the commands ------------------------------------------------------------------------
@@ -165,7 +166,7 @@ def _checked(setup: NetSetup, controller: str, seed: int, duration: float,
     specs = read_signals(setup.net, tl_ids)
     signals = tuple(NetSignal.of(s, setup.control_zone) for s in specs)
     controllers = make_net_controllers(controller, setup, signals, seed, policy)
-    return specs, controllers, net_program(controller, signals)
+    return specs, controllers, net_program(controller, setup, signals)
 
 
 def simulate_net(setup: NetSetup, controller: str, seed: int, duration: float, out: Path,

@@ -76,7 +76,9 @@ class NetWorld:
         if not isinstance(training, dict):
             return False
         deep = sc.training.agent is not Agent.QLEARNING
-        return (data.get("setup") == self._setup_dict(sc)
+        from avsignal.netpolicy import trained_setup
+
+        return (data.get("setup") == trained_setup(self.setup(sc))
                 and data.get("reward") == sc.reward.kind.value
                 and (data.get("agent") == sc.training.agent.value if deep
                      else self._same_tabular(data, sc))

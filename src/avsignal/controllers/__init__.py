@@ -2,8 +2,10 @@
 
 ``CONTROLLERS`` maps the CLI names to factories taking the scenario; a new controller
 is one class with a ``name``, ``program = None`` and ``decide`` (:class:`~avsignal.protocol.
-Controller`), plus one entry here. One that has SUMO run a program of its own instead
-(``actuated``) is a :class:`~avsignal.protocol.ProgramController`.
+Controller`), plus one entry here. One that has SUMO run a program instead (``actuated``,
+``program``: the net's own) is a :class:`~avsignal.protocol.ProgramController`. ``fixed``,
+``maxpressure`` and ``actuated`` are defined once for every net (their modules' pure
+functions, which :mod:`avsignal.netcontrollers` uses on a user's net).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from avsignal.controllers.cyclic import CyclicController
 from avsignal.controllers.deep import DeepController
 from avsignal.controllers.fixed import FixedTimeController
 from avsignal.controllers.maxpressure import MaxPressureController
+from avsignal.controllers.program import NetProgramController
 from avsignal.controllers.qlearning import QLearningController, load_policy
 from avsignal.protocol import AnyController, Controller, ProgramController
 
@@ -36,6 +39,7 @@ CONTROLLERS: dict[str, Callable[..., AnyController]] = {
     "fixed": lambda scenario, policy=None: FixedTimeController.from_scenario(scenario),
     "cyclic": lambda scenario, policy=None: CyclicController.from_scenario(scenario),
     "actuated": lambda scenario, policy=None: ActuatedController.from_scenario(scenario),
+    "program": lambda scenario, policy=None: NetProgramController.from_scenario(scenario),
     "maxpressure": lambda scenario, policy=None: MaxPressureController.from_scenario(scenario),
     "qlearning": _qlearning,
     # stable-baselines3 networks (`avsignal train --agent dqn|ppo`), from their policy.json

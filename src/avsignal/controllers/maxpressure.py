@@ -1,20 +1,44 @@
-"""Max-pressure (here: max-queue) control with the same action delay as the agent."""
+"""Max-pressure control on any net, with the same action delay as the agent.
+
+Varaiya's max-pressure (what RESCO runs): the pressure of a green is the sum over its
+green links of the vehicles in the control zone of the link's incoming lane minus those
+on its outgoing lane; the green of greatest pressure is decided at block k for k + d_a.
+Ties keep the green last decided (no needless transition); before any, the first green.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import ClassVar
 
 from avsignal.config import Pair, Scenario
-from avsignal.protocol import Observation
+from avsignal.protocol import ACTIONS, Observation, action_of
+
+Moves = tuple[tuple[tuple[int, int], ...], ...]  # per green: (incoming, outgoing) lane indices
+
+
+def max_pressure(moves: Moves, incoming: Sequence[int], outgoing: Sequence[int],
+                 last: int | None) -> int:
+    """The green of greatest pressure: ``moves[g]`` the (incoming, outgoing) lane indices
+    of green g's links, ``incoming`` the CZ count per incoming lane, ``outgoing`` the count
+    per outgoing lane [veh]. Among tied greens ``last`` (the green last decided) if it is
+    one, else the first of them."""
+    pressure = [sum(incoming[i] - outgoing[o] for i, o in links) for links in moves]
+    best = max(pressure)
+    if last is not None and pressure[last] == best:
+        return last
+    return pressure.index(best)
+
+
+# the built-in net: link j - 1 leads in{j} to out{j}, each arm's exit zone
+BUILTIN_MOVES: Moves = tuple(tuple((j - 1, j - 1) for j in pair.lanes) for pair in ACTIONS)
 
 
 @dataclass(frozen=True)
 class MaxPressureController:
-    """Decides, at block k for block k + d_a, the pair with the larger CZ vehicle count
-    sum. The exit zones never block in this net, so the downstream term of max-pressure
-    is zero and the pressure of a pair is its upstream count. Ties keep the pair last
-    decided (no needless amber); the first tie goes to (1,3)."""
+    """:func:`max_pressure` over the two pairs: a pair's CZ counts minus its arms' exit-zone
+    counts (which rarely hold a vehicle in this net); ties keep the pair last decided."""
 
     name: str = "maxpressure"
     program: ClassVar[None] = None  # decides every block
@@ -24,9 +48,7 @@ class MaxPressureController:
         return cls()
 
     def decide(self, observation: Observation) -> Pair:
-        q = observation.queues
-        p13, p24 = (sum(q[j - 1] for j in pair.lanes) for pair in (Pair.P13, Pair.P24))
-        if p13 != p24:
-            return Pair.P13 if p13 > p24 else Pair.P24
-        last = observation.pending[-1] if observation.pending else observation.previous
-        return last if last is not None else Pair.P13
+        o = observation
+        last = o.pending[-1] if o.pending else o.previous
+        return ACTIONS[max_pressure(BUILTIN_MOVES, o.queues, o.outgoing,
+                                    None if last is None else action_of(last))]
