@@ -188,3 +188,20 @@ def test_sumos_actuated_logic_runs_over_the_nets_own_program(nets, tmp_path):
     assert (tmp_path / "a" / "vehicles.csv").read_bytes() != (
         tmp_path / "f" / "vehicles.csv").read_bytes()
     assert a["vehicles_inserted"] > 50 and a["mean_total_delay"] != f["mean_total_delay"]
+
+
+def test_actuated_reads_the_routes_headways_and_refuses_unreadable_routes(tmp_path):
+    from avsignal.config import ConfigError
+    from avsignal.netcontrollers import vtype_taus
+
+    ok = tmp_path / "ok.rou.xml"
+    ok.write_text('<routes><vTypeDistribution id="d"><vType id="a" tau="2.5"/>'
+                  '</vTypeDistribution><vType id="b"/></routes>')
+    assert vtype_taus(ok) == (2.5, 1.0)  # SUMO's 1 s where a vType sets none
+    for text, why in (("not xml", "syntax error"), ('<routes><vType id="a" tau="x"/></routes>',
+                                                    "could not convert")):
+        bad = tmp_path / "bad.rou.xml"
+        bad.write_text(text)
+        with pytest.raises(ConfigError, match=f"routes='{bad}': must be a readable SUMO "
+                           f"routes file .*{why}"):
+            vtype_taus(bad)
