@@ -103,7 +103,7 @@ def test_actuated_runs_sumos_program_and_announces_nothing(tmp_path):
     config = json.loads((tmp_path / "act" / "config.json").read_text())
     assert any("program.add.xml" in a for a in config["sumo_command"])
     logic = ET.parse(tmp_path / "act" / "program.add.xml").getroot().find("tlLogic")
-    # the drivers' tau = 5 s + 1 s: SUMO's 3 s default would end a green inside a platoon
+    # the drivers' tau = 5 s + 1 s: SUMO's 3 s would end a green inside a platoon
     assert logic.find("param").attrib == {"key": "max-gap", "value": "6"}
     assert [(p.get("state"), p.get("minDur"), p.get("maxDur"), p.get("duration"))
             for p in logic.findall("phase")] == [
@@ -111,9 +111,9 @@ def test_actuated_runs_sumos_program_and_announces_nothing(tmp_path):
         ("rGrG", "5", "45", "5"), ("ryry", None, None, "3")]
 
 
-def test_actuated_max_gap_is_the_largest_headway_plus_one_second():
-    assert actuated_max_gap(()) == 2.0  # SUMO's default vType: tau = 1 s
-    assert actuated_max_gap((1.0, 1.5)) == 2.5
+def test_actuated_max_gap_is_sumos_unless_the_headway_is_longer():
+    assert actuated_max_gap(()) == 3.0  # SUMO's default vType: tau = 1 s
+    assert actuated_max_gap((1.0, 1.5)) == 3.0
     assert actuated_max_gap((1.0, 5.0)) == 6.0
 
 

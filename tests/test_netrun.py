@@ -171,9 +171,9 @@ def test_sumos_actuated_logic_runs_over_the_nets_own_program(nets, tmp_path):
         assert logic.get("type") == "actuated"
         phases = logic.findall("phase")
         # the program's phases in its order; its greens extended 5..45 s, its
-        # transitions kept; the routes' tau = 1 s: a max-gap of 2 s
+        # transitions kept; the routes' tau = 1 s: SUMO's own 3 s max-gap
         assert [p.get("state") for p in phases] == [p.state for p in spec.phases]
-        assert logic.find("param").attrib == {"key": "max-gap", "value": "2"}
+        assert logic.find("param").attrib == {"key": "max-gap", "value": "3"}
         greens = {g.index for g in spec.greens}
         for i, (p, own) in enumerate(zip(phases, spec.phases)):
             if i in greens:

@@ -8,7 +8,7 @@ conflicts and amber still apply.
 One definition on every net (:func:`actuated_xml`): the signal's phases in program order
 with its transitions, each green between ``ACTUATED_MIN_GREEN`` and ``ACTUATED_MAX_GREEN``
 and ending once no vehicle has passed its detector for the max-gap of
-:func:`actuated_max_gap` (tau + 1 s).
+:func:`actuated_max_gap`.
 """
 
 from __future__ import annotations
@@ -26,18 +26,15 @@ ACTUATED_MIN_GREEN = 5.0  # [s] SUMO's usual minimum (netconvert's --tls.min-dur
 # [s] (netconvert's --tls.max-dur is 50) 45 keeps the built-in cycle near the fixed
 # program's longest, and the paper's actuated numbers as they were
 ACTUATED_MAX_GREEN = 45.0
-SUMO_TAU = 1.0  # [s] SUMO's default desired headway, of a vType that sets none
+SUMO_MAX_GAP = 3.0  # [s] SUMO's documented default max-gap of an actuated light
 ACTUATED_ID = "avsignal-actuated"  # the programID (beside the net's own programs)
 
 
 def actuated_max_gap(taus: Iterable[float]) -> float:
-    """[s] the gap that ends a green: tau + 1 s, tau the largest desired headway of the
-    run's vTypes. SUMO's car following keeps a platoon about tau + minGap / v apart, so the
-    green holds while a platoon moves faster than minGap per second and ends once it
-    breaks up; SUMO's fixed 3 s default would end a green inside a platoon of tau = 5 s
-    IDMs (and measured on the built-in net at tau = 1.5 s, seeds 1001-1003, 50av: 0.4-1.1
-    s more mean waiting than 2.5 s)."""
-    return max(taus, default=SUMO_TAU) + 1.0
+    """[s] the gap that ends a green: SUMO's 3 s default, or tau + 1 s where the drivers'
+    desired headway tau (the largest of the run's vTypes) would gap out a platoon that
+    still discharges (a tau = 5 s IDM follows 5 s apart)."""
+    return max(SUMO_MAX_GAP, max(taus, default=1.0) + 1.0)
 
 
 def actuated_xml(tl_id: str, phases: Sequence[ProgramPhase], max_gap: float,
