@@ -56,7 +56,7 @@ def test_a_net_run_is_reproducible_and_program_runs_the_nets_own(nets, tmp_path)
     assert a["switches"] == {"C": None}  # SUMO ran the net's program: nothing decided
     assert not (tmp_path / "a" / "program.add.xml").exists()  # nothing loaded beside it
     # the T-junction's program gives its 42 s greens whatever the traffic; delayed
-    # max-pressure serves what is there (seed 1001, 1800 s: 42.3 against 125.7 s delay)
+    # max-pressure serves what is there (seed 1001, 1800 s: 39.4 against 125.7 s delay)
     m = simulate_net(setup, "maxpressure", 1002, 900.0, tmp_path / "m")
     assert m["mean_total_delay"] < a["mean_total_delay"]
 

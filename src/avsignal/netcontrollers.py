@@ -23,7 +23,12 @@ from xml.etree.ElementTree import ParseError
 import sumolib
 
 from avsignal.config import ConfigError
-from avsignal.controllers.actuated import ACTUATED_ID, actuated_max_gap, actuated_xml
+from avsignal.controllers.actuated import (
+    ACTUATED_ID,
+    SUMO_TAU,
+    actuated_max_gap,
+    actuated_xml,
+)
 from avsignal.controllers.fixed import GreenCycle, fixed_pattern
 from avsignal.controllers.maxpressure import Moves, max_pressure
 from avsignal.netloop import NET_PROGRAMS, NetSetup, NetSignal, SignalObservation
@@ -34,7 +39,6 @@ from avsignal.protocol import SumoProgram
 NET_CONTROLLERS = ("actuated", "dqn", "fixed", "maxpressure", "ppo", "program", "qlearning")
 NET_POLICY_CONTROLLERS = ("dqn", "ppo", "qlearning")  # the ones that read --policy
 PROGRAM_CONTROLLERS = ("actuated", "program")
-SUMO_TAU = 1.0  # [s] SUMO's default desired headway of a vType that sets none
 
 
 class NetController(Protocol):
