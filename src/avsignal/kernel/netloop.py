@@ -8,7 +8,7 @@ each signal's controller sees at a block's start (:class:`SignalObservation`) is
 information state of the paper on its approaches: the vehicles on each incoming lane
 within the control zone of its stop line, and the d_a decisions pending. With
 a ``program`` SUMO runs programs by itself and nothing is decided: the net's own
-(:data:`NET_PROGRAMS`, the fixed-time baseline) or ones loaded beside it (SUMO's actuated
+(:data:`NET_PROGRAMS`, the ``program`` baseline) or ones loaded beside it (SUMO's actuated
 logic). The routes are the user's; the vehicles of the vTypes named in
 ``NetSetup.av_types`` hear their signal's committed plan and plan their approach
 (:class:`NetAVDriver`, :mod:`avsignal.avs.netavs`).
@@ -31,6 +31,7 @@ from avsignal.config import (
     AVs,
     ConfigError,
     Driver,
+    FixedTime,
     Integration,
     PlannerConfig,
     Reward,
@@ -88,6 +89,7 @@ class NetSetup:
     # the drivers' world: SUMO's (the vTypes' own car following) or, driver.model = paper,
     # the paper's IDM commanding every vehicle (:mod:`avsignal.kernel.netpaper`)
     driver: Driver = Driver()
+    fixed: FixedTime = FixedTime()  # --controller fixed: period_blocks scales its greens
 
     def __post_init__(self) -> None:
         def bad(field: str, allowed: str) -> None:
@@ -109,10 +111,10 @@ class NetSetup:
                 isinstance(t, str) and t for t in self.av_types):
             bad("av_types", "a tuple of vType ids (non-empty strings)")
         if not isinstance(self.avs, AVs) or not isinstance(self.planner, PlannerConfig) \
-                or not isinstance(self.driver, Driver):
+                or not isinstance(self.driver, Driver) or not isinstance(self.fixed, FixedTime):
             raise ConfigError(f"avs={short(self.avs)}, planner={short(self.planner)}, "
-                              f"driver={short(self.driver)}: must be an AVs, a PlannerConfig "
-                              "and a Driver")
+                              f"driver={short(self.driver)}, fixed={short(self.fixed)}: must be "
+                              "an AVs, a PlannerConfig, a Driver and a FixedTime")
         check_net_avs(self.avs, self.step, self.block_steps)
         pending = self.initial_pending
         if not isinstance(pending, tuple) or len(pending) not in (0, self.delay_blocks) or \

@@ -19,10 +19,17 @@ SETUP_FIELDS = (("delay_blocks", "timing.delay_blocks"), ("step", "timing.step")
                 ("control_zone", "geometry.control_zone"))
 
 
+def trained_setup(setup: NetSetup) -> dict:
+    """The setup a training stores and shares (JSON-ready): all but the files (their
+    sha256 instead) and ``fixed`` (a baseline's settings)."""
+    return {k: v for k, v in plain(asdict(setup)).items()
+            if k not in ("net", "routes", "fixed")}
+
+
 def net_identity(setup: NetSetup) -> dict:
     """The net and routes (by sha256) and the setup a training's checkpoint must share with
     the run resuming it (JSON-ready)."""
-    kept = {k: v for k, v in plain(asdict(setup)).items() if k not in ("net", "routes")}
+    kept = trained_setup(setup)
     d = setup.driver
     if not d.paper and d.insertion_checks == "all" and d.integration is Integration.EULER:
         # SUMO's world as SUMO runs it: the vTypes drive and the driver's fields change

@@ -140,9 +140,9 @@ def setup_of(sc: Scenario, net: Path, routes: Path,
              av_types: tuple[str, ...] = ()) -> NetSetup:
     """A user's net run with a scenario's timing (T_S, T_RL, d_a, T_alert as the yellow
     where the program has none, the pending decisions at the start), N_max, control-zone
-    length, reward, and its AVs' and planner's settings for the vehicles of ``av_types``,
-    and its driver: with ``driver.model = "sumo"`` the vehicles drive as their vTypes
-    say, with ``"paper"`` the paper's IDM commands every one
+    length, reward, its AVs' and planner's settings for the vehicles of ``av_types``,
+    its fixed-time settings and its driver: with ``driver.model = "sumo"`` the vehicles
+    drive as their vTypes say, with ``"paper"`` the paper's IDM commands every one
     (:mod:`avsignal.kernel.netpaper`). ``timing.initial_pending`` names the built-in
     net's greens by their pairs, 13 its first and 24 its second: on a user's net they are
     each signal's first and second green (empty: its greens in program order)."""
@@ -153,7 +153,7 @@ def setup_of(sc: Scenario, net: Path, routes: Path,
                     n_max=sc.demand.n_max,
                     initial_pending=tuple(action_of(p) for p in t.initial_pending),
                     reward=sc.reward, av_types=tuple(av_types), avs=sc.avs, planner=sc.planner,
-                    driver=sc.driver)
+                    driver=sc.driver, fixed=sc.fixed)
 
 
 # --- the commands ------------------------------------------------------------------------
@@ -173,7 +173,7 @@ def _checked(setup: NetSetup, controller: str, seed: int, duration: float,
         PaperNet.of(setup.net, setup.driver)  # the net can carry the paper's world
     signals = tuple(NetSignal.of(s, setup.control_zone) for s in specs)
     controllers = make_net_controllers(controller, setup, signals, seed, policy)
-    return specs, controllers, net_program(controller, signals)
+    return specs, controllers, net_program(controller, setup, signals)
 
 
 def simulate_net(setup: NetSetup, controller: str, seed: int, duration: float, out: Path,
