@@ -30,8 +30,8 @@ def _setup(built, av_types=()):
 
 
 def _traced_run(built, work, av_types=()):
-    """A max-pressure run of the paper's world, traced step by step: per step the light
-    the drivers drove by (all lights' states joined, read right before the step) and the
+    """A fixed-time run (the greens in turn, announced) of the paper's world, traced step
+    by step: per step the light the drivers drove by (all lights' states joined, read right before the step) and the
     vehicles that entered each link's internal lanes in it and those within d_follow of
     their link's line before it (vehicle, link); and each planned AV's command
     with the speed sent to it in the same step."""
@@ -39,7 +39,7 @@ def _traced_run(built, work, av_types=()):
     specs = read_signals(built.net)
     loop = NetLoop(setup, specs, 1001, DURATION, work)
     controllers = make_net_controllers(
-        "maxpressure", setup, tuple(NetSignal.of(s, setup.control_zone) for s in specs), 1001,
+        "fixed", setup, tuple(NetSignal.of(s, setup.control_zone) for s in specs), 1001,
         None)
     trace, pairs, planned = [], [], {}
     real_reset = loop.reset
@@ -171,8 +171,8 @@ def test_the_cli_turns_the_papers_world_on_by_scenario_or_toml(nets, tmp_path, c
 def test_the_world_is_the_setups_driver(nets):
     setup = _setup(nets["t"])
     assert setup.driver.paper
-    with pytest.raises(ConfigError, match="driver=1: must be an AVs, a PlannerConfig and a "
-                                          "Driver"):
+    with pytest.raises(ConfigError, match="driver=1, fixed=.*: must be an AVs, a "
+                                          "PlannerConfig, a Driver and a FixedTime"):
         dataclasses.replace(setup, driver=1)
     from avsignal.learning.netpolicy import net_identity
 
