@@ -31,10 +31,10 @@ def _setup(built, av_types=()):
 
 def _traced_run(built, work, av_types=()):
     """A fixed-time run (the greens in turn, announced) of the paper's world, traced step
-    by step: per step the light the drivers drove by (all lights' states joined, read right before the step) and the
-    vehicles that entered each link's internal lanes in it and those within d_follow of
-    their link's line before it (vehicle, link); and each planned AV's command
-    with the speed sent to it in the same step."""
+    by step: per step the light the drivers drove by (all lights' states joined, read
+    right before the step), the vehicles that entered each link's internal lanes in it
+    and those within d_follow of their link's line before it (vehicle, link); and each
+    planned AV's command with the speed sent to it in the same step."""
     setup = _setup(built, av_types)
     specs = read_signals(built.net)
     loop = NetLoop(setup, specs, 1001, DURATION, work)
