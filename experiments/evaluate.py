@@ -30,12 +30,13 @@ from avsignal.config import ConfigError, load_toml, scenario
 from avsignal.controllers import POLICY_CONTROLLERS, load_any_policy
 from avsignal.cyclic_search import load_best
 from avsignal.files import atomic_write
+from avsignal.measures import current
 from avsignal.metrics import ci95_text
 from avsignal.runs import run_is_complete, simulate
 
-METRICS = {
-    "waiting [s]": lambda s: s["mean_waiting_time"]["all"],
-    "total delay [s]": lambda s: s["mean_total_delay"],
+METRICS = {  # Eq. 2's waiting and its delay from the scheduled arrival (summary.json)
+    "waiting [s]": lambda s: s["eq2_waiting_s"]["all"],
+    "total delay [s]": lambda s: s["eq2_delay_s"],
     "queue [veh]": lambda s: s["mean_queue"]["all"],
     "throughput [veh/h]": lambda s: s["throughput_per_hour"],
     "blocked arrivals": lambda s: s["blocked_arrivals"],
@@ -100,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
                 if not run_is_complete(out, run_sc, c, seed, args.duration, policy):
                     simulate(run_sc, c, seed, args.duration, out, overwrite=True,
                              policy=policy)
-                s = json.loads((out / "summary.json").read_text())
+                s = current(json.loads((out / "summary.json").read_text()))
                 rows.append({"controller": c, "seed": seed,
                              **{k: f(s) for k, f in METRICS.items()}})
     except ConfigError as exc:

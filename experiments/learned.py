@@ -34,6 +34,7 @@ from avsignal.config import ConfigError, Scenario, scenario, scenario_from_dict
 from avsignal.cyclic_search import EVALUATION_SEEDS, label, load_best, search
 from avsignal.executor import Task, outcome_line, run_tasks, summary_line
 from avsignal.files import atomic_write
+from avsignal.measures import current
 from avsignal.metrics import ci95_text
 from avsignal.runs import run_is_complete, simulate
 
@@ -48,9 +49,9 @@ TRAIN_SEED = 1
 BASELINES = ("cyclic", "maxpressure", "fixed", "actuated")
 # what the learned agent is trained with (beside --agent and --blocks)
 AGENT = {"reward": {"kind": "count"}, "deep": {"observation": "extended"}}
-METRICS = {
-    "waiting [s]": lambda s: s["mean_waiting_time"]["all"],
-    "total delay [s]": lambda s: s["mean_total_delay"],
+METRICS = {  # Eq. 2's waiting and its delay from the scheduled arrival (summary.json)
+    "waiting [s]": lambda s: s["eq2_waiting_s"]["all"],
+    "total delay [s]": lambda s: s["eq2_delay_s"],
     "throughput [veh/h]": lambda s: s["throughput_per_hour"],
 }
 PAIRED = ("waiting [s]", "total delay [s]")
@@ -146,7 +147,7 @@ def eval_task(plan: Plan, name: str, d_a: int, controller: str, seed: int) -> di
     out = plan.eval_dir(name, d_a, controller, seed)
     if not run_is_complete(out, sc, controller, seed, plan.duration, policy):
         simulate(sc, controller, seed, plan.duration, out, overwrite=True, policy=policy)
-    s = json.loads((out / "summary.json").read_text())
+    s = current(json.loads((out / "summary.json").read_text()))
     return {k: f(s) for k, f in METRICS.items()}
 
 

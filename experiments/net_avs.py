@@ -28,8 +28,9 @@ from avsignal.files import atomic_write
 from avsignal.metrics import ci95_text
 from avsignal.netrun import setup_of, simulate_net
 
-METRICS = {"mean_waiting_time": "waiting [s]", "mean_total_delay": "total delay [s]",
-           "mean_time_loss": "time loss [s]"}
+# the measures of every net (avsignal.measures)
+METRICS = {"waiting_all_s": "waiting [s]", "total_delay_s": "total delay [s]",
+           "time_loss_s": "time loss [s]"}
 
 
 def run_pairs(net: Path, routes: Path, av_types: tuple[str, ...], controller: str,

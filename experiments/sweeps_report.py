@@ -3,7 +3,9 @@
     python experiments/sweeps_report.py [--root results/sweeps]
 
 For every folder under ``--root`` holding sweep.json and results.csv (``avsignal sweep``):
-a PNG of the all-vehicle waiting time, the total delay and the AVs' and HDVs' fuel against
+a PNG of the waiting and the total delay over all vehicles (the measures of every net,
+``avsignal.measures``; a built-in table written before them: Eq. 2's waiting and delay) and
+the AVs' and HDVs' fuel against
 the sweep's x (its ``x`` grid key), one line per controller and value of the other grid
 keys, each with its 95 % Student-t confidence band over the evaluation seeds; and a
 section of REPORT.md with the answer (per line, what going from the first x to the last
@@ -26,12 +28,26 @@ import pandas as pd
 from avsignal.files import atomic_write
 from avsignal.metrics import ci95
 
-PANELS = {  # tidy-table column -> axis label
-    "waiting_s": "mean waiting, all vehicles [s]",
-    "delay_s": "mean total delay [s]",
-    "av_fuel_g": "AV fuel [g per vehicle]",
-    "hdv_fuel_g": "HDV fuel [g per vehicle]",
-}
+FUEL = {"av_fuel_g": "AV fuel [g per vehicle]", "hdv_fuel_g": "HDV fuel [g per vehicle]"}
+PANELS = {  # tidy-table column -> axis label: the waiting first, the delay second
+    "waiting_all_s": "mean waiting from the scheduled departure, all vehicles [s]",
+    "total_delay_s": "mean total delay (departDelay + timeLoss), all vehicles [s]", **FUEL}
+# a built-in table written before the measures of every net: Eq. 2's only
+EQ2_PANELS = {"eq2_waiting_s": "mean Eq. 2 waiting, inserted vehicles [s]",
+              "eq2_delay_s": "mean Eq. 2 delay from the scheduled arrival [s]", **FUEL}
+# the columns of a table written before today's names: a user's net's were the measures
+# of every net, the built-in's Eq. 2's
+LEGACY = {True: {"waiting_s": "waiting_all_s", "delay_s": "total_delay_s"},
+          False: {"waiting_s": "eq2_waiting_s", "delay_s": "eq2_delay_s"}}
+
+
+def read_table(folder: Path, spec: dict) -> tuple[pd.DataFrame, dict[str, str]]:
+    """A sweep's results.csv (an older one's columns renamed to today's names) and its
+    panels: the measures of every net, or Eq. 2's where the table has only those."""
+    frame = pd.read_csv(folder / "results.csv")
+    frame = frame.rename(columns={old: new for old, new in LEGACY["net" in spec].items()
+                                  if new not in frame.columns})
+    return frame, (PANELS if "waiting_all_s" in frame.columns else EQ2_PANELS)
 
 
 def _fmt(m: float, h: float, digits: int = 1) -> str:
@@ -49,14 +65,15 @@ def lines_of(frame: pd.DataFrame, others: list[str]):
                                             for k, v in zip(others, values[1:])]), part
 
 
-def series(frame: pd.DataFrame, x: str, others: list[str]) -> dict[str, pd.DataFrame]:
+def series(frame: pd.DataFrame, x: str, others: list[str], panels: dict[str, str] = PANELS
+           ) -> dict[str, pd.DataFrame]:
     """{line label: per-x mean and CI half-width of every panel column}."""
     out = {}
     for label, part in lines_of(frame, others):
         rows = []
         for xv, g in part.groupby(x, sort=True):
             row = {x: xv, "n": len(g)}
-            for col in PANELS:
+            for col in panels:
                 row[col], row[col + "_ci"] = ci95(g[col])
             rows.append(row)
         out[label] = pd.DataFrame(rows)
@@ -78,13 +95,15 @@ def paired_change(part: pd.DataFrame, x: str, col: str, order: list | None = Non
     return xs[0], xs[-1], m, h, len(d)
 
 
-def answer(frame: pd.DataFrame, x: str, others: list[str], order: list | None = None
-           ) -> list[str]:
+def answer(frame: pd.DataFrame, x: str, others: list[str], order: list | None = None,
+           panels: dict[str, str] = PANELS) -> list[str]:
     """The sweep's answer: per line, what going from the first x to the last changes, as
     paired differences with their 95 % CI; first a sentence on the largest and smallest."""
+    waiting, delay = list(panels)[:2]
+    eq2 = waiting.startswith("eq2")
     found = []
     for label, part in lines_of(frame, others):
-        x0, x1, m, h, n = paired_change(part, x, "waiting_s", order)
+        x0, x1, m, h, n = paired_change(part, x, waiting, order)
         if n:
             found.append((label, x0, x1, m, h, n, part))
     if not found:
@@ -94,14 +113,15 @@ def answer(frame: pd.DataFrame, x: str, others: list[str], order: list | None = 
     # a change beyond its 95 % CI (none where one seed gives no interval)
     up = sum(f[3] - f[4] > 0 for f in found if math.isfinite(f[4]))
     down = sum(f[3] + f[4] < 0 for f in found if math.isfinite(f[4]))
-    out = [f"**Answer.** From {x} = {hi[1]} to {hi[2]}, the all-vehicle waiting time rises "
+    what = "Eq. 2 waiting time" if eq2 else "all-vehicle waiting time"
+    out = [f"**Answer.** From {x} = {hi[1]} to {hi[2]}, the {what} rises "
            f"on {up} and falls on {down} of {len(found)} lines beyond its 95 % CI (paired "
            f"by seed); the most: {hi[0]}, {_fmt(hi[3], hi[4])} s; the least: {lo[0]}, "
            f"{_fmt(lo[3], lo[4])} s.", ""]
     for label, x0, x1, m, h, n, part in found:
         rest = []
-        for col, what, unit in (("delay_s", "total delay", "s"), ("av_fuel_g", "AV fuel",
-                                                                  "g"),
+        for col, what, unit in ((delay, "Eq. 2 delay" if eq2 else "total delay", "s"),
+                                ("av_fuel_g", "AV fuel", "g"),
                                 ("hdv_fuel_g", "HDV fuel", "g")):
             _, _, cm, ch, cn = paired_change(part, x, col, order)
             if cn:
@@ -111,14 +131,15 @@ def answer(frame: pd.DataFrame, x: str, others: list[str], order: list | None = 
     return out
 
 
-def figure(name: str, lines: dict[str, pd.DataFrame], x: str, out: Path) -> str:
+def figure(name: str, lines: dict[str, pd.DataFrame], x: str, out: Path,
+           panels: dict[str, str] = PANELS) -> str:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), sharex=True)
-    for ax, (col, ylabel) in zip(axes.flat, PANELS.items()):
+    for ax, (col, ylabel) in zip(axes.flat, panels.items()):
         for label, d in lines.items():
             xs = d[x].astype(float)
             m, h = d[col], d[col + "_ci"].fillna(0.0)
@@ -158,7 +179,7 @@ def _trained(spec: dict) -> str:
 def section(folder: Path, root: Path) -> str | None:
     try:
         spec = json.loads((folder / "sweep.json").read_text())
-        frame = pd.read_csv(folder / "results.csv")
+        frame, panels = read_table(folder, spec)
     except (OSError, ValueError):
         return None
     name, x = spec["name"], spec.get("x")
@@ -173,16 +194,16 @@ def section(folder: Path, root: Path) -> str | None:
     if x is None or frame.empty:
         return head + "No grid or no complete run yet.\n"
     others = [k for k in spec["grid"] if k != x]
-    lines = series(frame, x, others)
-    png = figure(name, lines, x, root)
-    text = [head + "\n".join(answer(frame, x, others, list(spec["grid"][x])))
+    lines = series(frame, x, others, panels)
+    png = figure(name, lines, x, root, panels)
+    text = [head + "\n".join(answer(frame, x, others, list(spec["grid"][x]), panels))
             + f"\n\n![{name}]({png})\n"]
-    rows = ["| line | " + x + " | n | " + " | ".join(PANELS) + " |",
-            "|---|---|---|" + "---|" * len(PANELS)]
+    rows = ["| line | " + x + " | n | " + " | ".join(panels) + " |",
+            "|---|---|---|" + "---|" * len(panels)]
     for label, d in lines.items():
         for r in d.to_dict("records"):
             rows.append(f"| {label} | {r[x]} | {int(r['n'])} | " + " | ".join(
-                _fmt(r[c], r[c + "_ci"]) for c in PANELS) + " |")
+                _fmt(r[c], r[c + "_ci"]) for c in panels) + " |")
     return "\n".join(text) + "\n\n" + "\n".join(rows) + "\n"
 
 

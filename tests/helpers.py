@@ -1,5 +1,11 @@
 """Shared test helpers."""
 
+import json
+
+import pandas as pd
+import pytest
+import sumolib
+
 
 class Scripted:
     """A controller replaying a fixed list of decisions, one per block."""
@@ -22,3 +28,34 @@ def drive_to_end(loop, controller):
             obs = loop.step_block(controller.decide(obs))
     finally:
         loop.close()
+
+
+def _statistics(run):
+    """SUMO's own count of the vehicles still waiting for insertion at the end, and their
+    mean depart delay so far [s] (statistics.xml)."""
+    veh = next(sumolib.xml.parse_fast(str(run / "statistics.xml"), "vehicles", ["waiting"]))
+    trips = next(sumolib.xml.parse_fast(str(run / "statistics.xml"), "vehicleTripStatistics",
+                                        ["departDelayWaiting"]))
+    return int(veh.waiting), float(trips.departDelayWaiting)
+
+
+def check_never_inserted_counted(run, duration: float) -> None:
+    """In the run directory ``run`` of a run of ``duration`` [s] (either net): the never
+    inserted are in vehicles.csv, as SUMO's statistics counts them, each with its wait for
+    insertion so far; summary.json's waiting_all_s and total_delay_s are the means over
+    every scheduled vehicle, time_loss_s over those that departed."""
+    s = json.loads((run / "summary.json").read_text())
+    v = pd.read_csv(run / "vehicles.csv")
+    never = v[v["depart"].isna()]
+    waiting, delay_waiting = _statistics(run)
+    assert len(never) == s["vehicles_never_inserted"] == waiting > 0
+    assert s["vehicles_scheduled"] == len(v) == s["vehicles_inserted"] + waiting
+    assert never["depart_delay"].mean() == pytest.approx(delay_waiting, abs=0.01)
+    wait = list(never["depart_delay"])
+    assert list(duration - never["scheduled_depart"]) == pytest.approx(wait)
+    assert list(never["waiting_from_schedule"]) == list(never["delay_from_schedule"]) == wait
+    assert s["waiting_all_s"] == pytest.approx(v["waiting_from_schedule"].mean())
+    assert s["total_delay_s"] == pytest.approx(v["delay_from_schedule"].mean())
+    assert s["time_loss_s"] == pytest.approx(v.loc[v["depart"].notna(), "time_loss"].mean())
+    inserted = v[v["depart"].notna()]
+    assert s["waiting_all_s"] != pytest.approx(inserted["waiting_from_schedule"].mean())

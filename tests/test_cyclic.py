@@ -142,7 +142,7 @@ def test_the_search_is_not_worse_than_alternation_on_its_seeds(searched):
     table = pd.read_csv(out / "cyclic_search.csv")
     assert len(table) == 3 * 2 and list(table["seed"]) == [1, 2] * 3
     assert list(dict.fromkeys(table["pattern"])) == ["13-24", "13-13-24", "13-24-24"]
-    means = table.groupby("pattern")[["mean_waiting_time", "mean_total_delay"]].mean()
+    means = table.groupby("pattern")[["eq2_waiting_s", "eq2_delay_s"]].mean()
     on_disk = json.loads((out / "best.json").read_text())
     assert on_disk["schema_version"] == 1 and on_disk["schema"] == "avsignal-cyclic-best"
     assert on_disk["seeds"] == [1, 2] and on_disk["duration"] == 300.0
@@ -150,24 +150,24 @@ def test_the_search_is_not_worse_than_alternation_on_its_seeds(searched):
     assert on_disk["scenario"]["fixed"]["pattern"] == on_disk["pattern"]
     p = label(on_disk["pattern"])
     score = on_disk["score"]
-    assert score["mean_waiting_time"] == pytest.approx(means.loc[p, "mean_waiting_time"])
-    assert score["mean_total_delay"] == pytest.approx(means.loc[p, "mean_total_delay"])
+    assert score["eq2_waiting_s"] == pytest.approx(means.loc[p, "eq2_waiting_s"])
+    assert score["eq2_delay_s"] == pytest.approx(means.loc[p, "eq2_delay_s"])
     # (the csv keeps 9 digits, best.json every one)
-    assert score["mean_waiting_time"] == pytest.approx(means["mean_waiting_time"].min())
-    alternation = on_disk["alternation"]["mean_waiting_time"]
-    assert score["mean_waiting_time"] <= alternation
-    assert min(r["mean_waiting_time"] for r in on_disk["ranking"]) == score["mean_waiting_time"]
+    assert score["eq2_waiting_s"] == pytest.approx(means["eq2_waiting_s"].min())
+    alternation = on_disk["alternation"]["eq2_waiting_s"]
+    assert score["eq2_waiting_s"] <= alternation
+    assert min(r["eq2_waiting_s"] for r in on_disk["ranking"]) == score["eq2_waiting_s"]
     assert on_disk["alternation"]["pattern"] == [13, 24]
-    assert on_disk["alternation"]["mean_waiting_time"] == pytest.approx(
-        means.loc["13-24", "mean_waiting_time"])
+    assert on_disk["alternation"]["eq2_waiting_s"] == pytest.approx(
+        means.loc["13-24", "eq2_waiting_s"])
     assert [r["pattern"] for r in on_disk["ranking"]][0] == on_disk["pattern"]
     assert on_disk["pattern"] == best["pattern"]
     # each row is a run directory of that pattern on that seed (summary.json's scores)
     for row in table.itertuples():
         run = out / row.run
         s = json.loads((run / "summary.json").read_text())
-        assert s["seed"] == row.seed and s["mean_waiting_time"]["all"] == pytest.approx(
-            row.mean_waiting_time)
+        assert s["seed"] == row.seed and s["eq2_waiting_s"]["all"] == pytest.approx(
+            row.eq2_waiting_s)
         cfg = json.loads((run / "config.json").read_text())
         assert label(cfg["scenario"]["fixed"]["pattern"]) == row.pattern
     assert not [f for f in out.iterdir() if f.name.endswith(".tmp")]

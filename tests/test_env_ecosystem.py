@@ -223,10 +223,10 @@ def test_truncation_info_carries_the_episodes_summary_measures(tmp_path):
     finally:
         env.close()
     assert set(TRUNCATION_KEYS) <= set(info)
-    assert info["mean_waiting_time"] == pytest.approx(summary["mean_waiting_time"]["all"])
-    assert info["mean_total_delay"] == pytest.approx(summary["mean_total_delay"])
+    assert info["mean_waiting_time"] == pytest.approx(summary["eq2_waiting_s"]["all"])
+    assert info["mean_total_delay"] == pytest.approx(summary["eq2_delay_s"])
     assert info["total_delay"] == pytest.approx(
-        summary["mean_total_delay"] * summary["vehicles_scheduled"])
+        summary["eq2_delay_s"] * summary["vehicles_scheduled"])
     assert info["throughput"] == summary["throughput"] > 0
 
 

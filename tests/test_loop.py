@@ -107,7 +107,7 @@ def test_reward_and_counts_follow_their_definitions(run_dir):
     v = pd.read_csv(run_dir / "vehicles.csv")
     exited = v[v["box_exit"].notna()]
     expected = exited["box_exit"] - exited["depart"] - (400 + 30) / 13
-    assert (exited["waiting_time"] - expected).abs().max() < 1e-4
+    assert (exited["eq2_waiting"] - expected).abs().max() < 1e-4
     assert ((exited["box_exit"] - exited["box_enter"]) >= 30 / 13 - 0.1).all()
     done = v[v["arrival"].notna()]
     assert ((done["arrival"] - done["box_exit"]) >= 400 / 13 - 0.1).all()
@@ -119,7 +119,7 @@ def test_metrics_are_consistent_with_sumo(run_dir):
     assert (exited["box_enter"] < exited["box_exit"]).all()
     assert (exited["box_enter"] > exited["depart"] + 400 / 13 - 0.2).all()
     # waiting time is Eq. 2's excess over free flow: never negative beyond a step
-    assert (exited["waiting_time"] >= -0.2).all()
+    assert (exited["eq2_waiting"] >= -0.2).all()
     done = v[v["arrival"].notna()]
     assert (done["time_loss"] >= 0).all() and (done["u2_integral"] >= 0).all()
     assert (v["depart_delay"].dropna() >= 0).all()
@@ -211,7 +211,7 @@ def test_who_gains_columns_agree_with_sumo(run_dir):
         trips = mine[mine["arrival"].notna()]
         assert group["stops"] == pytest.approx(trips["stops"].mean())
         assert group["fuel"] == pytest.approx(trips["fuel"].mean())
-        assert group["waiting_time"] == pytest.approx(mine["waiting_time"].mean())
+        assert group["eq2_waiting"] == pytest.approx(mine["eq2_waiting"].mean())
     for vt in ("av", "hdv"):
         mine = v[v["vtype"] == vt]
         per = summary["vtypes"][vt]

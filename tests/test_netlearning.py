@@ -71,7 +71,7 @@ def _beats_the_program(tmp_path, built, hours: float, seeds=EVALUATION_SEEDS[:2]
         q = simulate_net(setup, "qlearning", s, duration, tmp_path / f"q{s}",
                          policy=out / "policy.json")
         f = simulate_net(setup, "fixed", s, duration, tmp_path / f"f{s}")
-        pairs.append((q["mean_total_delay"], f["mean_total_delay"]))
+        pairs.append((q["total_delay_s"], f["total_delay_s"]))
     return pairs
 
 

@@ -11,6 +11,7 @@ import pytest
 from avsignal.cli import main
 from avsignal.config import scenario
 from avsignal.netrun import setup_of, simulate_net
+from helpers import check_never_inserted_counted
 from nets import corridor, four_arm_protected_left, t_junction
 
 BUILD = {"t": t_junction, "four": four_arm_protected_left, "corridor": corridor}
@@ -38,9 +39,11 @@ def test_every_signal_decides_its_green_phases_and_the_run_is_written(nets, name
         assert list(g["applied"])[2:] == list(g["decided"])[:-2]
     assert all(v > 0 for v in s["switches"].values()) and s["collisions"] == 0
     vehicles = pd.read_csv(tmp_path / "run" / "vehicles.csv")
-    assert len(vehicles) == s["vehicles_inserted"]
-    assert s["mean_total_delay"] >= s["mean_time_loss"] * len(vehicles) / s[
+    assert len(vehicles) == s["vehicles_scheduled"]
+    assert vehicles["depart"].notna().sum() == s["vehicles_inserted"]
+    assert s["total_delay_s"] >= s["time_loss_s"] * s["vehicles_inserted"] / s[
         "vehicles_scheduled"] - 1e-9
+    assert s["definitions"]["waiting_all_s"].startswith("mean over every vehicle scheduled")
     cfg = json.loads((tmp_path / "run" / "config.json").read_text())
     assert cfg["setup"]["delay_blocks"] == 2 and cfg["controller"] == "maxpressure"
 
@@ -57,7 +60,7 @@ def test_a_net_run_is_reproducible_and_its_own_program_is_the_fixed_baseline(net
     # the T-junction's program gives its 42 s greens whatever the traffic; delayed
     # max-pressure serves what is there (seed 1001, 1800 s: 42.3 against 125.7 s delay)
     m = simulate_net(setup, "maxpressure", 1002, 900.0, tmp_path / "m")
-    assert m["mean_total_delay"] < a["mean_total_delay"]
+    assert m["total_delay_s"] < a["total_delay_s"]
 
 
 def test_the_cli_runs_a_users_net_and_refuses_what_it_cannot_read(nets, tmp_path, capsys):
@@ -86,15 +89,20 @@ def test_the_cli_runs_a_users_net_and_refuses_what_it_cannot_read(nets, tmp_path
 
 def test_the_never_inserted_count_in_the_waiting_and_the_delay(nets, tmp_path):
     # the corridor's flows oversaturate it: vehicles wait for insertion at the run's end
-    s = simulate_net(_setup(nets["corridor"]), "fixed", 1001, 900.0, tmp_path / "run")
-    v = pd.read_csv(tmp_path / "run" / "vehicles.csv")
-    waiting = s["vehicles_never_inserted"]
-    assert waiting > 0 and s["vehicles_scheduled"] == len(v) + waiting
-    inserted_only = (v["depart_delay"] + v["time_loss"]).mean()
-    # the never-inserted's depart delay so far (SUMO's departDelayWaiting) adds to the mean
-    held = s["mean_total_delay"] * s["vehicles_scheduled"] - (
-        v["depart_delay"] + v["time_loss"]).sum()
-    assert held > 0 and s["mean_total_delay"] != pytest.approx(inserted_only)
+    simulate_net(_setup(nets["corridor"]), "fixed", 1001, 900.0, tmp_path / "run")
+    check_never_inserted_counted(tmp_path / "run", 900.0)
+
+
+def test_an_entry_starved_by_n_max_counts_its_queue(nets, tmp_path):
+    import dataclasses
+
+    # 8 vehicles at most on the T-junction: the others wait in SUMO's insertion queue
+    setup = dataclasses.replace(_setup(nets["t"]), n_max=8)
+    s = simulate_net(setup, "maxpressure", 1001, 300.0, tmp_path / "run")
+    check_never_inserted_counted(tmp_path / "run", 300.0)
+    free = simulate_net(_setup(nets["t"]), "maxpressure", 1001, 300.0, tmp_path / "free")
+    assert free["vehicles_never_inserted"] < s["vehicles_never_inserted"]
+    assert s["waiting_all_s"] > free["waiting_all_s"]
 
 
 @pytest.mark.parametrize("field, value, message", [
@@ -159,4 +167,4 @@ def test_sumos_actuated_logic_runs_over_the_nets_own_program(nets, tmp_path):
     # SUMO ran its actuated logic, not the net's fixed times: the lights differ
     assert (tmp_path / "a" / "vehicles.csv").read_bytes() != (
         tmp_path / "f" / "vehicles.csv").read_bytes()
-    assert a["vehicles_inserted"] > 50 and a["mean_total_delay"] != f["mean_total_delay"]
+    assert a["vehicles_inserted"] > 50 and a["total_delay_s"] != f["total_delay_s"]

@@ -14,12 +14,13 @@ from pathlib import Path
 import numpy as np
 
 from avsignal.cli import main
-from avsignal.config import scenario
+from avsignal.config import scenario, scenario_from_dict
 from avsignal.controllers.qlearning import QTable, save_policy
 from avsignal.env import TEMP_PREFIX, AVSignalEnv
 from avsignal.files import Staging
 from avsignal.network import sumo_binary
 from avsignal.runs import RUN_FILES, SUMO_OUTPUTS, simulate
+from helpers import check_never_inserted_counted
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -60,6 +61,18 @@ def test_a_run_directory_is_self_contained_and_its_sumo_command_reruns_in_it(tmp
         assert (moved / name).stat().st_size > 0, name
     assert "<tlsState " in (moved / "tls_states.xml").read_text()
     assert "tripinfo id=" in (moved / "tripinfo.xml").read_text()
+
+
+def test_arrivals_held_back_by_n_max_count_in_the_measures_of_every_net(tmp_path):
+    # 10 vehicles at most: the arrivals beyond wait in SUMO's insertion queue, the last of
+    # them never inserted; vehicles.csv and summary.json have them as on a user's net
+    sc = scenario_from_dict({"demand": {"n_max": 10}}, base=scenario("50av"))
+    simulate(sc, "fixed", 1001, 150.0, tmp_path / "run")
+    check_never_inserted_counted(tmp_path / "run", 150.0)
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    # Eq. 2's measures beside them, under their own names
+    assert s["eq2_waiting_s"]["all"] > 0 and s["eq2_delay_s"] > s["eq2_waiting_s"]["all"]
+    assert "mean_waiting_time" not in s and "mean_total_delay" not in s
 
 
 def _wait_for(predicate, timeout=60.0):

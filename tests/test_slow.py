@@ -43,5 +43,5 @@ def test_the_default_budget_learns_to_beat_alternation_on_asymmetric_demand(tmp_
             out = tmp_path / c / str(seed)
             simulate(sc, c, seed, 3600.0, out, policy=policy if c == "qlearning" else None)
             waiting[c].append(json.loads((out / "summary.json").read_text())
-                              ["mean_waiting_time"]["all"])
+                              ["eq2_waiting_s"]["all"])
     assert max(waiting["qlearning"]) < 0.8 * min(waiting["fixed"]), waiting

@@ -63,14 +63,18 @@ def test_a_tiny_sweep_writes_its_table_and_skips_complete_cells_when_run_again(
     assert list(csv.columns) == list(pq.columns) and len(pq) == 4
     assert set(zip(pq["timing.delay_blocks"], pq["controller"])) == {
         (0, "qlearning"), (0, "fixed"), (2, "qlearning"), (2, "fixed")}
-    for col in ("waiting_s", "delay_s", "throughput_veh_h", "av_fuel_g", "hdv_fuel_g",
-                "av_u2_cz", "collisions"):
+    # the measures of every net, named by their definition, then Eq. 2's (built-in only)
+    assert list(pq.columns[7:12]) == ["waiting_all_s", "total_delay_s", "time_loss_s",
+                                      "eq2_waiting_s", "eq2_delay_s"]
+    assert not {"waiting_s", "delay_s"} & set(pq.columns)
+    for col in ("throughput_veh_h", "av_fuel_g", "hdv_fuel_g", "av_u2_cz", "collisions"):
         assert col in pq.columns
     row = pq[(pq["timing.delay_blocks"] == 2) & (pq["controller"] == "fixed")].iloc[0]
     summ = json.loads((out / row["run"] / "summary.json").read_text())
-    assert row["waiting_s"] == pytest.approx(summ["mean_waiting_time"]["all"])
+    for col in ("waiting_all_s", "total_delay_s", "time_loss_s", "eq2_delay_s"):
+        assert row[col] == pytest.approx(summ[col])
+    assert row["eq2_waiting_s"] == pytest.approx(summ["eq2_waiting_s"]["all"])
     assert row["av_u2_cz"] == pytest.approx(summ["vtypes"]["av"]["u2_cz"]["mean"])
-    assert row["delay_s"] == pytest.approx(summ["mean_total_delay"])
     cfg = json.loads((out / row["run"] / "config.json").read_text())
     assert cfg["scenario"]["timing"]["delay_blocks"] == 2 and cfg["duration"] == 60.0
     q = pq[pq["controller"] == "qlearning"]
@@ -369,12 +373,16 @@ def test_a_sweep_runs_on_a_users_net_and_reuses_what_is_complete(ray_local, tmp_
     r = run_sweep(sweep, out, progress=False, log=None)
     assert (r["ran"], r["failed"], r["rows"]) == (8, 0, 6), r["failures"]
     pq = pd.read_parquet(out / "results.parquet")
-    for col in ("waiting_s", "delay_s", "time_loss_s", "av_fuel_g", "hdv_fuel_g",
-                "avs_planned"):
+    # the same measures' columns as the built-in net's table; no Eq. 2 on a user's net
+    assert list(pq.columns[7:10]) == ["waiting_all_s", "total_delay_s", "time_loss_s"]
+    assert not {"waiting_s", "delay_s", "eq2_waiting_s"} & set(pq.columns)
+    for col in ("av_fuel_g", "hdv_fuel_g", "avs_planned"):
         assert col in pq.columns
     row = pq[(pq["timing.delay_blocks"] == 1) & (pq["controller"] == "maxpressure")].iloc[0]
     summ = json.loads((out / row["run"] / "summary.json").read_text())
-    assert row["delay_s"] == pytest.approx(summ["mean_total_delay"]) and row["avs_planned"] > 0
+    for col in ("waiting_all_s", "total_delay_s", "time_loss_s"):
+        assert row[col] == pytest.approx(summ[col])
+    assert row["avs_planned"] > 0
     cfg = json.loads((out / row["run"] / "config.json").read_text())
     assert cfg["schema"] == "avsignal.net-run" and cfg["setup"]["delay_blocks"] == 1
     assert json.loads((out / "sweep.json").read_text())["net"]["av_types"] == ["av"]
@@ -403,3 +411,19 @@ def test_a_sweep_runs_on_a_users_net_and_reuses_what_is_complete(ray_local, tmp_
     with pytest.raises(ConfigError, match="grid cell delay_blocks=1: driver.model='paper': "
                        "must be sumo on a user's net"):
         load_sweep(_file(tmp_path, paper, "paper"))
+
+
+def test_the_report_reads_a_table_written_before_the_measures_were_named(tmp_path):
+    """A committed built-in table has Eq. 2's waiting and delay as waiting_s and delay_s:
+    the report reads them under Eq. 2's names, the same numbers."""
+    root = ROOT / "results" / "sweeps"
+    shutil.copytree(root / "delay", tmp_path / "delay")
+    report = _sweeps_report()
+    assert report.main(["--root", str(tmp_path)]) == 0
+    md = (tmp_path / "REPORT.md").read_text()
+    committed = (root / "REPORT.md").read_text().split("## delay")[1].split("\n## ")[0]
+    header = "| line | timing.delay_blocks | n | eq2_waiting_s | eq2_delay_s | av_fuel_g |"
+    assert header in md and "the Eq. 2 waiting time rises on" in md
+    old = [r for r in committed.splitlines() if r.startswith("| qlearning, model = sumo |")]
+    new = [r for r in md.splitlines() if r.startswith("| qlearning, model = sumo |")]
+    assert new == old and len(new) == 5

@@ -10,6 +10,9 @@ from pathlib import Path
 
 import pandas as pd
 
+from avsignal.measures import current
+from avsignal.metrics import VEHICLE_LEGACY
+
 
 def _vt(s: dict, vt: str, key: str) -> float | None:
     return (s["vtypes"][vt].get(key) or {}).get("mean")
@@ -21,8 +24,9 @@ def _plaus(s: dict, key: str, agg) -> float | None:
 
 
 METRICS = {  # report column -> (function of summary.json, decimals)
-    "waiting [s]": (lambda s: s["mean_waiting_time"]["all"], 1),
-    "delay [s]": (lambda s: s["mean_total_delay"], 1),
+    # Eq. 2's waiting of the inserted vehicles and its delay from the scheduled arrival
+    "waiting [s]": (lambda s: s["eq2_waiting_s"]["all"], 1),
+    "delay [s]": (lambda s: s["eq2_delay_s"], 1),
     # arrivals that left the box within the run, over those scheduled (the last ~35 s of
     # arrivals cannot leave it at free flow: a perfect junction shows ~98 %)
     "served [%]": (lambda s: 100.0 * s["throughput"] / s["vehicles_scheduled"]
@@ -73,7 +77,7 @@ def load_runs(out: Path, proto, studies) -> pd.DataFrame:
                 if not (d / "summary.json").exists():
                     raise ReportError(f"{d}: no finished run (run the pipeline without "
                                       "--report-only first)")
-                summ = json.loads((d / "summary.json").read_text())
+                summ = current(json.loads((d / "summary.json").read_text()))
                 row = {"study": s.name, "controller": c, "seed": seed, "dir": str(d),
                        "wall [s]": summ["wall_seconds"],
                        "n_max share": _n_max_share(d, summ),
@@ -96,10 +100,11 @@ def _switch_share(d: Path) -> float:
 
 
 def vehicles(runs: pd.DataFrame, study: str, controller: str) -> pd.DataFrame:
-    """The vehicles of every seed of one (study, controller), pooled, with their seed."""
+    """The vehicles of every seed of one (study, controller), pooled, with their seed (the
+    columns of a run written before today's names renamed to them)."""
     parts = []
     for _, r in runs[(runs["study"] == study) & (runs["controller"] == controller)].iterrows():
-        v = pd.read_csv(Path(r["dir"]) / "vehicles.csv")
+        v = pd.read_csv(Path(r["dir"]) / "vehicles.csv").rename(columns=VEHICLE_LEGACY)
         v["seed"] = r["seed"]
         parts.append(v)
     return pd.concat(parts, ignore_index=True)

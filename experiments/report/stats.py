@@ -70,8 +70,8 @@ def waiting_test(runs: pd.DataFrame, a: str, b: str, controller: str = "qlearnin
     """Mean waiting time, scenario a against b: :func:`paired` over the seeds (only the
     vehicle types differ) and, as a secondary check, Mann-Whitney U over pooled vehicles."""
     t = paired(runs, (a, controller), (b, controller))
-    wa = vehicles(runs, a, controller)["waiting_time"].dropna()
-    wb = vehicles(runs, b, controller)["waiting_time"].dropna()
+    wa = vehicles(runs, a, controller)["eq2_waiting"].dropna()
+    wb = vehicles(runs, b, controller)["eq2_waiting"].dropna()
     mw = stats.mannwhitneyu(wa, wb, alternative="two-sided")
     return {"a": a, "b": b, "controller": controller, "mean_a": t["a"], "mean_b": t["b"],
             "diff": t["diff"], "diff_ci95": t["diff_ci95"], "p_paired": t["p"],

@@ -197,7 +197,7 @@ def _replay_net(args, sc) -> int:
     s = replay_net(_net_setup(args, sc), name, seed, args.duration,
                    policy=args.policy, screenshot=args.screenshot, delay_ms=args.delay)
     print(f"replayed {s['duration']:g} s of {Path(args.net).name} with {name}: "
-          f"{len(s['signals'])} signals, total delay {s['mean_total_delay']:.1f} s")
+          f"{len(s['signals'])} signals, total delay {s['total_delay_s']:.1f} s")
     return 0
 
 
@@ -225,9 +225,9 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
                         "is not read on a user's net (leave it out)"))
             s = simulate_net(_net_setup(args, sc), args.controller, args.seed,
                              args.duration, out, overwrite=args.overwrite, policy=args.policy)
-            print(f"wrote {out}: {len(s['signals'])} signals, waiting "
-                  f"{s['mean_waiting_time']:.1f} s, total delay {s['mean_total_delay']:.1f} s, "
-                  f"time loss {s['mean_time_loss']:.1f} s ({s['wall_seconds']:.1f} s)")
+            print(f"wrote {out}: {len(s['signals'])} signals, waiting (all vehicles) "
+                  f"{s['waiting_all_s']:.1f} s, total delay {s['total_delay_s']:.1f} s, "
+                  f"time loss {s['time_loss_s']:.1f} s ({s['wall_seconds']:.1f} s)")
         elif args.command == "simulate":
             from avsignal.runs import simulate
 
@@ -336,10 +336,10 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901
                 print(f"avsignal: error: {exc}", file=sys.stderr)
                 return 1
             alt, score = best["alternation"], best["score"]
-            print(f"wrote {out}: best {label(best['pattern'])}, waiting "
-                  f"{score['mean_waiting_time']:.1f} s, delay {score['mean_total_delay']:.1f} s "
-                  f"(alternation: {alt['mean_waiting_time']:.1f} s, "
-                  f"{alt['mean_total_delay']:.1f} s), mean of seeds "
+            print(f"wrote {out}: best {label(best['pattern'])}, Eq. 2 waiting "
+                  f"{score['eq2_waiting_s']:.1f} s, delay {score['eq2_delay_s']:.1f} s "
+                  f"(alternation: {alt['eq2_waiting_s']:.1f} s, "
+                  f"{alt['eq2_delay_s']:.1f} s), mean of seeds "
                   f"{' '.join(map(str, best['seeds']))}")
         elif args.command == "sweep":
             from avsignal.sweep import load_sweep, run_sweep

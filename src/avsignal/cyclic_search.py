@@ -34,6 +34,7 @@ from avsignal.config import (
     short,
 )
 from avsignal.files import check_out_dir, out_path, path_error, quoted, read_json
+from avsignal.measures import current
 from avsignal.runs import run_is_complete, simulate
 from avsignal.sumo import sumo_version
 
@@ -118,9 +119,9 @@ def _run_one(scenario: Scenario, seed: int, duration: float, out: Path) -> dict:
     """Simulate one pattern on one seed (unless a complete run is there); its scores."""
     if not run_is_complete(out, scenario, "cyclic", seed, duration):
         simulate(scenario, "cyclic", seed, duration, out, overwrite=True)
-    s = json.loads((out / "summary.json").read_text())
-    return {"mean_waiting_time": s["mean_waiting_time"]["all"],
-            "mean_total_delay": s["mean_total_delay"], "throughput": s["throughput"],
+    s = current(json.loads((out / "summary.json").read_text()))
+    return {"eq2_waiting_s": s["eq2_waiting_s"]["all"],
+            "eq2_delay_s": s["eq2_delay_s"], "throughput": s["throughput"],
             "vehicles_never_inserted": s["vehicles_never_inserted"]}
 
 
@@ -129,7 +130,7 @@ def _key(row: dict) -> tuple[float, float]:
     def num(x: Any) -> float:
         return math.inf if x is None or math.isnan(x) else x
 
-    return num(row["mean_waiting_time"]), num(row["mean_total_delay"])
+    return num(row["eq2_waiting_s"]), num(row["eq2_delay_s"])
 
 
 def search(scenario: Scenario, seeds: Any, duration: float, out: Path,
@@ -204,11 +205,11 @@ def search(scenario: Scenario, seeds: Any, duration: float, out: Path,
                      "seed": seed, **scores[i],
                      "run": os.path.relpath(run_dir, out)})
     table = pd.DataFrame(rows)
-    means = (table.groupby("pattern", sort=False)[["mean_waiting_time", "mean_total_delay"]]
+    means = (table.groupby("pattern", sort=False)[["eq2_waiting_s", "eq2_delay_s"]]
              .mean(skipna=False))  # a seed without a score leaves its pattern without one
     ranking: list[dict[str, Any]] = [{"pattern": [int(x) for x in p],
-                "mean_waiting_time": float(means.loc[label(p), "mean_waiting_time"]),
-                "mean_total_delay": float(means.loc[label(p), "mean_total_delay"])}
+                "eq2_waiting_s": float(means.loc[label(p), "eq2_waiting_s"]),
+                "eq2_delay_s": float(means.loc[label(p), "eq2_delay_s"])}
                for p in candidates]
     ranking.sort(key=_key)  # stable: on a full tie the shorter, earlier pattern wins
     best = ranking[0]
@@ -217,10 +218,11 @@ def search(scenario: Scenario, seeds: Any, duration: float, out: Path,
         "schema": BEST_SCHEMA,
         "schema_version": BEST_VERSION,
         "pattern": best["pattern"],
-        # averaged over the seeds: the all-vehicle mean waiting time (summary.json's
-        # mean_waiting_time.all), then the mean total delay (mean_total_delay)
-        "score": {"mean_waiting_time": best["mean_waiting_time"],
-                  "mean_total_delay": best["mean_total_delay"]},
+        # averaged over the seeds: Eq. 2's mean waiting time of the inserted vehicles
+        # (summary.json's eq2_waiting_s.all), then its delay from the scheduled arrival
+        # (eq2_delay_s)
+        "score": {"eq2_waiting_s": best["eq2_waiting_s"],
+                  "eq2_delay_s": best["eq2_delay_s"]},
         "seeds": list(seeds),
         "duration": float(duration),
         "max_length": max_length,

@@ -56,10 +56,11 @@ from avsignal.protocol import ACTIONS, Observation
 from avsignal.sumo import Sumo, SumoRun
 
 TEMP_PREFIX = "avsignal-env-"  # the environment's own temporary folders
-# info at truncation, the episode's (summary.json's definitions): [s] mean waiting time of
-# every inserted vehicle (those still short of the box exit with what they have waited so
-# far), [s] mean and total delay over every scheduled arrival (censored likewise, the
-# never inserted included), [veh] vehicles that left the box
+# info at truncation, the episode's (summary.json's definitions): [s] Eq. 2's mean waiting
+# time of every inserted vehicle (those still short of the box exit with what they have
+# waited so far: eq2_waiting_s.all), [s] mean and total of its delay from the scheduled
+# arrival over every scheduled arrival (eq2_delay_s: censored likewise, the never inserted
+# included), [veh] vehicles that left the box
 TRUNCATION_KEYS = ("mean_waiting_time", "mean_total_delay", "total_delay", "throughput")
 RENDER_WINDOW = "800,800"  # [px] sumo-gui's window for "rgb_array"; a frame is its view
 RewardFn = Callable[[Observation, Observation], float]  # (before: t_k, after: t_{k+1}) -> g
@@ -227,8 +228,8 @@ class AVSignalEnv(gym.Env):
         def num(x):
             return math.nan if x is None else float(x)
 
-        mean_delay = num(s["mean_total_delay"])
-        return {"mean_waiting_time": num(s["mean_waiting_time"]["all"]),
+        mean_delay = num(s["eq2_delay_s"])
+        return {"mean_waiting_time": num(s["eq2_waiting_s"]["all"]),
                 "mean_total_delay": mean_delay,
                 "total_delay": mean_delay * len(vehicles) if len(vehicles) else 0.0,
                 "throughput": int(s["throughput"])}

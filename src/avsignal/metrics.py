@@ -1,11 +1,14 @@
 """Run records to pandas tables, the summary statistics, and the run directory.
 
 Definitions (the paper's where it gives one):
-- ``waiting_time`` = box_exit - depart - (L_C + L_M) / v_free (Eq. 2): the time spent over
+- The measures of every net (``depart_delay``, ``sumo_waiting``, ``time_loss``,
+  ``waiting_from_schedule``, ``delay_from_schedule``; summary ``waiting_all_s``,
+  ``total_delay_s``, ``time_loss_s``): :mod:`avsignal.measures`, from SUMO's tripinfo.
+- ``eq2_waiting`` = box_exit - depart - (L_C + L_M) / v_free (Eq. 2): the time spent over
   free flow from the CZ entry to leaving the box. ``depart`` is SUMO's insertion time;
   an arrival held back by N_max (or by a blocked entry) waits in SUMO's insertion queue
   first, and that wait is ``depart_delay`` (SUMO's departDelay), reported apart.
-- ``total_delay`` = box_exit - scheduled_depart - (L_C + L_M) / v_free: the same excess
+- ``eq2_delay`` = box_exit - scheduled_depart - (L_C + L_M) / v_free: the same excess
   counted from the scheduled arrival, so the insertion wait is included.
 - ``u2_integral`` = sum over steps of a^2 * T_S with a SUMO's acceleration in that step,
   over the trip; ``u2_cz`` the same over the control zone only (insertion to the step that
@@ -32,8 +35,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-import sumolib
 
+from avsignal import measures
 from avsignal.files import atomic_write
 from avsignal.protocol import ARMS
 from avsignal.records import RunResult
@@ -47,10 +50,10 @@ BLOCK_COLUMNS = (
 # summary.json fields that measure the machine, not the run (besides planner.solve_ms)
 WALL_CLOCK_FIELDS = ("wall_seconds", "steps_per_wall_second")
 VEHICLE_COLUMNS = [
-    "vehicle", "vtype", "lane", "depart", "box_enter", "box_exit", "arrival", "waiting_time",
+    "vehicle", "vtype", "lane", "depart", "box_enter", "box_exit", "arrival", "eq2_waiting",
     "u2_integral", "time_loss",
     # beyond the issue's list:
-    "scheduled_depart", "depart_delay", "total_delay", "held_by_n_max", "entered_on_red",
+    "scheduled_depart", "depart_delay", "eq2_delay", "held_by_n_max", "entered_on_red",
     "hard_braking_steps", "emergency_braking_steps", "emergency_braking_events",
     # the AV planner (0 / False / NaN for HDVs and when AVs get no announcement)
     "plans", "fell_back", "planned_t_cross",
@@ -61,12 +64,18 @@ VEHICLE_COLUMNS = [
     # who gains: SUMO's fuel and CO2 over the control zone [g], halts over the trip so far,
     # the vtype ahead at insertion ("" none)
     "fuel_cz", "co2_cz", "stops", "leader_vtype",
+    # the measures of every net (avsignal.measures): SUMO's waitingTime, and the waiting
+    # and the delay from the scheduled departure
+    "sumo_waiting", "waiting_from_schedule", "delay_from_schedule",
 ]
+MEASURED = ("sumo_waiting", "waiting_from_schedule", "delay_from_schedule")
+# vehicles.csv of a run written before Eq. 2's columns were named so
+VEHICLE_LEGACY = {"waiting_time": "eq2_waiting", "total_delay": "eq2_delay"}
 # the columns integrated over the control zone only: complete once past the stop line
 CZ_INTEGRALS = ("u2_cz", "fuel_cz", "co2_cz")
 # hdv_by_leader: the means reported per group of HDVs
-BY_LEADER = ("fuel", "co2", "fuel_cz", "co2_cz", "u2_integral", "u2_cz", "waiting_time",
-             "total_delay", "stops")
+BY_LEADER = ("fuel", "co2", "fuel_cz", "co2_cz", "u2_integral", "u2_cz", "eq2_waiting",
+             "eq2_delay", "stops")
 
 
 def blocks_frame(result: RunResult) -> pd.DataFrame:
@@ -83,43 +92,31 @@ def blocks_frame(result: RunResult) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=BLOCK_COLUMNS)
 
 
-def _tripinfo(path: Path | None) -> dict[str, dict[str, float]]:
-    if path is None or not Path(path).exists():
-        return {}
-    out = {}
-    for trip, em in sumolib.xml.parse_fast_nested(
-            str(path), "tripinfo", ["id", "depart", "departDelay", "arrival", "timeLoss"],
-            "emissions", ["CO2_abs", "fuel_abs"]):
-        arrival = float(trip.arrival)
-        out[trip.id] = {"depart": float(trip.depart),
-                        "arrival": arrival if arrival >= 0 else math.nan,
-                        "depart_delay": float(trip.departDelay),
-                        "time_loss": float(trip.timeLoss),
-                        # SUMO's emissions device sums mg over the trip
-                        "fuel": float(em.fuel_abs) * 1e-3, "co2": float(em.CO2_abs) * 1e-3}
-    return out
-
-
 def vehicles_frame(result: RunResult) -> pd.DataFrame:
     """One row per scheduled arrival (never inserted ones have NaN times)."""
     geometry = result.scenario.geometry
-    trips = _tripinfo(result.tripinfo)
+    end = result.steps * result.scenario.timing.step
+    path = result.tripinfo
+    read = path is not None and Path(path).exists()  # a run without SUMO's outputs: NaN
+    trips = measures.read_tripinfo(path, end) if read else {}
+    nan = math.nan
     avs = result.fleet.avs if result.fleet is not None else {}
     rows = []
     for v in result.vehicles.values():
-        trip = trips.get(v.vehicle, {})
+        trip = trips.get(v.vehicle)
         av = avs.get(v.vehicle)
-        depart = trip.get("depart", v.depart)
+        depart = v.depart if trip is None else trip.depart
+        fuel, co2 = (nan, nan) if trip is None else (trip.fuel, trip.co2)
         rows.append({
             "vehicle": v.vehicle, "vtype": v.vtype, "lane": v.lane, "depart": depart,
             "box_enter": v.box_enter, "box_exit": v.box_exit,
-            "arrival": trip.get("arrival", v.arrival),
-            "waiting_time": v.box_exit - depart - geometry.free_flow_to_box_exit,
-            "u2_integral": math.nan if math.isnan(depart) else v.u2_integral,
-            "time_loss": trip.get("time_loss", math.nan),
+            "arrival": v.arrival if trip is None else trip.arrival,
+            "eq2_waiting": v.box_exit - depart - geometry.free_flow_to_box_exit,
+            "u2_integral": nan if math.isnan(depart) else v.u2_integral,
+            "time_loss": nan if trip is None else trip.time_loss,
             "scheduled_depart": v.scheduled,
-            "depart_delay": trip.get("depart_delay", depart - v.scheduled),
-            "total_delay": v.box_exit - v.scheduled - geometry.free_flow_to_box_exit,
+            "depart_delay": depart - v.scheduled,
+            "eq2_delay": v.box_exit - v.scheduled - geometry.free_flow_to_box_exit,
             "held_by_n_max": v.held_by_n_max, "entered_on_red": v.entered_on_red,
             "hard_braking_steps": v.hard_braking_steps,
             "emergency_braking_steps": v.emergency_braking_steps,
@@ -127,13 +124,20 @@ def vehicles_frame(result: RunResult) -> pd.DataFrame:
             "plans": av.plans if av else 0,
             "fell_back": av.fell_back if av else False,
             "planned_t_cross": av.planned_t_cross if av else math.nan,
-            "fuel": trip.get("fuel", math.nan), "co2": trip.get("co2", math.nan),
-            "u2_cz": math.nan if math.isnan(depart) else v.u2_cz,
-            "fuel_cz": trip.get("fuel", math.nan) - v.fuel_past_line,
-            "co2_cz": trip.get("co2", math.nan) - v.co2_past_line, "stops": v.stops,
+            "fuel": fuel, "co2": co2,
+            "u2_cz": nan if math.isnan(depart) else v.u2_cz,
+            "fuel_cz": fuel - v.fuel_past_line,
+            "co2_cz": co2 - v.co2_past_line, "stops": v.stops,
             "leader_vtype": v.leader_vtype,
         })
-    return pd.DataFrame(rows, columns=VEHICLE_COLUMNS)
+    frame = pd.DataFrame(rows, columns=VEHICLE_COLUMNS)
+    if read:  # the measures of every net (the never inserted: their wait so far)
+        m = measures.per_vehicle(trips, end, {v.vehicle: v.scheduled
+                                              for v in result.vehicles.values()})
+        m = m.set_index("vehicle").reindex(frame["vehicle"])
+        for col in ("depart_delay", *MEASURED):
+            frame[col] = m[col].to_numpy()
+    return frame
 
 
 def integral_complete(vehicles: pd.DataFrame, column: str) -> pd.Series:
@@ -150,14 +154,14 @@ def hdv_by_leader(vehicles: pd.DataFrame) -> dict:
     with none ahead are in neither): per group its count and the mean of each ``BY_LEADER``
     column over the HDVs whose value is complete (:func:`integral_complete`: past the line
     for the CZ integrals, trip completed for fuel, co2, u2_integral and stops) and finite
-    (waiting_time and total_delay: those that left the box)."""
+    (eq2_waiting and eq2_delay: those that left the box)."""
     hdv = vehicles[vehicles["vtype"] == "hdv"]
     out = {}
     for leader in ("av", "hdv"):
         mine = hdv[hdv["leader_vtype"] == leader]
         group: dict[str, Any] = {"count": int(len(mine))}
         for col in BY_LEADER:
-            x = mine[col] if col in ("waiting_time", "total_delay") else mine.loc[
+            x = mine[col] if col in ("eq2_waiting", "eq2_delay") else mine.loc[
                 integral_complete(mine, col), col]
             x = x.astype(float).dropna()  # (and the delays: NaN until the box exit)
             group[col] = float(x.mean()) if len(x) else None
@@ -263,8 +267,8 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
     exited = vehicles[vehicles["box_exit"].notna()]
     inserted = vehicles[vehicles["depart"].notna()]
     free = result.scenario.geometry.free_flow_to_box_exit
-    waiting = inserted["waiting_time"].fillna((sim_s - inserted["depart"] - free).clip(lower=0))
-    total_delay = vehicles["total_delay"].fillna(
+    waiting = inserted["eq2_waiting"].fillna((sim_s - inserted["depart"] - free).clip(lower=0))
+    total_delay = vehicles["eq2_delay"].fillna(
         (sim_s - vehicles["scheduled_depart"] - free).clip(lower=0))
     done = vehicles[integral_complete(vehicles, "u2_integral")]
     crossed = vehicles[integral_complete(vehicles, "u2_cz")]
@@ -300,24 +304,27 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
         "vehicles_inserted": int(vehicles["depart"].notna().sum()),
         "throughput": int(len(exited)),
         "throughput_per_hour": len(exited) * 3600.0 / sim_s if sim_s else None,
-        # Vehicles still short of the box exit at the end count with the waiting they have
-        # accrued (a lower bound): a policy that starves a lane cannot hide its queue.
-        "mean_waiting_time": {
+        # the measures of every net (avsignal.measures): over every scheduled arrival
+        **measures.summary(vehicles),
+        # Eq. 2: vehicles still short of the box exit at the end count with the waiting
+        # they have accrued (a lower bound): a policy that starves a lane cannot hide its
+        # queue.
+        "eq2_waiting_s": {
             **{j: float(waiting.loc[inserted["lane"] == int(j)].mean()) for j in lanes},
             "all": float(waiting.mean()),
         },
-        "mean_waiting_time_exited": {
-            **{j: float(exited.loc[exited["lane"] == int(j), "waiting_time"].mean())
+        "eq2_waiting_exited_s": {
+            **{j: float(exited.loc[exited["lane"] == int(j), "eq2_waiting"].mean())
                for j in lanes},
-            "all": float(exited["waiting_time"].mean()),
+            "all": float(exited["eq2_waiting"].mean()),
         },
-        "mean_total_delay": float(total_delay.mean()),
+        "eq2_delay_s": float(total_delay.mean()),
         "throughput_per_lane": {j: int((exited["lane"] == int(j)).sum()) for j in lanes},
         "mean_queue": {
             **{j: float(blocks[f"queue_{j}"].mean()) for j in lanes},
             "all": float(blocks[[f"queue_{j}" for j in lanes]].sum(axis=1).mean()),
         },
-        "mean_depart_delay": float(vehicles["depart_delay"].mean()),
+        "mean_depart_delay": float(inserted["depart_delay"].mean()),
         "vehicles_never_inserted": int(vehicles["depart"].isna().sum()),
         # never-inserted arrivals count with their wait so far (a lower bound)
         "mean_depart_delay_censored": float(vehicles["depart_delay"].fillna(
@@ -344,12 +351,15 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
                                       for vt in per_vtype},
         },
         "definitions": {
-            "waiting_time": "box_exit - depart - (L_C + L_M) / v_free [s]; a vehicle still "
-                            "short of the box exit at the end counts with max(0, end - depart"
-                            " - (L_C + L_M) / v_free); _exited: those that left the box only",
+            **measures.DEFINITIONS,
+            "eq2_waiting_s": "Eq. 2: box_exit - depart - (L_C + L_M) / v_free [s], per lane "
+                             "and over the inserted vehicles; a vehicle still short of the box"
+                             " exit at the end counts with max(0, end - depart - (L_C + L_M) "
+                             "/ v_free); _exited: those that left the box only",
             "mean_queue": "mean over block starts of the CZ vehicle count [veh]",
-            "total_delay": "waiting_time counted from the scheduled arrival [s], censored "
-                           "likewise (never-inserted arrivals included)",
+            "eq2_delay_s": "eq2_waiting counted from the scheduled arrival [s], censored "
+                           "likewise, over every scheduled arrival (the never inserted "
+                           "included)",
             "hard_braking": "a step with deceleration above the driver's comfortable decel b",
             "emergency_braking": "braking at emergencyDecel; an event is a run of such steps, "
                                  "as SUMO's warnings and statistics count them",
@@ -366,7 +376,7 @@ def summary(result: RunResult, blocks: pd.DataFrame, vehicles: pd.DataFrame) -> 
             "hdv_by_leader": "HDVs by the vtype of the vehicle ahead on their arm at "
                              "insertion: count, and means over those whose value is "
                              "complete (CZ integrals: past the line; fuel, co2, u2_integral,"
-                             " stops: completed trips; waiting_time, total_delay: left the "
+                             " stops: completed trips; eq2_waiting, eq2_delay: left the "
                              "box)",
             "mode": "centre of the fullest Freedman-Diaconis bin of log10(x); zeros apart",
             "blocked_arrivals": "arrivals that waited for insertion while N_max vehicles "

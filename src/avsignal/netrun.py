@@ -1,15 +1,10 @@
 """A run on a user's net: its measures, its run directory and its sumo-gui replay.
 
-The controllers are :mod:`avsignal.netcontrollers`'s. Measures, from SUMO's tripinfo
-(unfinished trips written too) and statistics outputs, over every vehicle the routes
-scheduled:
-
-- ``mean_time_loss``: SUMO's timeLoss of the inserted vehicles (the delay of the RL
-  benchmarks: time lost against driving at the desired speed);
-- ``mean_total_delay``: from the scheduled departure: departDelay + timeLoss of the
-  inserted, and the depart delay so far of those still waiting for insertion;
-- ``mean_waiting_time``: departDelay + SUMO's waitingTime (time at < 0.1 m/s), over all
-  vehicles, the still-waiting ones with their depart delay.
+The controllers are :mod:`avsignal.netcontrollers`'s. The measures are those of every
+net (:mod:`avsignal.measures`: ``waiting_all_s``, ``total_delay_s``, ``time_loss_s``),
+from SUMO's tripinfo, which holds every vehicle due before the run's end: arrived, still
+running, never inserted. The routes' flows draw their vehicles as the run goes, so the
+schedule is SUMO's records of them.
 """
 
 from __future__ import annotations
@@ -23,7 +18,7 @@ import pandas as pd
 import sumolib
 
 import avsignal
-from avsignal import metrics
+from avsignal import measures, metrics
 from avsignal.config import ConfigError, Scenario, check_seed, plain
 from avsignal.files import Staging, check_out_dir, file_sha256, out_path
 from avsignal.netcontrollers import (
@@ -56,63 +51,36 @@ def run_net(loop: NetLoop, controllers: dict[str, NetController] | None,
 
 
 # --- measures ----------------------------------------------------------------------------
-# in the order SUMO writes them (sumolib's parse_fast reads attributes in order)
-TRIP_FIELDS = ["id", "depart", "departDelay", "arrival", "routeLength", "waitingTime",
-               "timeLoss", "vType"]
+VEHICLE_COLUMNS = ["vehicle", "vtype", "scheduled_depart", "depart", "depart_delay",
+                   "arrival", "sumo_waiting", "time_loss", "waiting_from_schedule",
+                   "delay_from_schedule", "route_length", "fuel", "co2"]
 
 
-def vehicles_frame(tripinfo: Path) -> pd.DataFrame:
-    """A row per inserted vehicle from tripinfo (unfinished ones: arrival NaN), with SUMO's
+def vehicles_frame(tripinfo: Path, end: float) -> pd.DataFrame:
+    """A row per vehicle due before ``end`` [s] (:func:`avsignal.measures.per_vehicle`:
+    unfinished and never inserted ones too), with its vType, route length [m] and SUMO's
     emissions device's fuel and CO2 over the trip so far [g] (NaN for a vehicle whose
     vType turned the device off)."""
-    # the device sums mg over the trip; read apart, so that a trip without it is kept
-    emitted = {t.id: (float(em.fuel_abs) * 1e-3, float(em.CO2_abs) * 1e-3)
-               for t, em in sumolib.xml.parse_fast_nested(
-                   str(tripinfo), "tripinfo", ["id"], "emissions", ["CO2_abs", "fuel_abs"])}
-    rows = []
-    for t in sumolib.xml.parse_fast(str(tripinfo), "tripinfo", TRIP_FIELDS):
-        arrival = float(t.arrival)
-        fuel, co2 = emitted.get(t.id, (math.nan, math.nan))
-        rows.append({"vehicle": t.id, "vtype": t.vType, "depart": float(t.depart),
-                     "depart_delay": float(t.departDelay),
-                     "arrival": arrival if arrival >= 0 else math.nan,
-                     "waiting_time": float(t.waitingTime), "time_loss": float(t.timeLoss),
-                     "route_length": float(t.routeLength), "fuel": fuel, "co2": co2})
-    cols = ["vehicle", "vtype", "depart", "depart_delay", "arrival", "waiting_time",
-            "time_loss", "route_length", "fuel", "co2"]
-    return pd.DataFrame(rows, columns=cols)
-
-
-def _statistics(path: Path) -> tuple[int, int, float]:
-    """(loaded, still waiting for insertion, their mean depart delay [s])."""
-    veh = next(sumolib.xml.parse_fast(str(path), "vehicles", ["loaded", "waiting"]))
-    trips = next(sumolib.xml.parse_fast(str(path), "vehicleTripStatistics",
-                                        ["departDelayWaiting"]))
-    return int(veh.loaded), int(veh.waiting), max(float(trips.departDelayWaiting), 0.0)
+    trips = measures.read_tripinfo(tripinfo, end)
+    frame = measures.per_vehicle(trips, end)
+    for col in ("vtype", "route_length", "fuel", "co2"):
+        frame[col] = [getattr(trips[v], col) for v in frame["vehicle"]]
+    return frame[VEHICLE_COLUMNS]
 
 
 def summary(loop: NetLoop, vehicles: pd.DataFrame, controller: str) -> dict:
-    loaded, waiting, wait_delay = _statistics(loop.statistics_path)
-    n_all = len(vehicles) + waiting
-    # a vehicle never inserted has waited its depart delay so far, nothing else
-    held = waiting * wait_delay
-
-    def over_all(col: pd.Series) -> float:
-        return float((col.sum() + held) / n_all) if n_all else math.nan
-
+    inserted = vehicles["depart"].notna()
     finished = vehicles["arrival"].notna()
     done, avs = vehicles[finished], list(loop.setup.av_types)
     blocks = pd.DataFrame([asdict(b) for b in loop.blocks])
     return {
         "controller": controller, "seed": loop.seed, "duration": loop.duration,
         "signals": [s.spec.tl_id for s in loop.signals],
-        "vehicles_scheduled": n_all, "vehicles_loaded": loaded,
-        "vehicles_inserted": len(vehicles), "vehicles_never_inserted": waiting,
+        "vehicles_scheduled": len(vehicles), "vehicles_inserted": int(inserted.sum()),
+        "vehicles_never_inserted": int((~inserted).sum()),
         "throughput": int(finished.sum()),
         "throughput_per_hour": float(finished.sum()) * 3600.0 / loop.duration,
-        "mean_waiting_time": over_all(vehicles["depart_delay"] + vehicles["waiting_time"]),
-        "mean_total_delay": over_all(vehicles["depart_delay"] + vehicles["time_loss"]),
-        "mean_time_loss": float(vehicles["time_loss"].mean()) if len(vehicles) else math.nan,
+        **measures.summary(vehicles),
         # [g] per vType, the mean over the vehicles that completed their trips
         "mean_fuel_by_vtype": {vt: float(g["fuel"].mean()) for vt, g in
                                vehicles[finished].groupby("vtype")},
@@ -128,6 +96,7 @@ def summary(loop: NetLoop, vehicles: pd.DataFrame, controller: str) -> dict:
                                                         .sum()))
                      for tl, g in blocks.groupby("signal")} if len(blocks) else {},
         "wall_seconds": loop.wall_seconds,
+        "definitions": dict(measures.DEFINITIONS),
     }
 
 
@@ -184,7 +153,7 @@ def simulate_net(setup: NetSetup, controller: str, seed: int, duration: float, o
         loop = NetLoop(setup, signals, seed, duration, staging.path, program=program)
         run_net(loop, controllers)
         folder = staging.path
-        vehicles = vehicles_frame(loop.tripinfo_path)
+        vehicles = vehicles_frame(loop.tripinfo_path, duration)
         blocks = pd.DataFrame([{**asdict(b), "counts": " ".join(map(str, b.counts))}
                                for b in loop.blocks])
         metrics.write_csv(folder / "blocks.csv", blocks)
@@ -225,4 +194,4 @@ def replay_net(setup: NetSetup, controller: str, seed: int, duration: float,
                        gui=True, sumo_extra=extra)
         shot = None if screenshot is None else Path(screenshot).resolve()
         run_net(loop, controllers, screenshot=shot)
-        return summary(loop, vehicles_frame(loop.tripinfo_path), controller)
+        return summary(loop, vehicles_frame(loop.tripinfo_path, duration), controller)

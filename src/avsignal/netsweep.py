@@ -9,21 +9,19 @@ there with the same configuration is reused, as on the built-in net.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 from avsignal.config import Agent, ConfigError, NetFiles, Scenario, plain
+from avsignal.measures import TABLE_COLUMNS, table_row
 
 # a run's summary.json -> the tidy table's columns (the built-in table's names where the
-# meaning is the same: waiting and total delay over every scheduled vehicle; fuel [g per
-# vehicle that completed its trip] of the AV vTypes and of the others)
+# meaning is the same: the measures of every net, avsignal.measures; fuel [g per vehicle
+# that completed its trip] of the AV vTypes and of the others)
 NET_METRICS: dict[str, Callable[[dict], Any]] = {
-    "waiting_s": lambda s: s["mean_waiting_time"],
-    "delay_s": lambda s: s["mean_total_delay"],
-    "time_loss_s": lambda s: s["mean_time_loss"],
+    **TABLE_COLUMNS,
     "served_pct": lambda s: (100.0 * s["throughput"] / s["vehicles_scheduled"]
                              if s["vehicles_scheduled"] else None),
     "throughput_veh_h": lambda s: s["throughput_per_hour"],
@@ -150,11 +148,4 @@ class NetWorld:
         return True
 
     def row(self, summary: dict) -> dict[str, float]:
-        out = {}
-        for k, f in NET_METRICS.items():
-            try:
-                v = f(summary)
-                out[k] = math.nan if v is None else float(v)
-            except (KeyError, TypeError, ValueError, ZeroDivisionError):
-                out[k] = math.nan
-        return out
+        return table_row(summary, NET_METRICS)

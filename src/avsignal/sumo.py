@@ -109,9 +109,12 @@ class SumoRun:
             cmd += ["--collision.mingap-factor", repr(self.collision_mingap_factor)]
         if self.tripinfo is not None:
             # every vehicle carries SUMO's emissions device (HBEFA, the vType's emission
-            # class): tripinfo then holds its fuel and CO2 for the trip
+            # class): tripinfo then holds its fuel and CO2 for the trip; it holds every
+            # vehicle due before the end, those still running and those never inserted
+            # (avsignal.measures)
             cmd += ["--tripinfo-output", str(self.tripinfo),
                     "--tripinfo-output.write-unfinished", "true",
+                    "--tripinfo-output.write-undeparted", "true",
                     "--device.emissions.probability", "1"]
         if self.additional:
             cmd += ["--additional-files", ",".join(str(p) for p in self.additional)]

@@ -81,6 +81,7 @@ from avsignal.config import (
     scenario_from_dict,
     short,
 )
+from avsignal.measures import TABLE_COLUMNS, table_row
 
 if TYPE_CHECKING:
     from avsignal.netsweep import NetWorld
@@ -669,11 +670,14 @@ def _kept(s: dict) -> float | None:
 
 # column -> its value from a run's summary.json: the controllers table of
 # experiments/report.py (METRICS), in snake case, per-vehicle means where a mean. Units in
-# the names; u2: the integral of u^2 over the trip (av_u2) or the control zone (_cz)
-# [m^2/s^3]; fuel and CO2 [g per vehicle]; wall_s: the run's wall time
+# the names; first the measures of every net (avsignal.measures: waiting_all_s,
+# total_delay_s, time_loss_s), then Eq. 2's waiting (all inserted vehicles) and its delay
+# from the scheduled arrival; u2: the integral of u^2 over the trip (av_u2) or the control
+# zone (_cz) [m^2/s^3]; fuel and CO2 [g per vehicle]; wall_s: the run's wall time
 METRICS: dict[str, Callable[[dict], Any]] = {
-    "waiting_s": lambda s: s["mean_waiting_time"]["all"],  # all vehicles, mean
-    "delay_s": lambda s: s["mean_total_delay"],
+    **TABLE_COLUMNS,
+    "eq2_waiting_s": lambda s: s["eq2_waiting_s"]["all"],
+    "eq2_delay_s": lambda s: s["eq2_delay_s"],
     "served_pct": lambda s: (100.0 * s["throughput"] / s["vehicles_scheduled"]
                              if s["vehicles_scheduled"] else None),
     "queue_veh": lambda s: s["mean_queue"]["all"],
@@ -700,21 +704,7 @@ METRICS: dict[str, Callable[[dict], Any]] = {
 }
 
 
-def _number(x: Any) -> float:
-    try:
-        return math.nan if x is None else float(x)
-    except (TypeError, ValueError):
-        return math.nan
 
-
-def _row(summary: dict) -> dict[str, float]:
-    out = {}
-    for k, f in METRICS.items():
-        try:
-            out[k] = _number(f(summary))
-        except (KeyError, TypeError, ValueError, ZeroDivisionError):
-            out[k] = math.nan
-    return out
 
 
 def _run_complete_builtin(out: Path, sc: Scenario, controller: str, seed: int,
@@ -745,7 +735,7 @@ class BuiltinWorld:
         return _run_builtin(sc, controller, seed, duration, out, policy)
 
     def row(self, summary: dict) -> dict[str, float]:
-        return _row(summary)
+        return table_row(summary, METRICS)
 
 
 BUILTIN = BuiltinWorld()
