@@ -140,3 +140,46 @@ def test_a_curve_is_flat_only_when_its_last_two_deciles_agree():
     # no value in the last decile (no vehicle left the box): undecided, not "not flat"
     assert report.curve(pd.DataFrame({"w": [1.0] * 90 + [float("nan")] * 10}), "w")["flat"] is None
     assert report._all([True, None]) is None and report._all([None, False]) is False
+
+
+def _as_written_before_the_measures_were_named(runs: Path) -> None:
+    """Rewrite every evaluation run under ``runs`` as avsignal wrote it before
+    avsignal.measures: Eq. 2's measures under their old names, no measures of every net."""
+    import csv
+    import json
+
+    old = {"eq2_waiting_s": "mean_waiting_time", "eq2_waiting_exited_s":
+           "mean_waiting_time_exited", "eq2_delay_s": "mean_total_delay"}
+    columns = {"eq2_waiting": "waiting_time", "eq2_delay": "total_delay"}
+    gone = ("waiting_all_s", "total_delay_s", "time_loss_s", "sumo_waiting",
+            "waiting_from_schedule", "delay_from_schedule")
+    for path in (runs / "eval").rglob("summary.json"):
+        s = json.loads(path.read_text())
+        s = {old.get(k, k): v for k, v in s.items() if k not in gone}
+        s["hdv_by_leader"] = {g: {columns.get(k, k): v for k, v in d.items()}
+                              for g, d in s["hdv_by_leader"].items()}
+        path.write_text(json.dumps(s, indent=2))
+        with open(path.with_name("vehicles.csv"), newline="") as f:
+            rows = list(csv.reader(f))
+        keep = [i for i, c in enumerate(rows[0]) if c not in gone]
+        rows[0] = [columns.get(c, c) for c in rows[0]]
+        with open(path.with_name("vehicles.csv"), "w", newline="") as f:
+            csv.writer(f).writerows([[r[i] for i in keep] for r in rows])
+
+
+def test_the_report_builds_from_run_directories_written_before_the_measures(quick,
+                                                                             tmp_path):
+    import shutil
+
+    old = tmp_path / "old"
+    shutil.copytree(quick, old)
+    _as_written_before_the_measures_were_named(old / "runs")
+    assert "mean_waiting_time" in (next((old / "runs" / "eval").rglob("summary.json"))
+                                   .read_text())
+    proc = paper(old, "--report-only")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert (old / "results.csv").read_bytes() == (quick / "results.csv").read_bytes()
+    rebuilt = " The report text was rebuilt from those runs afterwards (`--report-only`)."
+    assert rebuilt in (old / "REPORT.md").read_text()
+    assert (old / "REPORT.md").read_text().replace(rebuilt, "") == (
+        quick / "REPORT.md").read_text()
