@@ -266,5 +266,5 @@ def test_the_cli_searches_and_prints_the_winner(tmp_path):
     res = avsignal("search-cyclic", "--scenario", "asym", "--seeds", "4", "--duration", "60",
                    "--max-length", "2", "--out", tmp_path / "s", "--no-progress")
     assert res.returncode == 0, res.stderr
-    assert res.stdout.startswith(f"wrote {tmp_path / 's'}: best 13-24, waiting ")
+    assert res.stdout.startswith(f"wrote {tmp_path / 's'}: best 13-24, Eq. 2 waiting ")
     assert json.loads((tmp_path / "s" / "best.json").read_text())["seeds"] == [4]

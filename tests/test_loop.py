@@ -124,7 +124,8 @@ def test_metrics_are_consistent_with_sumo(run_dir):
     assert (done["time_loss"] >= 0).all() and (done["u2_integral"] >= 0).all()
     assert (v["depart_delay"].dropna() >= 0).all()
     speeds = {t.id: float(t.departSpeed) for t in sumolib.xml.parse_fast(
-        str(run_dir / "tripinfo.xml"), "tripinfo", ["id", "departSpeed"])}
+        str(run_dir / "tripinfo.xml"), "tripinfo", ["id", "depart", "departSpeed"])
+        if float(t.depart) >= 0}  # (the never inserted: depart and departSpeed -1)
     assert all(9.0 <= s <= 11.0 for s in speeds.values())
 
 
