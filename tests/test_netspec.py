@@ -148,6 +148,12 @@ def test_t_junction(t_net: BuiltNet) -> None:
     assert spec.incoming == ("E_C_0", "S_C_0", "W_C_0")
     assert spec.transition(0, 1) == (("yyrrGy", 3.0),)  # link 4 keeps its green
     assert spec.transition(1, 0) == (("rryyGr", 3.0),)
+    # the net's right of way: the left turn E->S (1) crosses S->W (3) and the oncoming
+    # W->E (5), merges with W->S (4), and yields to the two of W (its 'g' beside their G)
+    assert spec.foes[1] == {3, 4, 5} and spec.yields[1] == {4, 5}
+    assert spec.foes[0] == {3} and spec.yields[0] == frozenset()  # the main road: priority
+    for i, foes in enumerate(spec.foes):
+        assert spec.yields[i] <= foes and all(i in spec.foes[j] for j in foes)
 
 
 def test_four_arm_protected_left(four_net: BuiltNet) -> None:
@@ -340,6 +346,30 @@ def test_routes_load_and_run_in_sumo(build, tmp_path: Path) -> None:
         libsumo.close()
 
 
+def test_foes_of_a_signal_over_two_junctions_are_by_link_index(tmp_path: Path) -> None:
+    # one traffic light J over two crossings A and B: its link indices run over both, each
+    # junction's request rows by its own index from 0, so a mix-up would make foes across
+    nodes = [f'<node id="{j}" x="{x}" y="0" type="traffic_light" tl="J"/>'
+             for j, x in (("A", 0), ("B", 100))]
+    arms = {"W": (-200, 0, "A"), "E": (300, 0, "B"), "NA": (0, 150, "A"),
+            "SA": (0, -150, "A"), "NB": (100, 150, "B"), "SB": (100, -150, "B")}
+    nodes += [f'<node id="{a}" x="{x}" y="{y}" type="priority"/>' for a, (x, y, _) in arms.items()]
+    edges = [f'<edge id="{a}_{b}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>'
+             for a, b in (("A", "B"), ("B", "A"), *((a, j) for a, (_, _, j) in arms.items()),
+                          *((j, a) for a, (_, _, j) in arms.items()))]
+    (spec,) = read_signals(netconvert(tmp_path, "joined", nodes, edges))
+    assert spec.tl_id == "J" and spec.states_len > 12
+    at = {link.index: ("B" if link.from_lane.endswith("B_0") else "A") for link in spec.links}
+    assert set(at.values()) == {"A", "B"}
+    for i, foes in enumerate(spec.foes):
+        assert foes and all(at[j] == at[i] for j in foes), (i, foes)
+        assert spec.yields[i] <= foes
+    # at each crossing the straights W->E and N->S cross
+    idx = _link_index(spec)
+    assert idx["NA_A_0", "A_SA_0"] in spec.foes[idx["W_A_0", "A_B_0"]]
+    assert idx["NB_B_0", "B_SB_0"] in spec.foes[idx["A_B_0", "B_E_0"]]
+
+
 # --- the repository's own net ----------------------------------------------------------------
 
 def test_builtin_net() -> None:
@@ -351,5 +381,8 @@ def test_builtin_net() -> None:
     assert spec.lane_lengths == (Geometry().control_zone,) * 4
     assert spec.transition(0, 1) == (("yryr", 3.0),)
     assert spec.transition(1, 0) == (("ryry", 3.0),)
+    # each arm's straight crosses both arms of the other pair (the junction's request
+    # rows are by incoming lane in4..in1, not by link index)
+    assert spec.foes == (frozenset({1, 3}), frozenset({0, 2})) * 2
     info = network.read_net(BUILTIN_NET)
     assert [info.cz_lane[j] for j in (1, 2, 3, 4)] == list(spec.incoming)

@@ -9,6 +9,7 @@ from avsignal.config import Driver
 from avsignal.demand import Arrival
 from avsignal.frame import BOX, CZ, EZ, LaneMap, build
 from avsignal.recorder import Recorder
+from avsignal.signal import SignalMonitor
 from avsignal.sumo import Snapshot
 
 LANES = LaneMap(arm={"in1_0": 1, ":C_0": 1, "out1_0": 1, "in2_0": 2},
@@ -30,7 +31,8 @@ def frame(*rows):
 def test_the_recorder_keeps_times_backlog_n_max_holds_and_the_blocks_waiting():
     arrivals = [Arrival("1.0000", 1, 0.0, 0, "hdv", 10.0), Arrival("2.0000", 2, 0.0, 0, "av", 10.0),
                 Arrival("1.0001", 1, 0.5, 1, "hdv", 10.0)]
-    rec = Recorder(arrivals, dt=0.5, driver=Driver(), n_max=1, free_flow=1.0, amber_steps=0)
+    rec = Recorder(arrivals, dt=0.5, driver=Driver(), n_max=1, free_flow=1.0,
+                   monitor=SignalMonitor((), (), (frozenset(),) * 4))
     g = "GrGr"
     # step 1 (events at t = 0): 1.0000 is inserted; 2.0000 was due too and waits
     rec.step(1, 0.0, g, g, ["1.0000"], [], frame(("1.0000", "in1_0", 0.0, 10.0)), [])

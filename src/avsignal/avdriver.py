@@ -17,14 +17,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from avsignal import predict
-from avsignal.config import AVMode, Planning, Scenario
+from avsignal.config import AVMode, Pair, Planning, Scenario
 from avsignal.fleet import AVReading, Fleet
 from avsignal.follow import FollowPlanner
 from avsignal.planner import Planner
 from avsignal.predict import Discharge
 from avsignal.protocol import ARMS
 from avsignal.queue_fleet import QueueFleet
-from avsignal.signal import Block, Phase
+from avsignal.signal import Phase
 from avsignal.sumo import DEFAULT_SPEED_MODE, PLANNED_SPEED_MODE
 from avsignal.v2i import Channel
 
@@ -99,19 +99,20 @@ class AVDriver:
         return [make((vid, arm[i], x[i], speed[i], gap[i]))
                 for vid in vids if (i := row.get(vid)) is not None]
 
-    def broadcast(self, sim: Sumo, block: Block, t_k: float, phases: tuple[Phase, ...],
-                  frame: Frame) -> None:
-        """Block k's decision for block k + d_a and the committed plan from ``t_k``, heard
-        by the AVs that may plan (through the channel, if any)."""
+    def broadcast(self, sim: Sumo, decided: Pair, amber: bool, t_k: float,
+                  phases: tuple[Phase, ...], frame: Frame) -> None:
+        """Block k's decision for block k + d_a (``decided``; ``amber``: that block opens
+        with amber) and the committed plan from ``t_k``, heard by the AVs that may plan
+        (through the channel, if any)."""
         self._light_plan = (t_k, phases)
         fleet = self.fleet
         lights = predict.lights(t_k, [(ph.steps, ph.state) for ph in phases], self.step,
                                 ARMS)
         if self.v2i is None:
-            fleet.broadcast(t_k, block.decided.lanes, block.decided_amber,
+            fleet.broadcast(t_k, decided.lanes, amber,
                             self._readings(frame, fleet.listening), lights=lights)
             return
-        self.v2i.send(sim.steps, t_k, block.decided.lanes, block.decided_amber, lights)
+        self.v2i.send(sim.steps, t_k, decided.lanes, amber, lights)
         self.deliver(sim, frame)
 
     def deliver(self, sim: Sumo, frame: Frame) -> None:

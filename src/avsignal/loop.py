@@ -26,16 +26,13 @@ from avsignal.config import (
 from avsignal.files import check_sumo_dir
 from avsignal.fleet import Fleet
 from avsignal.inputs import stage_inputs
+from avsignal.netspec import SignalSpec, read_signals
 from avsignal.paper_driver import PaperWorld
-from avsignal.protocol import ARMS, AnyController, Observation, SumoProgram
+from avsignal.phase_plan import PhaseSchedule
+from avsignal.protocol import ACTIONS, ARMS, AnyController, Observation, SumoProgram, action_of
 from avsignal.recorder import Recorder
 from avsignal.records import BlockRecord, RunResult
-from avsignal.signal import (
-    Phase,
-    SignalSchedule,
-    block_states,
-    state_string,
-)
+from avsignal.signal import Phase, SignalMonitor, state_string
 from avsignal.sumo import (
     COMMANDED_SPEED_MODE,
     Snapshot,
@@ -70,6 +67,18 @@ def block_reward(kind: RewardKind, weights: tuple[float, ...], before: Observati
     if kind is RewardKind.COUNT:
         return 0.0 - float(np.dot(w, np.add(after.queues, after.backlog)))
     raise AssertionError(f"unhandled reward kind {kind!r}")
+
+
+def builtin_signal(path: Path, tl_id: str) -> SignalSpec:
+    """The built-in net's signal read as any net's (:func:`~avsignal.netspec.read_signals`):
+    its greens must be the pairs in action order (:data:`~avsignal.protocol.ACTIONS`), so
+    that green index = action index; a ValueError if the net is not shaped so."""
+    spec = read_signals(path, [tl_id])[0]
+    greens = tuple(g.state for g in spec.greens)
+    want = tuple(state_string(green=p) for p in ACTIONS)
+    if greens != want:
+        raise ValueError(f"{path}: traffic light {tl_id} has greens {greens}: must be {want}")
+    return spec
 
 
 class ControlLoop:
@@ -117,15 +126,22 @@ class ControlLoop:
         self.tripinfo_path = inputs.tripinfo
         self._waiting = sc.reward.kind is RewardKind.WAITING
         d = sc.driver
+        # the one schedule of every net, on the staged net's signal; a change of pair
+        # opens with T_alert of amber (the program's own 3 s yellows give way to it)
+        self.signal = builtin_signal(self.net.path, self.net.tl_id)
+        self.schedule = PhaseSchedule(
+            self.signal, t.step, t.block_steps, t.delay_blocks,
+            initial_pending=[action_of(p) for p in t.pending_at_start()],
+            amber_steps=t.amber_steps)
+        monitor = SignalMonitor(self.signal.foes, self.signal.yields, self.schedule.amber_runs)
         self.recorder = Recorder(self.arrivals, t.step, d, sc.demand.n_max,
-                                 sc.geometry.free_flow_to_box_exit, t.amber_steps)
+                                 sc.geometry.free_flow_to_box_exit, monitor)
         self.vehicles = self.recorder.vehicles
         self.paper = (PaperWorld(d, sc.geometry.v_max, t.step,
                                  protect_planned=sc.avs.planning is Planning.ALL)
                       if d.paper else None)
         # the planning AVs; their V2I is lossy or late (avsignal.v2i) with a channel only
         self.avs = AVDriver.of(sc, self.arrivals, self.program is not None, rngs["v2i"])
-        self.schedule = SignalSchedule(t)
         self.blocks: list[BlockRecord] = []
         self._wall0 = time.perf_counter()
         self.sim = Sumo(self.sumo_run)
@@ -177,10 +193,11 @@ class ControlLoop:
         queues, halting = sim.lane_counts(self._cz_lanes)
         outgoing, _ = sim.lane_counts(self._ez_lanes)
         now = self.time
+        prev = self.schedule.previous
         return Observation(
-            block=block, time=now,
-            queues=tuple(queues), halting=tuple(halting), pending=self.schedule.pending,
-            previous=self.schedule.previous,
+            block=block, time=now, queues=tuple(queues), halting=tuple(halting),
+            pending=tuple(ACTIONS[g] for g in self.schedule.pending),
+            previous=None if prev is None else ACTIONS[prev],
             time_since_switch=round(now - self._switch_time, 3), outgoing=tuple(outgoing),
             backlog=tuple(self.recorder.backlog))
 
@@ -198,16 +215,17 @@ class ControlLoop:
         if self.program is None:
             prev = self.schedule.previous
             assert decision is not None, "a decision for every block without a SUMO program"
-            block = self.schedule.commit(Pair(decision))
+            block = self.schedule.commit(action_of(decision))
             phases = self.schedule.phases(block, prev)
             # Past the committed horizon nothing is decided: the installed program shows
             # red there (never reached, it is reinstalled each block), so that SUMO's GLOSA,
             # which reads the program cyclically, never counts on a green not decided.
             sim.install_program(self.net.tl_id, (*phases, Phase(t.block_steps, state_string())))
             if self.avs is not None:
-                self.avs.broadcast(sim, block, obs.time, phases, self._frame)
-            expected: Sequence[str | None] = block_states(block, prev, t)
-            decided, applied = int(block.decided), int(block.applied)
+                self.avs.broadcast(sim, ACTIONS[block.decided], block.decided_transition,
+                                   obs.time, phases, self._frame)
+            expected: Sequence[str | None] = self.schedule.block_states(block, prev)
+            decided, applied = int(ACTIONS[block.decided]), int(ACTIONS[block.applied])
         else:
             state = sim.tls_state(self.net.tl_id)
             expected = [None] * t.block_steps
@@ -224,7 +242,7 @@ class ControlLoop:
         reward = block_reward(r.kind, r.weights, obs, nxt, cz_waiting)
         self.blocks.append(BlockRecord(
             block=self.block, t_start=obs.time, decided=decided, applied=applied,
-            amber=amber if self.program is not None else block.amber, queues=obs.queues,
+            amber=amber if self.program is not None else block.transition, queues=obs.queues,
             halting=obs.halting, reward=reward, outflow=outflow, in_system=in_system,
             blocked_arrivals=blocked, waiting=waiting))
         self._obs = nxt

@@ -11,6 +11,10 @@ traffic light in the file (SUMO activates every program it loads in turn, so the
 stays; sumolib's ``withLatestPrograms`` documents the same). sumolib keeps the programs in
 file order, which :func:`read_signals` relies on. netconvert writes them sorted by
 program id, so for a net it built that is the greatest id.
+
+Which links conflict comes from the net's own right of way, the ``<request>`` rows of the
+junctions (their ``foes`` and ``response`` bits, by the junction's request index, mapped to
+the signal's link indices through each connection): see :attr:`SignalSpec.foes`.
 """
 
 from __future__ import annotations
@@ -93,6 +97,12 @@ class SignalSpec:
     # the whole program, greens and transitions (empty: transition() synthesizes all)
     phases: tuple[ProgramPhase, ...] = ()
     lane_speeds: tuple[float, ...] = ()  # [m/s] speed limit of each lane of ``incoming``
+    # per link index, the links whose paths cross or merge with its own at the junction
+    # (the junction's <request foes>; links of different junctions are never foes), and
+    # of those the ones it must let pass first when its light says yield ('g': <request
+    # response>). Empty: not known (a hand-made spec), no conflict can be checked
+    foes: tuple[frozenset[int], ...] = ()
+    yields: tuple[frozenset[int], ...] = ()
 
     def transition(self, a: int, b: int,
                    yellow: float = DEFAULT_YELLOW) -> tuple[tuple[str, float], ...]:
@@ -123,7 +133,8 @@ class SignalSpec:
             return tuple((self.phases[i].state, self.phases[i].duration) for i in path)
         return ((clearance, float(yellow)),)
 
-    def _successors(self, i: int) -> tuple[int, ...]:
+    def successors(self, i: int) -> tuple[int, ...]:
+        """The phases the program may run after phase ``i`` (its ``next``, else i + 1)."""
         nxt = self.phases[i].next
         return nxt if nxt else ((i + 1) % len(self.phases),)
 
@@ -137,7 +148,7 @@ class SignalSpec:
         todo = deque([start])
         while todo:
             i = todo.popleft()
-            for j in self._successors(i):
+            for j in self.successors(i):
                 if not 0 <= j < len(self.phases):
                     continue
                 if j == goal:
@@ -155,6 +166,33 @@ class SignalSpec:
 
 def _tls_of(net: sumolib.net.Net) -> dict[str, sumolib.net.TLS]:
     return {tls.getID(): tls for tls in net.getTrafficLights()}
+
+
+def _right_of_way(conns: list, states_len: int
+                  ) -> tuple[tuple[frozenset[int], ...], tuple[frozenset[int], ...]]:
+    """Per link index its foes and the foes it yields to (:attr:`SignalSpec.foes`), from
+    the junctions' request rows. A row is by the junction's request index, not by the
+    signal's link index (they differ even on one junction, and a signal may control
+    several): each connection maps one to the other. Link i yields to link j only if
+    every pair of their connections that are foes has i's responding to j's."""
+    by_junction: dict[str, list] = {}
+    for conn in conns:
+        by_junction.setdefault(conn.getJunction().getID(), []).append(conn)
+    foes: list[set[int]] = [set() for _ in range(states_len)]
+    not_yielding: list[set[int]] = [set() for _ in range(states_len)]
+    for group in by_junction.values():
+        node = group[0].getJunction()
+        index = [c.getJunctionIndex() for c in group]
+        for ci, ri in zip(group, index):
+            for cj, rj in zip(group, index):
+                li, lj = ci.getTLLinkIndex(), cj.getTLLinkIndex()
+                if ri < 0 or rj < 0 or li == lj or not node.areFoes(ri, rj):
+                    continue
+                foes[li].add(lj)
+                if not node.forbids(cj, ci):  # ci's response does not name cj
+                    not_yielding[li].add(lj)
+    return (tuple(frozenset(f) for f in foes),
+            tuple(frozenset(f - n) for f, n in zip(foes, not_yielding)))
 
 
 def _spec(tls: sumolib.net.TLS, where: str) -> SignalSpec:
@@ -189,12 +227,16 @@ def _spec(tls: sumolib.net.TLS, where: str) -> SignalSpec:
                           f"0..{states_len - 1} (its states' length)")
     lanes = {i.getID(): i for i, _, _ in conns}
     incoming = tuple(dict.fromkeys(link.from_lane for link in links))  # first appearance
+    controlled = [c for lane in lanes.values() for c in lane.getOutgoing()
+                  if c.getTLSID() == tl_id]
+    foes, yields = _right_of_way(controlled, states_len)
     return SignalSpec(
         tl_id=tl_id, program_id=program_id, states_len=states_len, greens=greens,
         links=links, incoming=incoming,
         lane_lengths=tuple(float(lanes[lane].getLength()) for lane in incoming),
         phases=phases,
         lane_speeds=tuple(float(lanes[lane].getSpeed()) for lane in incoming),
+        foes=foes, yields=yields,
     )
 
 

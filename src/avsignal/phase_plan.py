@@ -1,25 +1,26 @@
 """The delayed block plan of any signal: which green phase of its program runs when.
 
-Pure Python (no SUMO), the generalisation of :mod:`avsignal.signal` from the paper's two
-pairs to the green phases of a signal's own program (:class:`~avsignal.netspec.SignalSpec`).
-At the start of block k the controller decides the green phase of block k + d_a (Section
-II-A); the green applied in block k is the one decided at k - d_a, or one of the d_a
-decisions pending at k = 0. A block whose green differs from the block before starts with
-the transition the program runs between the two (its yellow, maybe an all-red; else a
-synthesized yellow of ``yellow`` seconds), then shows its green for the rest of the block.
-On the built-in net (greens 'GrGr' and 'rGrG', 3 s yellows) this is the paper's schedule,
-phase for phase (tested against :class:`avsignal.signal.SignalSchedule`).
+Pure Python (no SUMO): the one schedule of every net, over the green phases of a signal's
+own program (:class:`~avsignal.netspec.SignalSpec`). At the start of block k the controller
+decides the green phase of block k + d_a (Section II-A); the green applied in block k is
+the one decided at k - d_a, or one of the d_a decisions pending at k = 0. A block whose
+green differs from the block before starts with the transition the program runs between
+the two (its yellow, maybe an all-red; else a synthesized yellow of ``yellow`` seconds),
+then shows its green for the rest of the block. On the built-in net (greens 'GrGr' and
+'rGrG', the pairs (1,3) and (2,4)) the loop gives the scenario's T_alert as
+``amber_steps``: a changing block opens with T_alert of amber for the pair that was green
+while the other stays red, the paper's schedule.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 from avsignal.config import ConfigError, short
-from avsignal.netspec import DEFAULT_YELLOW, SignalSpec
+from avsignal.netspec import DEFAULT_YELLOW, YELLOW_CHARS, SignalSpec, yellow_state
 from avsignal.signal import Phase, merge_phases
 
 
@@ -32,6 +33,7 @@ class PhaseBlock:
     applied: int  # the green of this block (decided at index - d_a)
     transition: bool  # this block starts with the transition from the green before it
     committed: tuple[int, ...]  # applied greens of blocks index .. index + d_a
+    decided_transition: bool = False  # block index + d_a starts with one (told to AVs)
 
 
 class PhaseSchedule:
@@ -44,10 +46,14 @@ class PhaseSchedule:
 
     def __init__(self, spec: SignalSpec, step: float, block_steps: int, delay_blocks: int,
                  initial_pending: Sequence[int] | None = None,
-                 yellow: float = DEFAULT_YELLOW) -> None:
+                 yellow: float = DEFAULT_YELLOW, amber_steps: int | None = None) -> None:
         """``step`` [s] T_S; ``block_steps`` T_RL / T_S; ``delay_blocks`` d_a;
         ``initial_pending`` the greens of blocks 0..d_a-1 (default: the greens in program
-        order, cyclically, as the paper's alternation); ``yellow`` [s] a synthesized one."""
+        order, cyclically, as the paper's alternation); ``yellow`` [s] a synthesized one.
+        ``amber_steps``: every change of green opens with this many steps of the
+        clearance (:func:`~avsignal.netspec.yellow_state`; 0: none, the new green at once)
+        instead of the program's transitions: the built-in scenario's T_alert, which its
+        net's 3 s yellows only default."""
         self.spec = spec
         self.block_steps = block_steps
         n = len(spec.greens)
@@ -70,8 +76,21 @@ class PhaseSchedule:
         self._transitions: dict[tuple[int, int], tuple[Phase, ...]] = {}
         for a in range(n):
             for b in range(n):
-                if a != b:
+                if a == b:
+                    continue
+                if amber_steps is None:
                     self._transitions[a, b] = self._steps_of(a, b, step, yellow)
+                else:
+                    self._transitions[a, b] = self._amber_of(a, b, amber_steps)
+
+    def _amber_of(self, a: int, b: int, amber_steps: int) -> tuple[Phase, ...]:
+        if not 0 <= amber_steps < self.block_steps:
+            raise ConfigError(f"amber_steps={short(amber_steps)}: must be 0.."
+                              f"{self.block_steps - 1} (shorter than a block)")
+        if amber_steps == 0:
+            return ()
+        return (Phase(amber_steps, yellow_state(self.spec.greens[a].state,
+                                                self.spec.greens[b].state)),)
 
     def _steps_of(self, a: int, b: int, step: float, yellow: float) -> tuple[Phase, ...]:
         phases = []
@@ -124,11 +143,23 @@ class PhaseSchedule:
         self._note(decision)
         self._queue.append(decision)
         applied = self._queue.popleft()
+        committed = (applied, *self._queue)
+        before_decided = committed[-2] if len(committed) > 1 else prev
         block = PhaseBlock(self._next_index, decision, applied,
-                           prev is not None and prev != applied, (applied, *self._queue))
+                           self._opens_with_transition(applied, prev), committed,
+                           self._opens_with_transition(decision, before_decided))
         self._prev = applied
         self._next_index += 1
         return block
+
+    def _opens_with_transition(self, green: int, before: int | None) -> bool:
+        return before is not None and bool(self._transitions.get((before, green)))
+
+    @property
+    def amber_runs(self) -> tuple[frozenset[int], ...]:
+        """Per link, the lengths [steps] of the runs of yellow its transitions show (empty:
+        the link is never cleared by yellow): what the safety monitor holds SUMO to."""
+        return amber_runs(self._transitions.values(), self.spec.states_len)
 
     def block_phases(self, green: int, prev: int | None) -> list[Phase]:
         """One block's phases: the transition from ``prev`` (if it differs), then green."""
@@ -147,3 +178,45 @@ class PhaseSchedule:
     def block_states(self, block: PhaseBlock, prev: int | None) -> list[str]:
         """The state at every step of ``block``, for run-time checks."""
         return [p.state for p in self.block_phases(block.applied, prev) for _ in range(p.steps)]
+
+
+def amber_runs(runs: Iterable[Sequence[Phase]], n_links: int) -> tuple[frozenset[int], ...]:
+    """Per link, the lengths [steps] of its runs of yellow ('y'/'Y') in each run of phases
+    of ``runs`` (each read on its own, from its first phase to its last)."""
+    out: list[set[int]] = [set() for _ in range(n_links)]
+    for phases in runs:
+        for i in range(n_links):
+            length = 0
+            for p in (*phases, None):
+                if p is not None and p.state[i] in YELLOW_CHARS:
+                    length += p.steps
+                elif length:
+                    out[i].add(length)
+                    length = 0
+    return tuple(frozenset(s) for s in out)
+
+
+def program_amber_runs(spec: SignalSpec, step: float) -> tuple[frozenset[int], ...]:
+    """Per link, the lengths [steps] of its runs of yellow in the program SUMO runs by itself
+    (its phases in turn, or by their ``next``), each from a phase where the link turns
+    yellow: what the safety monitor holds SUMO to when nothing is decided."""
+    phases = spec.phases
+    n = len(phases)
+    steps = [round(p.duration / step) for p in phases]
+    succ = [[j for j in spec.successors(i) if 0 <= j < n] for i in range(n)]
+    out = []
+    for link in range(spec.states_len):
+        yellow = [p.state[link] in YELLOW_CHARS for p in phases]
+        runs: set[int] = set()
+        for start in range(n):
+            if not yellow[start] or all(yellow[i] for i in range(n) if start in succ[i]):
+                continue  # not a turn to yellow
+            todo = [(start, steps[start], 1)]
+            while todo:
+                i, total, depth = todo.pop()
+                more = [j for j in succ[i] if yellow[j]] if depth < n else []
+                if not more:
+                    runs.add(total)
+                todo.extend((j, total + steps[j], depth + 1) for j in more)
+        out.append(frozenset(runs))
+    return tuple(out)

@@ -29,10 +29,10 @@ class Recorder:
     """Records one run; :meth:`step` after every SUMO step, :meth:`end_block` per block."""
 
     def __init__(self, arrivals: Sequence[Arrival], dt: float, driver: Driver, n_max: int,
-                 free_flow: float, amber_steps: int) -> None:
+                 free_flow: float, monitor: SignalMonitor) -> None:
         """``dt`` [s] the step; ``n_max`` [veh] SUMO's --max-num-vehicles; ``free_flow``
         [s] the free-flow time from insertion to the box's exit (Eq. 2's offset);
-        ``amber_steps`` the amber's length in steps (the monitor's rule)."""
+        ``monitor`` the signal's safety monitor, fed every step's state."""
         self.n_max = n_max
         self.free_flow = free_flow
         self.due: dict[int, list[str]] = defaultdict(list)  # step -> vehicles scheduled
@@ -43,7 +43,7 @@ class Recorder:
         self.records = list(self.vehicles.values())  # in the tally's row order
         self.tally = Tally(list(self.vehicles), [r.vtype for r in self.records], dt,
                            driver.decel, driver.emergency_decel)
-        self.monitor = SignalMonitor(amber_steps)
+        self.monitor = monitor
         self.collisions: set[tuple[str, str]] = set()
         self.max_in_system = 0
         self.backlog = [0] * N_ARMS  # [veh] per lane: due, not yet inserted (B_k)

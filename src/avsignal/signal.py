@@ -1,26 +1,20 @@
-"""The block signal plan: delayed-action queue, amber insertion, SUMO phases, invariants.
+"""The light's plain data and the safety monitor of any signal, on any net.
 
-Pure Python (no SUMO). At the start of block k the controller decides the pair green in
-block k + d_a (Section II-A); the pair applied in block k is therefore the one decided at
-block k - d_a, or one of the d_a decisions pending at k = 0. A block whose pair differs
-from the block before starts with T_alert of amber for the pair that was green while the
-other pair stays red; the new pair then gets green for the rest of the block.
-
-The committed plan (block k and the d_a blocks already decided after it) is turned into
-SUMO phases with real durations, so that SUMO's own tools see the true switch times.
+Pure Python (no SUMO). :class:`Phase` is one phase of a program the loop installs (the
+schedule, :class:`~avsignal.phase_plan.PhaseSchedule`, makes them); :func:`state_string`
+is the built-in intersection's state of a pair; :class:`SignalMonitor` checks at every
+step what SUMO shows against the net's own right of way, the amber the plan runs and the
+plan's state.
 """
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
-from avsignal.config import ARMS, N_ARMS, Pair, Timing
-
-N_LINKS = N_ARMS  # link j-1 of the traffic light serves arm j
-# the links of each pair's arms (Pair.lanes), for the conflict check
-_LINKS = {pair: tuple(j - 1 for j in pair.lanes) for pair in Pair}
+from avsignal.config import ARMS, Pair
+from avsignal.netspec import GREEN_CHARS
+from avsignal.netspec import YELLOW_CHARS as AMBER_CHARS
 
 
 def state_string(green: Pair | None = None, amber: Pair | None = None) -> str:
@@ -44,27 +38,6 @@ class Phase:
     state: str
 
 
-@dataclass(frozen=True)
-class Block:
-    """What holds in block ``index``: the pair decided now and the pair applied now."""
-
-    index: int
-    decided: Pair  # the pair chosen at this block for block index + d_a
-    applied: Pair  # the pair green in this block (decided at index - d_a)
-    amber: bool  # this block starts with amber for the pair green before it
-    decided_amber: bool  # block index + d_a starts with amber (announced to AVs)
-    committed: tuple[Pair, ...]  # applied pairs of blocks index .. index + d_a
-
-
-def _block_phases(pair: Pair, prev: Pair | None, timing: Timing) -> list[Phase]:
-    if prev is not None and prev != pair and timing.amber_steps > 0:
-        return [
-            Phase(timing.amber_steps, state_string(amber=prev)),
-            Phase(timing.block_steps - timing.amber_steps, state_string(green=pair)),
-        ]
-    return [Phase(timing.block_steps, state_string(green=pair))]
-
-
 def merge_phases(phases: Iterable[Phase]) -> tuple[Phase, ...]:
     """Consecutive phases with the same state joined, so each switch is a phase boundary."""
     out: list[Phase] = []
@@ -76,129 +49,105 @@ def merge_phases(phases: Iterable[Phase]) -> tuple[Phase, ...]:
     return tuple(out)
 
 
-def plan_phases(committed: Sequence[Pair], prev: Pair | None, timing: Timing) -> tuple[Phase, ...]:
-    """Phases from the start of the first committed block to the end of the last one."""
-    phases: list[Phase] = []
-    for pair in committed:
-        phases.extend(_block_phases(pair, prev, timing))
-        prev = pair
-    return merge_phases(phases)
+CLOSED_CHARS = frozenset("ru")  # red, red-yellow: no vehicle may enter
+YIELDING_CHARS = frozenset("gsoO")  # minor green, stop, off: the junction's right of way
 
 
-def block_states(block: Block, prev: Pair | None, timing: Timing) -> list[str]:
-    """The state at every step of ``block`` (length T_RL / T_S), for run-time checks."""
-    states: list[str] = []
-    for ph in _block_phases(block.applied, prev, timing):
-        states.extend([ph.state] * ph.steps)
-    return states
-
-
-class SignalSchedule:
-    """The delayed-action queue and the block clock (a small state machine).
-
-    ``commit(decision)`` is called once at the start of each block, in order.
-    """
-
-    def __init__(self, timing: Timing) -> None:
-        self._timing = timing
-        self._queue: deque[Pair] = deque(timing.pending_at_start())
-        self._prev: Pair | None = None  # pair applied in the previous block
-        self._next_index = 0
-
-    @property
-    def pending(self) -> tuple[Pair, ...]:
-        """Decisions already taken for the next d_a blocks (block k .. k + d_a - 1 before
-        ``commit`` at block k; block k + 1 .. k + d_a after it)."""
-        return tuple(self._queue)
-
-    @property
-    def previous(self) -> Pair | None:
-        """The pair applied in the last committed block (None before block 0)."""
-        return self._prev
-
-    def commit(self, decision: Pair) -> Block:
-        """Record the decision for block k + d_a taken at the start of block k; return block k."""
-        decision = Pair(decision)
-        prev = self._prev
-        self._queue.append(decision)
-        applied = self._queue.popleft()
-        committed = (applied, *self._queue)
-        before_decided = committed[-2] if len(committed) > 1 else prev
-        block = Block(
-            index=self._next_index,
-            decided=decision,
-            applied=applied,
-            amber=self._starts_with_amber(applied, prev),
-            decided_amber=self._starts_with_amber(decision, before_decided),
-            committed=committed,
-        )
-        self._prev = applied
-        self._next_index += 1
-        assert len(self._queue) == self._timing.delay_blocks
-        return block
-
-    def _starts_with_amber(self, pair: Pair, before: Pair | None) -> bool:
-        return before is not None and before != pair and self._timing.amber_steps > 0
-
-    def phases(self, block: Block, prev: Pair | None) -> tuple[Phase, ...]:
-        """The SUMO program for the committed plan, starting at ``block``'s first step."""
-        return plan_phases(block.committed, prev, self._timing)
-
-
-@dataclass
 class SignalMonitor:
-    """Checks the invariants on the state SUMO shows at every step.
+    """Checks the invariants on the state SUMO shows at every step, for one signal.
 
-    Conflicting arms never non-red together; every green-to-red passes through exactly
-    ``amber_steps`` of amber; and (via ``expected``) SUMO shows the state the plan says.
+    **Conflicting greens.** Links ``i`` and ``j`` conflict when the net makes them foes
+    (their paths cross or merge: the junction's ``<request foes>``,
+    :attr:`~avsignal.netspec.SignalSpec.foes`), both lights let vehicles enter (anything
+    but red 'r' or red-yellow 'u') and neither yields to the other. A link yields to a foe
+    when its light says yield ('g' minor green, 's' stop, 'o'/'O' off) and the net names
+    that foe in its ``<request response>`` (:attr:`~avsignal.netspec.SignalSpec.yields`):
+    that is how SUMO's vehicles on a 'g' link wait for a 'G' foe, so a left turn's 'g'
+    beside the oncoming straight's 'G' is the permitted conflict of a normal program, not a
+    fault; two priority 'G' foes, or a 'g' whose response does not name the foe, are. An
+    amber light keeps the right of way of the green it ends (the vehicles that could not
+    stop clear the junction as they entered it): a left turn's amber after its 'g' still
+    yields, an amber after a 'G' does not, so a foe green during it is a conflict (on the
+    built-in net: any link of (1,3) and one of (2,4) open together, as the paper's rule).
+
+    **Amber faults.** A link that its plan clears with amber (``amber_runs``, per link
+    the planned lengths of its amber runs [steps]) never goes from green straight to red;
+    amber is entered from green only, ends in red, and lasts one of the planned lengths
+    (on the built-in net exactly T_alert). A run of amber already on at the first step
+    (its start unseen) is not timed.
+
+    **Mismatch.** Via ``expected``, SUMO shows the state the plan says.
     """
 
-    amber_steps: int
-    steps: int = 0
-    conflict_steps: int = 0  # steps with a link of (1,3) and a link of (2,4) not red
-    amber_violations: int = 0  # green-to-red without exactly amber_steps of amber
-    mismatch_steps: int = 0  # steps where SUMO's state differs from the plan's
-
-    def __post_init__(self) -> None:
+    def __init__(self, foes: Sequence[frozenset[int]], yields: Sequence[frozenset[int]],
+                 amber_runs: Sequence[frozenset[int]]) -> None:
+        n = len(amber_runs)
+        if (foes and len(foes) != n) or (yields and len(yields) != n):
+            raise ValueError(f"SignalMonitor: {len(foes)} foe rows, {len(yields)} yield "
+                             f"rows and {n} amber rows: must be one per link")
+        self.foes = tuple(foes) or (frozenset(),) * n
+        self.yields = tuple(yields) or (frozenset(),) * n
+        self.amber_runs = tuple(amber_runs)
+        self.steps = 0
+        self.conflict_steps = 0  # steps with two foe links open and neither yielding
+        self.amber_violations = 0  # amber faults (see the class docstring)
+        self.mismatch_steps = 0  # steps where SUMO's state differs from the plan's
         self._last: str | None = None
-        self._amber_run = [0] * N_LINKS
-        self._conflict = False  # the last state opened conflicting arms
+        self._amber_run = [0] * n
+        self._untimed: set[int] = set()  # links amber since the first step
+        self._yield_green = [False] * n  # the link's last green was one that yields
+        self._conflict = False  # the last state opened conflicting links
         self._amber_links: list[int] = []  # the links amber in the last state
+
+    def _conflicts(self, state: str) -> bool:
+        yielding = [c in YIELDING_CHARS or (c in AMBER_CHARS and self._yield_green[i])
+                    for i, c in enumerate(state)]
+        for i, c in enumerate(state):
+            if c in CLOSED_CHARS:
+                continue
+            for j in self.foes[i]:
+                if j > i and state[j] not in CLOSED_CHARS and not (
+                        (yielding[i] and j in self.yields[i])
+                        or (yielding[j] and i in self.yields[j])):
+                    return True
+        return False
 
     def observe(self, state: str, expected: str | None = None) -> None:
         """Feed the state of one step (and the plan's state for that step, if known)."""
+        self.steps += 1
+        if expected is not None and state != expected:
+            self.mismatch_steps += 1
         if state == self._last:  # the light held (most steps): no switch to check
-            self.steps += 1
-            if expected is not None and state != expected:
-                self.mismatch_steps += 1
             if self._conflict:
                 self.conflict_steps += 1
             for i in self._amber_links:
                 self._amber_run[i] += 1
             return
-        assert len(state) == N_LINKS, state
-        self.steps += 1
-        if expected is not None and state != expected:
-            self.mismatch_steps += 1
-        open13 = any(state[i] != "r" for i in _LINKS[Pair.P13])
-        open24 = any(state[i] != "r" for i in _LINKS[Pair.P24])
-        self._conflict = open13 and open24
-        if self._conflict:
-            self.conflict_steps += 1
-        self._amber_links = [i for i, c in enumerate(state) if c in "yY"]
+        assert len(state) == len(self.amber_runs), state
         last = self._last
         for i, c in enumerate(state):
+            if c in GREEN_CHARS or c in YIELDING_CHARS:
+                self._yield_green[i] = c in YIELDING_CHARS
+        self._conflict = self._conflicts(state)
+        if self._conflict:
+            self.conflict_steps += 1
+        self._amber_links = [i for i, c in enumerate(state) if c in AMBER_CHARS]
+        for i, c in enumerate(state):
             prev = last[i] if last is not None else None
-            if c in "yY":
+            if c in AMBER_CHARS:
                 self._amber_run[i] += 1
-                if prev is not None and prev not in "gGyY":
+                if prev is None:
+                    self._untimed.add(i)
+                elif prev not in GREEN_CHARS and prev not in AMBER_CHARS:
                     self.amber_violations += 1  # amber entered from red
             else:
-                if prev is not None and prev in "gG" and c == "r" and self.amber_steps > 0:
+                if prev in GREEN_CHARS and c == "r" and self.amber_runs[i]:
                     self.amber_violations += 1  # green straight to red
-                if prev is not None and prev in "yY":
-                    if c != "r" or self._amber_run[i] != self.amber_steps:
+                if prev in AMBER_CHARS:
+                    timed = i not in self._untimed
+                    if c != "r" or (timed and self._amber_run[i] not in self.amber_runs[i]):
                         self.amber_violations += 1
+                    self._untimed.discard(i)
                 self._amber_run[i] = 0
         self._last = state
 
