@@ -37,6 +37,9 @@ def test_every_signal_decides_its_green_phases_and_the_run_is_written(nets, name
     for _, g in blocks.groupby("signal"):
         assert list(g["applied"])[2:] == list(g["decided"])[:-2]
     assert all(v > 0 for v in s["switches"].values()) and s["collisions"] == 0
+    # the net's own foes: no two open with neither yielding, the program's yellows, the plan
+    assert s["safety"] == {"collisions": 0, "conflicting_green_steps": 0,
+                           "amber_violations": 0, "plan_mismatch_steps": 0}
     vehicles = pd.read_csv(tmp_path / "run" / "vehicles.csv")
     assert len(vehicles) == s["vehicles_inserted"]
     assert s["mean_total_delay"] >= s["mean_time_loss"] * len(vehicles) / s[
@@ -156,6 +159,9 @@ def test_sumos_actuated_logic_runs_over_the_nets_own_program(nets, tmp_path):
     a = simulate_net(setup, "actuated", 1001, 900.0, tmp_path / "a")
     f = simulate_net(setup, "fixed", 1001, 900.0, tmp_path / "f")
     assert a["switches"] == {tl: None for tl in built.tl_ids} and a["collisions"] == 0
+    for run in (a, f):  # SUMO's programs: their own yellows, no plan to differ from
+        assert run["safety"]["conflicting_green_steps"] == run["safety"][
+            "amber_violations"] == run["safety"]["plan_mismatch_steps"] == 0
     # SUMO ran its actuated logic, not the net's fixed times: the lights differ
     assert (tmp_path / "a" / "vehicles.csv").read_bytes() != (
         tmp_path / "f" / "vehicles.csv").read_bytes()

@@ -33,9 +33,9 @@ from avsignal.config import (
 from avsignal.files import atomic_write, check_sumo_dir
 from avsignal.netavs import Approach, NetAVs, check_net_avs
 from avsignal.netspec import SignalSpec, control_zone_lengths
-from avsignal.phase_plan import PhaseBlock, PhaseSchedule
+from avsignal.phase_plan import PhaseBlock, PhaseSchedule, program_amber_runs
 from avsignal.protocol import SumoProgram
-from avsignal.signal import Phase
+from avsignal.signal import Phase, SignalMonitor
 from avsignal.sumo import Sumo, SumoRun
 
 # the net's own programs: SUMO runs what it loaded with the net, nothing is added
@@ -278,6 +278,13 @@ class NetLoop:
         self.schedules = {s.spec.tl_id: PhaseSchedule(s.spec, su.step, su.block_steps,
                                                       su.delay_blocks, yellow=su.yellow)
                           for s in self.signals}
+        # one safety monitor per signal, on the net's own foes; the amber it expects is
+        # the schedule's transitions, or under a program SUMO runs its program's yellows
+        # (the actuated one keeps the net program's)
+        self.monitors = {s.spec.tl_id: SignalMonitor(
+            s.spec.foes, s.spec.yields,
+            self.schedules[s.spec.tl_id].amber_runs if self.program is None
+            else program_amber_runs(s.spec, su.step)) for s in self.signals}
         self.blocks: list[NetBlock] = []
         self._block = 0
         self.collisions: set[tuple[str, str]] = set()
@@ -333,6 +340,7 @@ class NetLoop:
         sim = self.sim
         assert sim is not None and not self.done, "reset() first; run ended"
         obs = self._obs
+        expected: dict[str, list[str]] = {}  # per deciding signal, its state at each step
         for s in self.signals:
             tl = s.spec.tl_id
             decided = applied = -1
@@ -348,12 +356,16 @@ class NetLoop:
                 sim.install_program(tl, (*phases, Phase(self.setup.block_steps,
                                                         "r" * s.spec.states_len)))
                 decided, applied = block.decided, block.applied
+                expected[tl] = sched.block_states(block, prev)
             self.blocks.append(NetBlock(tl, self.block, obs[tl].time, decided, applied,
                                         obs[tl].counts))
-        for _ in range(self.setup.block_steps):
+        for i in range(self.setup.block_steps):
             if self.avs is not None:
                 self.avs.drive()
             sim.step()
+            for tl, monitor in self.monitors.items():
+                plan = expected.get(tl)
+                monitor.observe(sim.tls_state(tl), None if plan is None else plan[i])
             self.collisions.update(sim.collisions())
             if self.avs is not None:
                 self.avs.forget(sim.arrived())

@@ -91,6 +91,18 @@ def _statistics(path: Path) -> tuple[int, int, float]:
     return int(veh.loaded), int(veh.waiting), max(float(trips.departDelayWaiting), 0.0)
 
 
+def safety(loop: NetLoop) -> dict:
+    """The run's safety checks, as the built-in run's ``safety`` block names them: SUMO's
+    collisions, and over every signal (:class:`~avsignal.signal.SignalMonitor`) the steps
+    with foe links open and neither yielding, the amber faults, and the steps whose light
+    differs from the committed plan (0 under a SUMO program: no plan to differ from)."""
+    monitors = loop.monitors.values()
+    return {"collisions": len(loop.collisions),
+            "conflicting_green_steps": sum(m.conflict_steps for m in monitors),
+            "amber_violations": sum(m.amber_violations for m in monitors),
+            "plan_mismatch_steps": sum(m.mismatch_steps for m in monitors)}
+
+
 def summary(loop: NetLoop, vehicles: pd.DataFrame, controller: str) -> dict:
     loaded, waiting, wait_delay = _statistics(loop.statistics_path)
     n_all = len(vehicles) + waiting
@@ -121,6 +133,8 @@ def summary(loop: NetLoop, vehicles: pd.DataFrame, controller: str) -> dict:
                       for k, part in (("av", done[done["vtype"].isin(avs)]),
                                       ("other", done[~done["vtype"].isin(avs)]))},
         "collisions": len(loop.collisions),
+        # the built-in run's checks and keys, summed over the signals (signal-steps)
+        "safety": safety(loop),
         "av_types": list(loop.setup.av_types),
         **(loop.avs.summary() if loop.avs is not None else {}),
         # per signal, blocks whose green differs from the block before (None: the program)
