@@ -9,7 +9,9 @@ information state of the paper on its approaches: the vehicles on each incoming 
 within the control zone of its stop line, and the d_a decisions pending. With
 a ``program`` SUMO runs programs by itself and nothing is decided: the net's own
 (:data:`NET_PROGRAMS`, the fixed-time baseline) or ones loaded beside it (SUMO's actuated
-logic). The routes are the user's; the vehicles of the vTypes named in
+logic). Every step, each signal's :class:`~avsignal.signal.SignalMonitor` checks what
+SUMO shows against the net's foes, the planned amber and the committed plan, as the
+built-in loop's does. The routes are the user's; the vehicles of the vTypes named in
 ``NetSetup.av_types`` hear their signal's committed plan and plan their approach
 (:class:`NetAVDriver`, :mod:`avsignal.netavs`).
 """

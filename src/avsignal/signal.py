@@ -77,6 +77,9 @@ class SignalMonitor:
     (its start unseen) is not timed.
 
     **Mismatch.** Via ``expected``, SUMO shows the state the plan says.
+
+    ``foes`` and ``yields`` (one frozenset per link) empty: the net's right of way is not
+    known (a hand-made spec), and no conflict is counted.
     """
 
     def __init__(self, foes: Sequence[frozenset[int]], yields: Sequence[frozenset[int]],
