@@ -33,13 +33,17 @@ from avsignal.kernel.sumo import (
 from avsignal.measures.recorder import Recorder
 from avsignal.measures.records import BlockRecord, RunResult
 from avsignal.measures.reward import LaneReadings, block_reward
-from avsignal.signals.protocol import ARMS, AnyController, Observation, SumoProgram
-from avsignal.signals.signal import (
-    Phase,
-    SignalSchedule,
-    block_states,
-    state_string,
+from avsignal.signals.netspec import SignalSpec, read_signals
+from avsignal.signals.protocol import (
+    ACTIONS,
+    ARMS,
+    AnyController,
+    Observation,
+    SumoProgram,
+    action_of,
 )
+from avsignal.signals.schedule import PhaseSchedule
+from avsignal.signals.signal import Phase, SignalMonitor, state_string
 from avsignal.world import demand as demand_mod
 from avsignal.world import frame as frame_mod
 from avsignal.world.links import read_links
@@ -58,6 +62,18 @@ def lane_readings(obs: Observation, waiting: list[float] | None = None) -> LaneR
     """What the rewards read of the built-in net's ``obs``, per arm: lane j feeds its own
     exit lane out{j} (E_j) and is its edge's one lane (B_j); ``waiting``: A_j [s]."""
     return LaneReadings(obs.queues, obs.halting, obs.outgoing, obs.backlog, waiting)
+
+
+def builtin_signal(path: Path, tl_id: str) -> SignalSpec:
+    """The built-in net's signal read as any net's (:func:`~avsignal.signals.netspec.read_signals`):
+    its greens must be the pairs in action order (:data:`~avsignal.signals.protocol.ACTIONS`), so
+    that green index = action index; a ValueError if the net is not shaped so."""
+    spec = read_signals(path, [tl_id])[0]
+    greens = tuple(g.state for g in spec.greens)
+    want = tuple(state_string(green=p) for p in ACTIONS)
+    if greens != want:
+        raise ValueError(f"{path}: traffic light {tl_id} has greens {greens}: must be {want}")
+    return spec
 
 
 class ControlLoop:
@@ -109,8 +125,16 @@ class ControlLoop:
         self.tripinfo_path = inputs.tripinfo
         self._waiting = sc.reward.kind is RewardKind.WAITING
         d = sc.driver
+        # the one schedule of every net, on the staged net's signal; a change of pair
+        # opens with T_alert of amber (the program's own 3 s yellows give way to it)
+        self.signal = builtin_signal(self.net.path, self.net.tl_id)
+        self.schedule = PhaseSchedule(
+            self.signal, t.step, t.block_steps, t.delay_blocks,
+            initial_pending=[action_of(p) for p in t.pending_at_start()],
+            amber_steps=t.amber_steps)
+        monitor = SignalMonitor(self.signal.foes, self.signal.yields, self.schedule.amber_runs)
         self.recorder = Recorder(self.arrivals, t.step, d, sc.demand.n_max,
-                                 sc.geometry.free_flow_to_box_exit, t.amber_steps)
+                                 sc.geometry.free_flow_to_box_exit, monitor)
         self.vehicles = self.recorder.vehicles
         # the box rule's foes: the crossing pair's links, read from the net's junction
         self.paper = (PaperWorld(d, sc.geometry.v_max, t.step,
@@ -119,7 +143,6 @@ class ControlLoop:
                       if d.paper else None)
         # the planning AVs; their V2I is lossy or late (avsignal.avs.v2i) with a channel only
         self.avs = AVDriver.of(sc, self.arrivals, self.program is not None, rngs["v2i"])
-        self.schedule = SignalSchedule(t)
         self.blocks: list[BlockRecord] = []
         self._wall0 = time.perf_counter()
         self.sim = Sumo(self.sumo_run)
@@ -171,10 +194,11 @@ class ControlLoop:
         queues, halting = sim.lane_counts(self._cz_lanes)
         outgoing, _ = sim.lane_counts(self._ez_lanes)
         now = self.time
+        prev = self.schedule.previous
         return Observation(
-            block=block, time=now,
-            queues=tuple(queues), halting=tuple(halting), pending=self.schedule.pending,
-            previous=self.schedule.previous,
+            block=block, time=now, queues=tuple(queues), halting=tuple(halting),
+            pending=tuple(ACTIONS[g] for g in self.schedule.pending),
+            previous=None if prev is None else ACTIONS[prev],
             time_since_switch=round(now - self._switch_time, 3), outgoing=tuple(outgoing),
             backlog=tuple(self.recorder.backlog))
 
@@ -192,16 +216,17 @@ class ControlLoop:
         if self.program is None:
             prev = self.schedule.previous
             assert decision is not None, "a decision for every block without a SUMO program"
-            block = self.schedule.commit(Pair(decision))
+            block = self.schedule.commit(action_of(decision))
             phases = self.schedule.phases(block, prev)
             # Past the committed horizon nothing is decided: the installed program shows
             # red there (never reached, it is reinstalled each block), so that SUMO's GLOSA,
             # which reads the program cyclically, never counts on a green not decided.
             sim.install_program(self.net.tl_id, (*phases, Phase(t.block_steps, state_string())))
             if self.avs is not None:
-                self.avs.broadcast(sim, block, obs.time, phases, self._frame)
-            expected: Sequence[str | None] = block_states(block, prev, t)
-            decided, applied = int(block.decided), int(block.applied)
+                self.avs.broadcast(sim, ACTIONS[block.decided], block.decided_transition,
+                                   obs.time, phases, self._frame)
+            expected: Sequence[str | None] = self.schedule.block_states(block, prev)
+            decided, applied = int(ACTIONS[block.decided]), int(ACTIONS[block.applied])
         else:
             state = sim.tls_state(self.net.tl_id)
             expected = [None] * t.block_steps
@@ -218,7 +243,7 @@ class ControlLoop:
                               lane_readings(nxt, self._cz_waiting))
         self.blocks.append(BlockRecord(
             block=self.block, t_start=obs.time, decided=decided, applied=applied,
-            amber=amber if self.program is not None else block.amber, queues=obs.queues,
+            amber=amber if self.program is not None else block.transition, queues=obs.queues,
             halting=obs.halting, reward=reward, outflow=outflow, in_system=in_system,
             blocked_arrivals=blocked, waiting=waiting))
         self._obs = nxt

@@ -9,7 +9,9 @@ information state of the paper on its approaches: the vehicles on each incoming 
 within the control zone of its stop line, and the d_a decisions pending. With
 a ``program`` SUMO runs programs by itself and nothing is decided: the net's own
 (:data:`NET_PROGRAMS`, the ``program`` baseline) or ones loaded beside it (SUMO's actuated
-logic). The routes are the user's; the vehicles of the vTypes named in
+logic). Every step, each signal's :class:`~avsignal.signals.signal.SignalMonitor` checks what
+SUMO shows against the net's foes, the planned amber and the committed plan, as the
+built-in loop's does. The routes are the user's; the vehicles of the vTypes named in
 ``NetSetup.av_types`` hear their signal's committed plan and plan their approach
 (:class:`NetAVDriver`, :mod:`avsignal.avs.netavs`).
 """
@@ -56,8 +58,8 @@ from avsignal.signals.netspec import (
     read_signals,
 )
 from avsignal.signals.protocol import SumoProgram
-from avsignal.signals.schedule import PhaseBlock, PhaseSchedule
-from avsignal.signals.signal import Phase
+from avsignal.signals.schedule import PhaseBlock, PhaseSchedule, program_amber_runs
+from avsignal.signals.signal import Phase, SignalMonitor
 
 # the net's own programs: SUMO runs what it loaded with the net, nothing is added
 NET_PROGRAMS = SumoProgram(program_id="", xml="")
@@ -452,6 +454,13 @@ class NetLoop:
                                                       su.initial_pending or None,
                                                       yellow=su.yellow)
                           for s in self.signals}
+        # one safety monitor per signal, on the net's own foes; the amber it expects is
+        # the schedule's transitions, or under a program SUMO runs its program's yellows
+        # (the actuated one keeps the net program's)
+        self.monitors = {s.spec.tl_id: SignalMonitor(
+            s.spec.foes, s.spec.yields,
+            self.schedules[s.spec.tl_id].amber_runs if self.program is None
+            else program_amber_runs(s.spec, su.step)) for s in self.signals}
         self.blocks: list[NetBlock] = []
         self._block = 0
         self.collisions: set[tuple[str, str]] = set()
@@ -503,6 +512,7 @@ class NetLoop:
         sim = self.sim
         assert sim is not None and not self.done, "reset() first; run ended"
         obs = self._obs
+        expected: dict[str, list[str]] = {}  # per deciding signal, its state at each step
         for s in self.signals:
             tl = s.spec.tl_id
             decided = applied = -1
@@ -518,15 +528,19 @@ class NetLoop:
                 sim.install_program(tl, (*phases, Phase(self.setup.block_steps,
                                                         "r" * s.spec.states_len)))
                 decided, applied = block.decided, block.applied
+                expected[tl] = sched.block_states(block, prev)
             self.blocks.append(NetBlock(tl, self.block, obs[tl].time, decided, applied,
                                         obs[tl].counts))
         avs, paper = self.avs, self.paper
-        for _ in range(self.setup.block_steps):
+        for i in range(self.setup.block_steps):
             if paper is not None:  # the planning AVs' speeds, every other by the paper
                 paper.drive(avs.commands() if avs is not None else {})
             elif avs is not None:
                 avs.drive()
             sim.step()
+            for tl, monitor in self.monitors.items():
+                plan = expected.get(tl)
+                monitor.observe(sim.tls_state(tl), None if plan is None else plan[i])
             self.collisions.update(sim.collisions())
             arrived = sim.arrived()
             if paper is not None:

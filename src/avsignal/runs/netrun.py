@@ -69,6 +69,18 @@ def tripinfo_frame(tripinfo: Path, end: float) -> pd.DataFrame:
     return frame[VEHICLE_COLUMNS]
 
 
+def safety(loop: NetLoop) -> dict:
+    """The run's safety checks, as the built-in run's ``safety`` block names them: SUMO's
+    collisions, and over every signal (:class:`~avsignal.signals.signal.SignalMonitor`) the steps
+    with foe links open and neither yielding, the amber faults, and the steps whose light
+    differs from the committed plan (0 under a SUMO program: no plan to differ from)."""
+    monitors = loop.monitors.values()
+    return {"collisions": len(loop.collisions),
+            "conflicting_green_steps": sum(m.conflict_steps for m in monitors),
+            "amber_violations": sum(m.amber_violations for m in monitors),
+            "plan_mismatch_steps": sum(m.mismatch_steps for m in monitors)}
+
+
 def net_summary(loop: NetLoop, vehicles: pd.DataFrame, controller: str) -> dict:
     inserted = vehicles["depart"].notna()
     finished = vehicles["arrival"].notna()
@@ -93,6 +105,8 @@ def net_summary(loop: NetLoop, vehicles: pd.DataFrame, controller: str) -> dict:
         "collisions": len(loop.collisions),
         # the paper's world: vehicle-steps held at a line by a foe's vehicle in the junction
         "box_yield_steps": loop.box_yields,
+        # the built-in run's checks and keys, summed over the signals (signal-steps)
+        "safety": safety(loop),
         "av_types": list(loop.setup.av_types),
         **(loop.avs.summary() if loop.avs is not None else {}),
         # per signal, blocks whose green differs from the block before (None: the program)
