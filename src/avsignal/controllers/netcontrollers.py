@@ -44,7 +44,8 @@ PROGRAM_CONTROLLERS = ("actuated", "program")
 class NetController(Protocol):
     """One signal's controller: the green phase (index of its greens) for block k + d_a."""
 
-    name: str
+    @property
+    def name(self) -> str: ...
 
     def decide(self, obs: SignalObservation) -> int: ...
 

@@ -370,7 +370,7 @@ class NetAVDriver:
             self.deliver()
         t = round((self.sim.steps + 1) * self.step, 3)  # the step ending at t
         running = self._is_av  # every vehicle seen on an approach that has not arrived
-        out = {}
+        out: dict[str, float] = {}
         for s in self.signals:
             speeds = self.fleets.speeds(s.spec.tl_id, t, self.approaching(s), self.step)
             out.update((vid, v) for vid, v in speeds.items() if vid in running)

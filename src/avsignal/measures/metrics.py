@@ -98,7 +98,7 @@ def vehicles_frame(result: RunResult) -> pd.DataFrame:
     end = result.steps * result.scenario.timing.step
     path = result.tripinfo
     read = path is not None and Path(path).exists()  # a run without SUMO's outputs: NaN
-    trips = trip_measures.read_tripinfo(path, end) if read else {}
+    trips = trip_measures.read_tripinfo(Path(path), end) if read and path is not None else {}
     nan = math.nan
     avs = result.fleet.avs if result.fleet is not None else {}
     rows = []

@@ -27,6 +27,7 @@ departed (the RL benchmarks' delay). The paper's Eq. 2 waiting is the built-in n
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -162,7 +163,7 @@ def current(summary_json: dict) -> dict:
 
 # --- the sweeps' tidy tables -------------------------------------------------------------
 # the measures' columns, the same in every net's table
-TABLE_COLUMNS: dict[str, Callable[[dict], Any]] = {k: (lambda s, k=k: s[k]) for k in KEYS}
+TABLE_COLUMNS: dict[str, Callable[[dict], Any]] = {k: operator.itemgetter(k) for k in KEYS}
 
 
 def table_row(summary_json: dict, columns: Mapping[str, Callable[[dict], Any]]

@@ -27,7 +27,7 @@ from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import sumolib
 
@@ -416,7 +416,7 @@ class _RoutesReader:
         self.owner = ""  # the top-level element being read, naming what it holds
         self.routed = True  # whether the vehicle being read has its way
 
-    def fail(self, who: str, attr: str, value: Any, allowed: str) -> None:
+    def fail(self, who: str, attr: str, value: Any, allowed: str) -> NoReturn:
         raise ConfigError(f"routes={quoted(self.path)}: {who} {attr}={short(value)}: must be "
                           f"{allowed}")
 
@@ -500,12 +500,13 @@ class _RoutesReader:
         them: from ``begin`` (default 0) every ``period`` / at ``vehsPerHour`` / with
         ``probability`` per second until ``end``, or ``number`` vehicles."""
         values = {k: a.get(k, interval.get(k)) for k in ("begin", "end")}
-        times = {}
+        times: dict[str, float] = {}
         for k, default in (("begin", 0.0), ("end", math.inf)):
             text = values[k]
-            times[k] = default if text is None else _time(text)
-            if times[k] is None or times[k] < 0:
+            value = default if text is None else _time(text)
+            if value is None or value < 0:
                 self.fail(who, k, text, "a time >= 0 [s]")
+            times[k] = value
         begin, end = times["begin"], times["end"]
         rates = [k for k in FLOW_RATES if k in a]
         if len(rates) > 1 or (rates and "number" in a and "end" in a) or (

@@ -53,14 +53,37 @@ class Traffic(Protocol):
     the built-in net's :class:`~avsignal.world.frame.Frame` and a user's net's
     :class:`~avsignal.world.net_traffic.NetTraffic`."""
 
-    ids: list[str]
-    speed: np.ndarray  # [m/s]
-    gap: np.ndarray  # [m] bumper gap to the vehicle ahead (inf: none sensed)
-    v_leader: np.ndarray  # [m/s] its speed
-    to_line: np.ndarray  # [m] front bumper to the stop line of ``link`` (inf: none)
-    link: np.ndarray  # the signal link its route takes next (-1: none ahead, or past)
-    inside: np.ndarray  # the link whose internal lane it is on (-1: not in a junction)
-    v_max: np.ndarray | None  # [m/s] its desired speed (None: the world's v_max)
+    # read-only members, so that frozen dataclasses (Frame, NetTraffic) satisfy it
+    @property
+    def ids(self) -> list[str]: ...
+
+    @property
+    def speed(self) -> np.ndarray:
+        """[m/s]"""
+
+    @property
+    def gap(self) -> np.ndarray:
+        """[m] bumper gap to the vehicle ahead (inf: none sensed)"""
+
+    @property
+    def v_leader(self) -> np.ndarray:
+        """[m/s] the speed of the vehicle ahead"""
+
+    @property
+    def to_line(self) -> np.ndarray:
+        """[m] front bumper to the stop line of ``link`` (inf: none)"""
+
+    @property
+    def link(self) -> np.ndarray:
+        """the signal link its route takes next (-1: none ahead, or past it)"""
+
+    @property
+    def inside(self) -> np.ndarray:
+        """the link whose internal lane it is on (-1: not in a junction)"""
+
+    @property
+    def v_max(self) -> np.ndarray | None:
+        """[m/s] its desired speed (None: the world's v_max)"""
 
     def __len__(self) -> int: ...
 
@@ -145,7 +168,8 @@ def foe_in_box(link, inside, foes) -> np.ndarray:
     link, inside = np.asarray(link), np.asarray(inside)
     busy = np.zeros(len(foes), dtype=bool)
     busy[inside[inside >= 0]] = True
-    held = np.asarray(foes)[:, busy].any(axis=1)  # per link: a foe's vehicle is inside
+    held = np.asarray(np.asarray(foes)[:, busy].any(axis=1), dtype=bool)  # per link:
+    # a foe's vehicle is inside
     return (link >= 0) & held[np.maximum(link, 0)]
 
 
@@ -164,7 +188,7 @@ def minor_yield(link, to_line, state: str, foes, d_follow: float) -> np.ndarray:
         return minor
     busy = np.zeros(len(foes), dtype=bool)
     busy[link[(shown == ord("G")) & (to_line <= d_follow)]] = True
-    held = np.asarray(foes)[:, busy].any(axis=1)
+    held = np.asarray(np.asarray(foes)[:, busy].any(axis=1), dtype=bool)
     return minor & held[np.maximum(link, 0)]
 
 
