@@ -360,8 +360,8 @@ def test_an_ideal_channel_on_the_net_changes_nothing(t_net, tmp_path):
         loop.avs.v2i = Channel(0.0, 0)
 
     channel, _ = _run(setup, t_net, 1001, 300.0, tmp_path / "channel", on_reset=use_channel)
-    pd.testing.assert_frame_equal(tripinfo_frame(tmp_path / "plain" / "tripinfo.xml"),
-                                  tripinfo_frame(tmp_path / "channel" / "tripinfo.xml"))
+    pd.testing.assert_frame_equal(tripinfo_frame(tmp_path / "plain" / "tripinfo.xml", 300.0),
+                                  tripinfo_frame(tmp_path / "channel" / "tripinfo.xml", 300.0))
     assert {k: v for k, v in channel.items() if k != "v2i"} == plain and plain["av_plans"] > 0
     assert channel["v2i"]["missed"] == 0 and channel["v2i"]["broadcasts_arrived"] == 20
 

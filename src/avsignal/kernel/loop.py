@@ -106,6 +106,7 @@ class ControlLoop:
         self.gui = gui
         self.sumo_extra = sumo_extra
         self.sim: Sumo | None = None
+        self._steps_run = 0  # [steps] of the last SUMO closed
         self._scripted_arrivals = arrivals
         self.outputs = outputs
         self.on_step = on_step
@@ -305,14 +306,16 @@ class ControlLoop:
 
     # --- end ------------------------------------------------------------------------------
     def close(self) -> None:
-        """Stop SUMO (this writes tripinfo.xml)."""
+        """Stop SUMO (this writes tripinfo.xml); the steps it ran are kept for
+        :meth:`result`, which may come after a close."""
         if self.sim is not None:
+            self._steps_run = self.sim.steps
             self.sim.close()
             self.sim = None
 
     def result(self, controller: str) -> RunResult:
         """The run's records; closes SUMO first so its outputs are complete."""
-        steps = self.sim.steps if self.sim is not None else 0
+        steps = self.sim.steps if self.sim is not None else self._steps_run
         self.close()
         rec = self.recorder
         rec.finish(emissions=self.outputs)

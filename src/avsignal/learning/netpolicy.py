@@ -21,23 +21,23 @@ SETUP_FIELDS = (("delay_blocks", "timing.delay_blocks"), ("step", "timing.step")
 
 def trained_setup(setup: NetSetup) -> dict:
     """The setup a training stores and shares (JSON-ready): all but the files (their
-    sha256 instead) and ``fixed`` (a baseline's settings)."""
-    return {k: v for k, v in plain(asdict(setup)).items()
+    sha256 instead), ``fixed`` (a baseline's settings) and, in SUMO's world as SUMO runs
+    it, the driver (the vTypes drive and its fields change nothing, so the trainings and
+    checkpoints of before the driver was part of the setup still match)."""
+    kept = {k: v for k, v in plain(asdict(setup)).items()
             if k not in ("net", "routes", "fixed")}
+    d = setup.driver
+    if not d.paper and d.insertion_checks == "all" and d.integration is Integration.EULER:
+        del kept["driver"]
+    return kept
 
 
 def net_identity(setup: NetSetup) -> dict:
     """The net and routes (by sha256) and the setup a training's checkpoint must share with
     the run resuming it (JSON-ready)."""
-    kept = trained_setup(setup)
-    d = setup.driver
-    if not d.paper and d.insertion_checks == "all" and d.integration is Integration.EULER:
-        # SUMO's world as SUMO runs it: the vTypes drive and the driver's fields change
-        # nothing (so the checkpoints of before the driver was part of the setup resume)
-        del kept["driver"]
     return {"net_sha256": file_sha256(setup.net, "net", "a readable SUMO net"),
             "routes_sha256": file_sha256(setup.routes, "routes", "a readable routes file"),
-            "setup": kept}
+            "setup": trained_setup(setup)}
 
 
 def check_trained_for(data: dict, where: str, setup: NetSetup, seed: int | None) -> None:
