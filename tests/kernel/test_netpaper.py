@@ -134,11 +134,11 @@ def test_a_paper_run_on_a_net_is_reproducible_and_reports_its_world(nets, tmp_pa
     assert {k: v for k, v in a.items() if k != "wall_seconds"} == {
         k: v for k, v in b.items() if k != "wall_seconds"}
     assert a["driver_model"] == "paper" and a["collisions"] == 0
-    assert a["box_yield_steps"] > 0 and a["throughput"] > 10
+    assert a["safety"]["box_yield_steps"] > 0 and a["throughput"] > 10
     sumo = simulate_net(setup_of(scenario("hdv"), nets["corridor"].net,
                                  nets["corridor"].routes), "maxpressure", 7, 150.0,
                         tmp_path / "sumo")
-    assert sumo["driver_model"] == "sumo" and sumo["box_yield_steps"] == 0
+    assert sumo["driver_model"] == "sumo" and sumo["safety"]["box_yield_steps"] == 0
     assert (tmp_path / "sumo" / "vehicles.csv").read_bytes() != (
         tmp_path / "a" / "vehicles.csv").read_bytes()
 

@@ -39,7 +39,7 @@ def test_every_signal_decides_its_green_phases_and_the_run_is_written(nets, name
         assert list(g["applied"])[2:] == list(g["decided"])[:-2]
     assert all(v > 0 for v in s["switches"].values()) and s["collisions"] == 0
     # the net's own foes: no two open with neither yielding, the program's yellows, the plan
-    assert s["safety"] == {"collisions": 0, "conflicting_green_steps": 0,
+    assert s["safety"] == {"collisions": 0, "box_yield_steps": 0, "conflicting_green_steps": 0,
                            "amber_violations": 0, "plan_mismatch_steps": 0}
     vehicles = pd.read_csv(tmp_path / "run" / "vehicles.csv")
     assert len(vehicles) == s["vehicles_scheduled"]

@@ -86,7 +86,7 @@ class NetSetup:
     # the vTypes whose vehicles are AVs: they hear their signal's plan and plan their
     # approach (:mod:`avsignal.avs.netavs`); none: every vehicle drives as SUMO drives it
     av_types: tuple[str, ...] = ()
-    avs: AVs = AVs()  # how AVs plan (mode planner or idm, the paper's leaders, ideal V2I)
+    avs: AVs = AVs()  # how AVs plan (mode planner or idm, the paper's leaders, any V2I)
     planner: PlannerConfig = PlannerConfig()  # the P1 / P2 planner's settings
     # the drivers' world: SUMO's (the vTypes' own car following) or, driver.model = paper,
     # the paper's IDM commanding every vehicle (:mod:`avsignal.kernel.netpaper`)

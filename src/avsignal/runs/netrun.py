@@ -76,12 +76,15 @@ def safety(loop: NetLoop) -> dict:
     differs from the committed plan (0 under a SUMO program: no plan to differ from)."""
     monitors = loop.monitors.values()
     return {"collisions": len(loop.collisions),
+            # the paper's world: vehicle-steps held at a line by a foe's vehicle inside
+            "box_yield_steps": loop.box_yields,
             "conflicting_green_steps": sum(m.conflict_steps for m in monitors),
             "amber_violations": sum(m.amber_violations for m in monitors),
             "plan_mismatch_steps": sum(m.mismatch_steps for m in monitors)}
 
 
 def net_summary(loop: NetLoop, vehicles: pd.DataFrame, controller: str) -> dict:
+    """summary.json of a run on a user's net, from its loop and :func:`tripinfo_frame`."""
     inserted = vehicles["depart"].notna()
     finished = vehicles["arrival"].notna()
     done, avs = vehicles[finished], list(loop.setup.av_types)
@@ -103,9 +106,8 @@ def net_summary(loop: NetLoop, vehicles: pd.DataFrame, controller: str) -> dict:
                                       ("other", done[~done["vtype"].isin(avs)]))},
         "driver_model": loop.setup.driver.model.value,
         "collisions": len(loop.collisions),
-        # the paper's world: vehicle-steps held at a line by a foe's vehicle in the junction
-        "box_yield_steps": loop.box_yields,
-        # the built-in run's checks and keys, summed over the signals (signal-steps)
+        # the built-in run's checks and keys (box_yield_steps among them), summed over the
+        # signals (signal-steps)
         "safety": safety(loop),
         "av_types": list(loop.setup.av_types),
         **(loop.avs.summary() if loop.avs is not None else {}),
