@@ -236,10 +236,21 @@ def _md(df: pd.DataFrame) -> str:
     return _md_table([str(c) for c in df.columns], df.astype(str).values.tolist())
 
 
+def _shown(out: Path) -> str:
+    """``out`` as the report's command names it: relative to the repository when inside it
+    (a committed report names no path of one machine), else as given."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        return str(Path(out).resolve().relative_to(root))
+    except ValueError:
+        return str(out)
+
+
 def report(plan: Plan, df: pd.DataFrame, pairs: pd.DataFrame, budgets: list[dict],
            best: dict[str, str], jobs: int, cpus: int) -> str:
     lines = [f"# A learned delayed controller ({plan.agent}): does it earn its place?", "",
-             f"Made by `python experiments/learned.py --out {plan.out} --agent {plan.agent}`"
+             "Made by `python experiments/learned.py --out "
+             f"{_shown(plan.out)} --agent {plan.agent}`"
              f"; {len(plan.seeds)} held-out seeds ({', '.join(map(str, plan.seeds))}), "
              f"{plan.duration:.0f} s each; training seed {TRAIN_SEED}, {plan.blocks} blocks "
              f"({plan.blocks * BLOCK / 3600:g} simulated hours), reward `count`, the extended "
