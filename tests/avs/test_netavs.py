@@ -382,7 +382,9 @@ def test_price_regain_changes_the_planned_avs_on_a_net(t_net, tmp_path):
 def test_a_latency_of_part_steps_or_over_a_block_is_refused_on_a_net(t_net, latency):
     from avsignal.kernel.netloop import NetSetup
 
+    # the built-in net's message (config.v2i_latency_steps): the part step or the block
+    why = (r"and a whole number of timing.step \(0.1 s\)" if latency < 1
+           else r": at most one block \(timing.block\)")
     with pytest.raises(ConfigError, match=rf"^avs.v2i_latency={latency}: must be in \[0, 15\] "
-                                          r"s \(one block\) and a whole number of the step "
-                                          r"\(0.1 s\)$"):
+                                          rf"s ?{why}$"):
         NetSetup(net=t_net.net, routes=t_net.routes, avs=AVs(v2i_latency=latency))

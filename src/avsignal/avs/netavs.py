@@ -46,7 +46,15 @@ from dataclasses import dataclass
 from avsignal.avs.fleet import AVReading, Fleet, v2i_summary
 from avsignal.avs.planner import Plan, Planner
 from avsignal.avs.v2i import Channel
-from avsignal.config import AfterLine, AVMode, AVs, ConfigError, PlannerConfig, Planning
+from avsignal.config import (
+    AfterLine,
+    AVMode,
+    AVs,
+    ConfigError,
+    PlannerConfig,
+    Planning,
+    v2i_latency_steps,
+)
 from avsignal.signals.netspec import GREEN_CHARS, SignalSpec
 
 
@@ -65,11 +73,7 @@ def check_net_avs(avs: AVs, step: float, block_steps: int) -> None:
             shown = value.value if isinstance(value, enum.Enum) else value
             raise ConfigError(f"avs.{field}={shown!r}: must be {text} on a user's net "
                               "(README, Bring your own net: limits)")
-    # as the built-in net's (config.Scenario): the channel delays by whole steps
-    latency, n = avs.v2i_latency, round(avs.v2i_latency / step)
-    if abs(n * step - latency) > 1e-9 * max(1.0, latency) or n > block_steps:
-        raise ConfigError(f"avs.v2i_latency={latency!r}: must be in [0, {step * block_steps:g}]"
-                          f" s (one block) and a whole number of the step ({step:g} s)")
+    v2i_latency_steps(avs.v2i_latency, step, block_steps)  # as on the built-in net
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ avsignal.files). Import the names from ``avsignal.config``, which re-exports the
 The bottom layer: no module here imports one of avsignal's others.
 """
 
-from avsignal.config.avs import AfterLine, AVMode, AVs, Planning
+from avsignal.config.avs import AfterLine, AVMode, AVs, Planning, v2i_latency_steps
 from avsignal.config.base import (
     ARMS,
     N_ARMS,
@@ -85,7 +85,8 @@ __all__ = [
     "QPSolver", "Reward", "RewardKind", "Scenario", "Timing", "Training", "bounded",
     "check_longest_run", "check_seed", "load_config", "load_toml", "path_error", "plain",
     "quoted", "read_limited", "read_toml", "reason", "regular_file", "run_blocks", "run_length",
-    "scenario", "scenario_from_dict", "short", "stored_scenario", "whole_steps",
+    "scenario", "scenario_from_dict", "short", "stored_scenario", "v2i_latency_steps",
+    "whole_steps",
     # private, imported by avsignal.avs.planner
     "_check_number", "_fail",
 ]

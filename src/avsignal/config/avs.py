@@ -6,7 +6,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
-from avsignal.config.base import _validate, bounded
+from avsignal.config.base import _fail, _num, _validate, bounded
 
 
 class AVMode(enum.Enum):
@@ -101,3 +101,18 @@ class AVs:
 
     def __post_init__(self) -> None:
         _validate(self, "avs")
+
+
+def v2i_latency_steps(latency: float, step: float, block_steps: int) -> int:
+    """``avs.v2i_latency`` [s] in whole steps of ``step`` [s], on any net: the channel
+    delays a broadcast by whole steps and by at most one block (``block_steps``), so that
+    broadcasts arrive in the order sent; else a ConfigError naming the field."""
+    n = round(latency / step)
+    block = _num(round(step * block_steps, 9))
+    if abs(n * step - latency) > 1e-9 * max(1.0, latency):
+        _fail("avs.v2i_latency", latency, f"in [0, {block}] s and a whole number of "
+              f"timing.step ({_num(step)} s)")
+    if n > block_steps:
+        _fail("avs.v2i_latency", latency, f"in [0, {block}] s: at most one block "
+              "(timing.block)")
+    return n

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from avsignal.config.avs import AfterLine, AVMode, AVs
+from avsignal.config.avs import AfterLine, AVMode, AVs, v2i_latency_steps
 from avsignal.config.base import (
     NAME_PATTERN,
     NAME_RULE,
@@ -66,13 +66,7 @@ class Scenario:
             _fail("avs.v2i_loss" if avs.v2i_loss > 0 else "avs.v2i_latency",
                   avs.v2i_loss if avs.v2i_loss > 0 else avs.v2i_latency,
                   "0 with avs.mode = glosa (SUMO's device reads the installed plan itself)")
-        latency_steps = round(avs.v2i_latency / t.step)
-        if abs(latency_steps * t.step - avs.v2i_latency) > 1e-9 * max(1.0, avs.v2i_latency):
-            _fail("avs.v2i_latency", avs.v2i_latency, f"in [0, {_num(t.block)}] s and a "
-                  f"whole number of timing.step ({_num(t.step)} s)")
-        if latency_steps > t.block_steps:
-            _fail("avs.v2i_latency", avs.v2i_latency, f"in [0, {_num(t.block)}] s: at most "
-                  "one block (timing.block)")
+        v2i_latency_steps(avs.v2i_latency, t.step, t.block_steps)
         if self.demand.entry_speed_max > self.geometry.v_max:
             _fail("demand.entry_speed_max", self.demand.entry_speed_max,
                   f"<= geometry.v_max ({self.geometry.v_max} m/s)")

@@ -23,7 +23,7 @@ from avsignal.avs.planner import Planner
 from avsignal.avs.predict import Discharge
 from avsignal.avs.queue_fleet import QueueFleet
 from avsignal.avs.v2i import Channel
-from avsignal.config import AVMode, Pair, Planning, Scenario
+from avsignal.config import AVMode, Pair, Planning, Scenario, v2i_latency_steps
 from avsignal.kernel.sumo import DEFAULT_SPEED_MODE, PLANNED_SPEED_MODE
 from avsignal.signals.protocol import ARMS
 from avsignal.signals.signal import Phase
@@ -80,7 +80,8 @@ class AVDriver:
         t = sc.timing
         channel = None
         if sc.avs.v2i_loss > 0 or sc.avs.v2i_latency > 0:
-            channel = Channel(sc.avs.v2i_loss, round(sc.avs.v2i_latency / t.step), v2i_rng)
+            latency = v2i_latency_steps(sc.avs.v2i_latency, t.step, t.block_steps)
+            channel = Channel(sc.avs.v2i_loss, latency, v2i_rng)
         return cls(make_fleet(sc), {a.vehicle: a.speed for a in arrivals if a.vtype == "av"},
                    t.step, channel)
 

@@ -44,6 +44,7 @@ from avsignal.config import (
     quoted,
     run_length,
     short,
+    v2i_latency_steps,
 )
 from avsignal.files import atomic_write, check_sumo_dir
 from avsignal.kernel.loop import rng_streams
@@ -320,8 +321,8 @@ class NetAVDriver:
                      {s.spec.tl_id: min(s.spec.lane_speeds) for s in signals})
         channel = None
         if su.avs.v2i_loss > 0 or su.avs.v2i_latency > 0:
-            channel = Channel(su.avs.v2i_loss, round(su.avs.v2i_latency / su.step),
-                              rng_streams(seed)["v2i"])
+            latency = v2i_latency_steps(su.avs.v2i_latency, su.step, su.block_steps)
+            channel = Channel(su.avs.v2i_loss, latency, rng_streams(seed)["v2i"])
         return cls(avs, su.av_types, signals, sim, su.step, channel)
 
     def approaching(self, s: NetSignal) -> dict[str, Approach]:
